@@ -1,0 +1,1 @@
+//! Off-screen wgpu renderer: first-person views, goal images and top-down maps (issue 3; not built yet).

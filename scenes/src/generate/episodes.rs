@@ -1,0 +1,122 @@
+//! Episode sampling for any scene, generated or authored: reachable start and
+//! goal poses per tier, with near-straight episodes thinned out the way
+//! Habitat's point-goal generator does.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::footprint::Footprint;
+use crate::geometry::obstacles;
+use crate::occupancy::{OccupancyConfig, OccupancyGrid};
+use crate::problem::ItemPath;
+use crate::scene::{Episode, Pose, Scene, Tier};
+use crate::shortest_path::shortest_path;
+use crate::validate::pose_problem;
+
+/// How many episodes to sample and how.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Episodes of the short tier (2-6 m).
+    pub short: usize,
+    /// Episodes of the long tier (6-25 m).
+    pub long: usize,
+    /// Episodes whose geodesic / Euclidean distance ratio is below this are "near straight".
+    pub straight_ratio: f64,
+    /// Probability of keeping a near-straight episode (Habitat keeps few).
+    pub keep_straight: f64,
+    /// Clearance between the robot body and obstacles at start and goal (m).
+    pub clearance: f64,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        EpisodeConfig {
+            short: 8,
+            long: 4,
+            straight_ratio: 1.1,
+            keep_straight: 0.3,
+            clearance: 0.15,
+        }
+    }
+}
+
+/// Samples episodes; fewer than asked when the scene has too little room for a tier.
+/// Ids are `short-NN` and `long-NN`, numbered from `first_index` upwards per tier.
+pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Episode> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe915_0de5);
+    let grid = OccupancyGrid::build(scene, &OccupancyConfig::default());
+    let labels = grid.components();
+    let Some(main) = largest_label(&labels) else { return Vec::new() };
+    let free: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == main).collect();
+    let obs = obstacles(scene);
+    let fp = Footprint::HUSKY;
+    let mut grown = scene.clone();
+    grown.bounds.min = [scene.bounds.min[0] + cfg.clearance, scene.bounds.min[1] + cfg.clearance];
+    grown.bounds.max = [scene.bounds.max[0] - cfg.clearance, scene.bounds.max[1] - cfg.clearance];
+    let fits = |p: Pose| {
+        let body = fp.at(p.x, p.y, p.yaw(), cfg.clearance);
+        pose_problem(&grown, &[], &fp, p, ItemPath::root()).is_none() && !obs.iter().any(|o| o.shape.intersects(&body))
+    };
+    let random_pose = |rng: &mut ChaCha8Rng| {
+        let i = free[rng.random_range(0..free.len())];
+        let c = grid.center((i % grid.cols(), i / grid.cols()));
+        Pose::new(super::cm(c[0]), super::cm(c[1]), rng.random_range(-179..=180) as f64)
+    };
+    let mut out = Vec::new();
+    for (tier, want) in [(Tier::Short, cfg.short), (Tier::Long, cfg.long)] {
+        let (lo, hi) = tier.distance_range();
+        let mut got = 0;
+        for _ in 0..want * 400 {
+            if got >= want {
+                break;
+            }
+            let start = random_pose(&mut rng);
+            let goal_xy = random_pose(&mut rng);
+            let euclid = (goal_xy.x - start.x).hypot(goal_xy.y - start.y);
+            if euclid > hi || euclid < lo * 0.5 {
+                continue;
+            }
+            let Ok(path) = shortest_path(&grid, start.xy(), goal_xy.xy()) else { continue };
+            // Stay off the tier edges so re-validation with other grids agrees.
+            if path.length < lo + 0.1 || path.length > hi - 0.1 {
+                continue;
+            }
+            if path.length / euclid.max(1e-9) < cfg.straight_ratio && !rng.random_bool(cfg.keep_straight) {
+                continue;
+            }
+            // The goal faces roughly the way the robot arrives, so the goal image shows what lies ahead.
+            let n = path.waypoints.len();
+            let (a, b) = (path.waypoints[n - 2], path.waypoints[n - 1]);
+            let arrive = (b[1] - a[1]).atan2(b[0] - a[0]).to_degrees();
+            let yaw = (arrive + rng.random_range(-30.0..30.0f64)).round();
+            let goal = Pose::new(goal_xy.x, goal_xy.y, wrap_deg(yaw));
+            if !fits(start) || !fits(goal) {
+                continue;
+            }
+            out.push(Episode {
+                id: format!("{}-{:02}", tier.as_str(), got),
+                tier,
+                start,
+                goal,
+                max_steps: None,
+            });
+            got += 1;
+        }
+    }
+    out
+}
+
+fn wrap_deg(d: f64) -> f64 {
+    let w = (d + 180.0).rem_euclid(360.0) - 180.0;
+    if w == -180.0 { 180.0 } else { w }
+}
+
+fn largest_label(labels: &[u32]) -> Option<u32> {
+    let mut counts = std::collections::BTreeMap::new();
+    for &l in labels.iter().filter(|l| **l != u32::MAX) {
+        *counts.entry(l).or_insert(0usize) += 1;
+    }
+    counts.into_iter().max_by_key(|&(l, c)| (c, std::cmp::Reverse(l))).map(|(l, _)| l)
+}

@@ -1,0 +1,26 @@
+//! Scene files for wmnav: the versioned TOML format, its validation, the
+//! occupancy grid and shortest paths of a scene, and the procedural generators.
+//!
+//! Geometry that validation and generation both need (obstacle shapes, the
+//! robot footprint, occupancy, A*) lives here rather than in `sim`, so that a
+//! scene can be checked and generated without a physics engine.
+
+pub mod colour;
+pub mod footprint;
+pub mod generate;
+pub mod geometry;
+pub mod load;
+pub mod occupancy;
+pub mod problem;
+pub mod scene;
+pub mod shortest_path;
+pub mod validate;
+
+pub use colour::Colour;
+pub use footprint::Footprint;
+pub use load::{load_scene, parse_scene, LoadSceneError, LocatedProblem, Location};
+pub use occupancy::{OccupancyConfig, OccupancyGrid};
+pub use problem::{ItemPath, Problem};
+pub use scene::*;
+pub use shortest_path::{shortest_path, GeodesicPath, PathError};
+pub use validate::{validate, ValidateConfig};

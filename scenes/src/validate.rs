@@ -1,0 +1,331 @@
+//! Semantic validation of a scene: references, geometry, episodes and reachability.
+
+use std::collections::HashSet;
+
+use crate::footprint::Footprint;
+use crate::geometry::{obstacles, Obstacle};
+use crate::occupancy::{OccupancyConfig, OccupancyGrid};
+use crate::problem::{ItemPath, Problem};
+use crate::scene::{Pose, Scene, SceneKind, SCENE_FORMAT};
+use crate::shortest_path::{shortest_path, PathError};
+
+/// Largest scene side accepted, metres; keeps occupancy grids bounded.
+pub const MAX_SCENE_SIDE: f64 = 200.0;
+
+/// What validation checks poses against.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ValidateConfig {
+    /// The robot body.
+    pub footprint: Footprint,
+    /// The grid used for reachability and geodesic distances.
+    pub occupancy: OccupancyConfig,
+}
+
+/// Every problem of a scene; empty when the scene is valid. Geometry-dependent
+/// checks (footprints, reachability, tiers) run only when the geometry itself is sound.
+pub fn validate(scene: &Scene, config: &ValidateConfig) -> Vec<Problem> {
+    let mut p = Vec::new();
+    check_header(scene, &mut p);
+    check_materials(scene, &mut p);
+    check_geometry(scene, &mut p);
+    check_episode_fields(scene, &mut p);
+    if p.is_empty() {
+        check_episode_geometry(scene, config, &mut p);
+    }
+    p
+}
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+fn check_header(s: &Scene, p: &mut Vec<Problem>) {
+    if s.format != SCENE_FORMAT {
+        p.push(Problem::new(
+            ItemPath::key("format"),
+            format!("unsupported format {:?}", s.format),
+            format!("write format = \"{SCENE_FORMAT}\""),
+        ));
+    }
+    if s.name.trim().is_empty() {
+        p.push(Problem::new(ItemPath::key("name"), "the scene name is empty", "give the scene a short name"));
+    }
+    let b = &s.bounds;
+    if !finite(&[b.min[0], b.min[1], b.max[0], b.max[1]]) {
+        p.push(Problem::new(ItemPath::key("bounds"), "bounds are not finite numbers", "use finite metres"));
+    } else if b.width() <= 1.0 || b.depth() <= 1.0 {
+        p.push(Problem::new(
+            ItemPath::key("bounds"),
+            format!("bounds are {:.2} m x {:.2} m: max must exceed min by more than 1 m", b.width(), b.depth()),
+            "make max larger than min on both axes",
+        ));
+    } else if b.width() > MAX_SCENE_SIDE || b.depth() > MAX_SCENE_SIDE {
+        p.push(Problem::new(
+            ItemPath::key("bounds"),
+            format!("bounds are {:.0} m x {:.0} m, more than {MAX_SCENE_SIDE} m on a side", b.width(), b.depth()),
+            "split the scene into smaller ones",
+        ));
+    }
+    let t = &s.task;
+    if !(t.success_distance.is_finite() && t.success_distance > 0.0) {
+        p.push(Problem::new(
+            ItemPath::key("task").field("success_distance"),
+            format!("success_distance is {}", t.success_distance),
+            "use a positive distance in metres (default 0.5)",
+        ));
+    }
+    if !(t.success_heading_deg.is_finite() && t.success_heading_deg > 0.0 && t.success_heading_deg <= 180.0) {
+        p.push(Problem::new(
+            ItemPath::key("task").field("success_heading_deg"),
+            format!("success_heading_deg is {}", t.success_heading_deg),
+            "use degrees in (0, 180] (default 30)",
+        ));
+    }
+    let l = &s.lighting;
+    if !finite(&l.sun_direction) || l.sun_direction.iter().all(|v| *v == 0.0) {
+        p.push(Problem::new(
+            ItemPath::key("lighting").field("sun_direction"),
+            "sun_direction must be a finite, non-zero vector",
+            "e.g. sun_direction = [0.4, 0.3, 0.85]",
+        ));
+    }
+    for (name, v) in [("sun_intensity", l.sun_intensity), ("ambient", l.ambient)] {
+        if !(v.is_finite() && v >= 0.0) {
+            p.push(Problem::new(
+                ItemPath::key("lighting").field(name),
+                format!("{name} is {v}"),
+                "use a non-negative number",
+            ));
+        }
+    }
+}
+
+fn check_materials(s: &Scene, p: &mut Vec<Problem>) {
+    for (name, m) in &s.materials {
+        if !(m.scale.is_finite() && m.scale > 0.0) {
+            p.push(Problem::new(
+                ItemPath::key("materials").field(name).field("scale"),
+                format!("material {name:?} has scale {}", m.scale),
+                "use a positive pattern period in metres",
+            ));
+        }
+    }
+    let mut check = |path: ItemPath, name: &str| {
+        if !s.materials.contains_key(name) {
+            let known: Vec<&str> = s.materials.keys().map(String::as_str).collect();
+            p.push(Problem::new(
+                path,
+                format!("unknown material {name:?}"),
+                format!("define [materials.{name}] or use one of: {}", known.join(", ")),
+            ));
+        }
+    };
+    check(ItemPath::key("floor"), &s.floor);
+    match (&s.ceiling, s.kind) {
+        (Some(c), _) => check(ItemPath::key("ceiling"), c),
+        (None, SceneKind::Indoor) => {}
+        (None, SceneKind::Outdoor) => {}
+    }
+    for (i, w) in s.walls.iter().enumerate() {
+        check(ItemPath::item("walls", i).field("material"), &w.material);
+        if let Some(b) = &w.back_material {
+            check(ItemPath::item("walls", i).field("back_material"), b);
+        }
+    }
+    for (i, b) in s.boxes.iter().enumerate() {
+        check(ItemPath::item("boxes", i).field("material"), &b.material);
+    }
+    for (i, c) in s.cylinders.iter().enumerate() {
+        check(ItemPath::item("cylinders", i).field("material"), &c.material);
+        if let Some(crown) = &c.crown {
+            check(ItemPath::item("cylinders", i).field("crown").field("material"), &crown.material);
+        }
+    }
+    for (i, l) in s.landmarks.iter().enumerate() {
+        check(ItemPath::item("landmarks", i).field("material"), &l.material);
+    }
+    for (i, f) in s.floors.iter().enumerate() {
+        check(ItemPath::item("floors", i).field("material"), &f.material);
+    }
+}
+
+fn positive(p: &mut Vec<Problem>, path: ItemPath, what: &str, v: f64) {
+    if !(v.is_finite() && v > 0.0) {
+        p.push(Problem::new(path, format!("{what} is {v}"), format!("make {what} a positive number of metres")));
+    }
+}
+
+fn check_geometry(s: &Scene, p: &mut Vec<Problem>) {
+    for (i, w) in s.walls.iter().enumerate() {
+        let at = ItemPath::item("walls", i);
+        if !finite(&[w.from[0], w.from[1], w.to[0], w.to[1]]) {
+            p.push(Problem::new(at.clone(), "wall end points are not finite", "use finite coordinates"));
+        } else if w.length() < 0.05 {
+            p.push(Problem::new(
+                at.clone(),
+                format!("wall from {:?} to {:?} is {:.3} m long", w.from, w.to, w.length()),
+                "make the wall at least 0.05 m long or delete it",
+            ));
+        }
+        positive(p, at.clone().field("thickness"), "thickness", w.thickness);
+        positive(p, at.field("height"), "height", w.height);
+    }
+    for (i, b) in s.boxes.iter().enumerate() {
+        let at = ItemPath::item("boxes", i);
+        if !finite(&[b.center[0], b.center[1], b.yaw_deg]) {
+            p.push(Problem::new(at.clone(), "box centre or yaw is not finite", "use finite numbers"));
+        }
+        positive(p, at.clone().field("size"), "size[0]", b.size[0]);
+        positive(p, at.clone().field("size"), "size[1]", b.size[1]);
+        positive(p, at.field("height"), "height", b.height);
+    }
+    for (i, c) in s.cylinders.iter().enumerate() {
+        let at = ItemPath::item("cylinders", i);
+        if !finite(&c.center) {
+            p.push(Problem::new(at.clone(), "cylinder centre is not finite", "use finite coordinates"));
+        }
+        positive(p, at.clone().field("radius"), "radius", c.radius);
+        positive(p, at.clone().field("height"), "height", c.height);
+        if let Some(crown) = &c.crown {
+            positive(p, at.clone().field("crown").field("radius"), "crown radius", crown.radius);
+            positive(p, at.field("crown").field("height"), "crown height", crown.height);
+        }
+    }
+    for (i, l) in s.landmarks.iter().enumerate() {
+        let at = ItemPath::item("landmarks", i);
+        if !finite(&[l.center[0], l.center[1], l.yaw_deg, l.elevation]) || l.elevation < 0.0 {
+            p.push(Problem::new(
+                at.clone(),
+                "landmark centre, yaw or elevation is not a finite number (elevation must be >= 0)",
+                "use finite numbers and a non-negative elevation",
+            ));
+        }
+        positive(p, at.clone().field("width"), "width", l.width);
+        positive(p, at.field("height"), "height", l.height);
+    }
+    for (i, f) in s.floors.iter().enumerate() {
+        let at = ItemPath::item("floors", i).field("polygon");
+        if f.polygon.len() < 3 {
+            p.push(Problem::new(
+                at,
+                format!("floor polygon has {} vertices", f.polygon.len()),
+                "give at least three [x, y] vertices",
+            ));
+        } else if !f.polygon.iter().all(|v| finite(v)) {
+            p.push(Problem::new(at, "floor polygon has non-finite vertices", "use finite coordinates"));
+        } else if polygon_area(&f.polygon).abs() < 1e-4 {
+            p.push(Problem::new(at, "floor polygon has zero area", "spread its vertices apart"));
+        }
+    }
+}
+
+/// Signed area of a polygon (positive when counter-clockwise).
+pub fn polygon_area(poly: &[[f64; 2]]) -> f64 {
+    let n = poly.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+fn check_episode_fields(s: &Scene, p: &mut Vec<Problem>) {
+    let mut seen = HashSet::new();
+    for (i, e) in s.episodes.iter().enumerate() {
+        let at = ItemPath::item("episodes", i);
+        if e.id.trim().is_empty() {
+            p.push(Problem::new(at.clone().field("id"), "episode id is empty", "give every episode a unique id"));
+        } else if !seen.insert(e.id.as_str()) {
+            p.push(Problem::new(
+                at.clone().field("id"),
+                format!("duplicate episode id {:?}", e.id),
+                "give every episode of the scene a unique id",
+            ));
+        }
+        for (name, pose) in [("start", e.start), ("goal", e.goal)] {
+            if !finite(&[pose.x, pose.y, pose.yaw_deg]) {
+                p.push(Problem::new(at.clone().field(name), format!("{name} pose is not finite"), "use finite numbers"));
+            }
+        }
+        if e.max_steps == Some(0) {
+            p.push(Problem::new(at.field("max_steps"), "max_steps is 0", "allow at least one step, or omit it"));
+        }
+    }
+}
+
+fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>) {
+    if s.episodes.is_empty() {
+        return;
+    }
+    let obs = obstacles(s);
+    let grid = OccupancyGrid::build(s, &cfg.occupancy);
+    for (i, e) in s.episodes.iter().enumerate() {
+        let at = ItemPath::item("episodes", i);
+        let mut placed = true;
+        for (name, pose) in [("start", e.start), ("goal", e.goal)] {
+            if let Some(problem) = pose_problem(s, &obs, &cfg.footprint, pose, at.clone().field(name)) {
+                p.push(problem);
+                placed = false;
+            }
+        }
+        if !placed {
+            continue;
+        }
+        match shortest_path(&grid, e.start.xy(), e.goal.xy()) {
+            Ok(path) => {
+                let (lo, hi) = e.tier.distance_range();
+                if path.length < lo || path.length > hi {
+                    let fix = match crate::scene::Tier::for_distance(path.length) {
+                        Some(t) => format!("set tier = \"{}\" or move the goal", t.as_str()),
+                        None => "move the goal so the distance falls in a tier".to_string(),
+                    };
+                    p.push(Problem::new(
+                        at.field("tier"),
+                        format!(
+                            "geodesic distance {:.2} m is outside the {} tier's {lo}-{hi} m",
+                            path.length,
+                            e.tier.as_str()
+                        ),
+                        fix,
+                    ));
+                }
+            }
+            Err(err) => {
+                let which = if err == PathError::StartBlocked { "start" } else { "goal" };
+                p.push(Problem::new(
+                    at.field(which),
+                    format!("goal unreachable: {err} (robot clearance {} m)", cfg.occupancy.inflation),
+                    format!(
+                        "move the {which} into the free space of the start, or open a passage at least {:.2} m wide",
+                        2.0 * cfg.occupancy.inflation
+                    ),
+                ));
+            }
+        }
+    }
+}
+
+/// Why the robot cannot stand at `pose`, if it cannot: outside the bounds or overlapping an obstacle.
+pub fn pose_problem(s: &Scene, obs: &[Obstacle], fp: &Footprint, pose: Pose, at: ItemPath) -> Option<Problem> {
+    let body = fp.at(pose.x, pose.y, pose.yaw(), 0.0);
+    let where_ = format!("({:.2}, {:.2}, {:.0} deg)", pose.x, pose.y, pose.yaw_deg);
+    if !body.inside_rect(s.bounds.min, s.bounds.max) {
+        return Some(Problem::new(
+            at,
+            format!("the robot's footprint at {where_} leaves the bounds {:?}..{:?}", s.bounds.min, s.bounds.max),
+            "move the pose inside the bounds, at least 0.6 m from their edges",
+        ));
+    }
+    obs.iter().find(|o| o.shape.intersects(&body)).map(|o| {
+        Problem::new(
+            at,
+            format!(
+                "the robot's footprint ({} x {} m) at {where_} overlaps {}",
+                fp.length, fp.width, o.source
+            ),
+            "move the pose into free space or turn it so the body clears the obstacle",
+        )
+    })
+}
