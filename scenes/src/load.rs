@@ -4,7 +4,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use toml::de::DeValue;
+use toml::de::{DeTable, DeValue};
 
 use crate::problem::{ItemPath, Problem, Segment};
 use crate::scene::{Scene, SCENE_FORMAT};
@@ -115,12 +115,14 @@ pub fn parse_scene(text: &str, file: &Path, config: &ValidateConfig) -> Result<S
         location,
         message,
     };
-    let tree = DeValue::parse(text).map_err(|e| {
+    let doc = DeTable::parse(text).map_err(|e| {
         let at = e.span().map_or(Location { line: 1, column: 1 }, |s| Location::of_offset(text, s.start));
         syntax(at, format!("TOML syntax error: {}", e.message().trim()))
     })?;
+    let root_start = doc.span().start;
+    let tree = DeValue::Table(doc.into_inner());
     // Check the version first: another version's fields would only confuse the reader.
-    match tree.get_ref().get("format") {
+    match tree.get("format") {
         None => {
             return Err(syntax(
                 Location { line: 1, column: 1 },
@@ -146,7 +148,7 @@ pub fn parse_scene(text: &str, file: &Path, config: &ValidateConfig) -> Result<S
     let problems = problems
         .into_iter()
         .map(|problem| {
-            let offset = span_of(tree.get_ref(), &problem.path, tree.span().start);
+            let offset = span_of(&tree, &problem.path, root_start);
             LocatedProblem {
                 location: Location::of_offset(text, offset),
                 problem,

@@ -1,0 +1,4 @@
+//! Benchmarks run by `wmnav bench ...`: they measure, they never assert.
+
+pub mod sim_bench;
+pub mod stats;

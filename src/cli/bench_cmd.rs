@@ -1,0 +1,45 @@
+//! `wmnav bench ...`.
+
+use std::process::ExitCode;
+
+use clap::{Args, Subcommand};
+use wmnav::bench::sim_bench::{self, SimBenchConfig};
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Physics steps per second and occupancy + shortest-path time.
+    Sim(SimArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SimArgs {
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Seed of the generated scenes.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Planner steps per timed run.
+    #[arg(long, default_value_t = 400)]
+    steps: usize,
+    /// Timed runs (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+}
+
+pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
+    match cmd {
+        BenchCommand::Sim(a) => {
+            if a.steps == 0 || a.repeats == 0 {
+                return Err(super::InputError("--steps and --repeats must be at least 1".into()).into());
+            }
+            let report = sim_bench::run(&SimBenchConfig { seed: a.seed, steps: a.steps, repeats: a.repeats })?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("{report}");
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

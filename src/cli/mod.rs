@@ -1,0 +1,37 @@
+//! Flag definitions and dispatch of every `wmnav` subcommand.
+
+mod bench_cmd;
+mod input_error;
+mod scene_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub use input_error::{is_input_error, InputError};
+
+/// Headless closed-loop testbed for image-goal navigation with latent world models.
+#[derive(Parser, Debug)]
+#[command(name = "wmnav", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Generate, check and inspect scene files.
+    #[command(subcommand)]
+    Scene(scene_cmd::SceneCommand),
+    /// Measure throughput (figures go in docs/benchmarks.md).
+    #[command(subcommand)]
+    Bench(bench_cmd::BenchCommand),
+}
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Scene(c) => scene_cmd::run(c),
+        Command::Bench(c) => bench_cmd::run(c),
+    }
+}
