@@ -64,7 +64,7 @@ impl Plan {
         let axis = if w >= h { 0 } else { 1 };
         let long = w.max(h);
         let small = w <= MAX_ROOM && h <= MAX_ROOM;
-        if long < 2.0 * MIN_ROOM || (small && (w * h < 24.0 || rng.random_bool(0.35))) {
+        if long < 2.0 * MIN_ROOM + 0.2 || (small && (w * h < 24.0 || rng.random_bool(0.35))) {
             return vec![self.leaf(r, false)];
         }
         let lo = if axis == 0 { r.x0 } else { r.y0 };
