@@ -167,6 +167,8 @@ fn type_error_message(msg: &str) -> String {
         "; check the spelling against docs/scene-format.md"
     } else if msg.starts_with("missing field") {
         "; add it (see docs/scene-format.md)"
+    } else if msg.starts_with("invalid type: map") {
+        "; a key written after a [table] header belongs to that table: put top-level lists such as walls = [...] above the first header"
     } else if msg.starts_with("invalid type") {
         "; numbers are floats like 1.0 or 1, poses are { x = .., y = .., yaw_deg = .. }"
     } else {

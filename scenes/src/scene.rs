@@ -500,11 +500,14 @@ impl Scene {
         }
     }
 
-    /// The scene as TOML text, the way it is written to files.
+    /// The scene as TOML text, the way it is written to files: episodes last,
+    /// one compact block each.
     pub fn to_toml(&self) -> String {
+        let mut rest = self.clone();
+        rest.episodes.clear();
         // Serialising plain structs of numbers, strings and maps cannot fail.
-        let body = toml::to_string_pretty(self).expect("scene serialises to TOML");
-        format!("# wmnav scene file: see docs/scene-format.md\n{body}")
+        let body = toml::to_string_pretty(&rest).expect("scene serialises to TOML");
+        format!("# wmnav scene file: see docs/scene-format.md\n{body}\n{}", episodes_to_toml(&self.episodes))
     }
 
     /// Number of colliding obstacles (walls, boxes, cylinders).
@@ -516,4 +519,35 @@ impl Scene {
     pub fn episode(&self, id: &str) -> Option<&Episode> {
         self.episodes.iter().find(|e| e.id == id)
     }
+}
+
+fn toml_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".to_string()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf".to_string() } else { "-inf".to_string() }
+    } else {
+        // Debug prints the shortest text that reads back to the same f64, always with a point.
+        format!("{v:?}")
+    }
+}
+
+fn pose_toml(p: &Pose) -> String {
+    format!("{{ x = {}, y = {}, yaw_deg = {} }}", toml_float(p.x), toml_float(p.y), toml_float(p.yaw_deg))
+}
+
+/// Episodes as `[[episodes]]` blocks with inline poses, the compact form people read.
+pub fn episodes_to_toml(episodes: &[Episode]) -> String {
+    let mut out = String::new();
+    for e in episodes {
+        out.push_str("[[episodes]]\n");
+        // Debug-quoting is valid TOML for ids of printable characters.
+        out.push_str(&format!("id = {:?}\ntier = \"{}\"\n", e.id, e.tier.as_str()));
+        out.push_str(&format!("start = {}\ngoal = {}\n", pose_toml(&e.start), pose_toml(&e.goal)));
+        if let Some(m) = e.max_steps {
+            out.push_str(&format!("max_steps = {m}\n"));
+        }
+        out.push('\n');
+    }
+    out
 }

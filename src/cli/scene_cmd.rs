@@ -257,11 +257,7 @@ fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
             a.short + a.long
         );
     }
-    #[derive(serde::Serialize)]
-    struct Doc<'a> {
-        episodes: &'a [wmnav_scenes::Episode],
-    }
-    let text = toml::to_string_pretty(&Doc { episodes: &eps })?;
+    let text = wmnav_scenes::scene::episodes_to_toml(&eps);
     if !a.append {
         print!("{text}");
         return Ok(ExitCode::SUCCESS);
