@@ -30,7 +30,11 @@ impl Colour {
 
     /// Components as floats in 0..=1 (still sRGB-encoded).
     pub fn to_f32(self) -> [f32; 3] {
-        [self.r as f32 / 255.0, self.g as f32 / 255.0, self.b as f32 / 255.0]
+        [
+            self.r as f32 / 255.0,
+            self.g as f32 / 255.0,
+            self.b as f32 / 255.0,
+        ]
     }
 }
 

@@ -16,7 +16,10 @@ pub struct Footprint {
 
 impl Footprint {
     /// The Clearpath Husky A200 used in the paper's deployment (appendix C).
-    pub const HUSKY: Footprint = Footprint { length: 0.99, width: 0.67 };
+    pub const HUSKY: Footprint = Footprint {
+        length: 0.99,
+        width: 0.67,
+    };
 
     /// The footprint at a pose (x, y, yaw in radians), grown by `margin` on every side.
     pub fn at(&self, x: f64, y: f64, yaw: f64, margin: f64) -> Shape {

@@ -118,7 +118,10 @@ impl Shape {
                 let (s, c) = yaw.sin_cos();
                 let ex = (half[0] * c).abs() + (half[1] * s).abs();
                 let ey = (half[0] * s).abs() + (half[1] * c).abs();
-                ([center[0] - ex, center[1] - ey], [center[0] + ex, center[1] + ey])
+                (
+                    [center[0] - ex, center[1] - ey],
+                    [center[0] + ex, center[1] + ey],
+                )
             }
         }
     }
@@ -126,15 +129,38 @@ impl Shape {
     /// Whether two shapes overlap (touching counts), by the separating-axis test.
     pub fn intersects(&self, other: &Shape) -> bool {
         match (*self, *other) {
-            (Shape::Circle { center: a, radius: ra }, Shape::Circle { center: b, radius: rb }) => {
-                (a[0] - b[0]).hypot(a[1] - b[1]) <= ra + rb
-            }
+            (
+                Shape::Circle {
+                    center: a,
+                    radius: ra,
+                },
+                Shape::Circle {
+                    center: b,
+                    radius: rb,
+                },
+            ) => (a[0] - b[0]).hypot(a[1] - b[1]) <= ra + rb,
             (obb @ Shape::Obb { .. }, Shape::Circle { center, radius })
             | (Shape::Circle { center, radius }, obb @ Shape::Obb { .. }) => {
                 obb.signed_distance(center) <= radius
             }
-            (Shape::Obb { center: ca, half: ha, yaw: ya }, Shape::Obb { center: cb, half: hb, yaw: yb }) => {
-                let axes = [ya, ya + std::f64::consts::FRAC_PI_2, yb, yb + std::f64::consts::FRAC_PI_2];
+            (
+                Shape::Obb {
+                    center: ca,
+                    half: ha,
+                    yaw: ya,
+                },
+                Shape::Obb {
+                    center: cb,
+                    half: hb,
+                    yaw: yb,
+                },
+            ) => {
+                let axes = [
+                    ya,
+                    ya + std::f64::consts::FRAC_PI_2,
+                    yb,
+                    yb + std::f64::consts::FRAC_PI_2,
+                ];
                 let d = [cb[0] - ca[0], cb[1] - ca[1]];
                 axes.iter().all(|&ang| {
                     let axis = [ang.cos(), ang.sin()];
@@ -172,25 +198,51 @@ mod tests {
 
     #[test]
     fn obb_signed_distance() {
-        let s = Shape::Obb { center: [1.0, 1.0], half: [1.0, 0.5], yaw: 0.0 };
+        let s = Shape::Obb {
+            center: [1.0, 1.0],
+            half: [1.0, 0.5],
+            yaw: 0.0,
+        };
         assert!((s.signed_distance([1.0, 1.0]) + 0.5).abs() < 1e-12);
         assert!((s.signed_distance([3.0, 1.0]) - 1.0).abs() < 1e-12);
         assert!((s.signed_distance([3.0, 2.5]) - 2f64.sqrt()).abs() < 1e-12);
-        let r = Shape::Obb { center: [0.0, 0.0], half: [1.0, 0.5], yaw: std::f64::consts::FRAC_PI_2 };
+        let r = Shape::Obb {
+            center: [0.0, 0.0],
+            half: [1.0, 0.5],
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
         assert!((r.signed_distance([0.0, 2.0]) - 1.0).abs() < 1e-12);
     }
 
     #[test]
     fn separating_axis() {
-        let a = Shape::Obb { center: [0.0, 0.0], half: [1.0, 1.0], yaw: 0.0 };
-        let b = Shape::Obb { center: [2.5, 0.0], half: [1.0, 1.0], yaw: 0.0 };
+        let a = Shape::Obb {
+            center: [0.0, 0.0],
+            half: [1.0, 1.0],
+            yaw: 0.0,
+        };
+        let b = Shape::Obb {
+            center: [2.5, 0.0],
+            half: [1.0, 1.0],
+            yaw: 0.0,
+        };
         assert!(!a.intersects(&b));
         // Rotated 45 deg its corner reaches 1.41 from its centre: now they touch.
-        let c = Shape::Obb { center: [2.3, 0.0], half: [1.0, 1.0], yaw: std::f64::consts::FRAC_PI_4 };
+        let c = Shape::Obb {
+            center: [2.3, 0.0],
+            half: [1.0, 1.0],
+            yaw: std::f64::consts::FRAC_PI_4,
+        };
         assert!(a.intersects(&c));
-        let circle = Shape::Circle { center: [1.6, 1.6], radius: 0.5 };
+        let circle = Shape::Circle {
+            center: [1.6, 1.6],
+            radius: 0.5,
+        };
         assert!(!a.intersects(&circle));
-        let circle = Shape::Circle { center: [1.3, 1.3], radius: 0.5 };
+        let circle = Shape::Circle {
+            center: [1.3, 1.3],
+            radius: 0.5,
+        };
         assert!(a.intersects(&circle));
     }
 }

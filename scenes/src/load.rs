@@ -109,14 +109,20 @@ pub fn load_scene(path: &Path, config: &ValidateConfig) -> Result<Scene, LoadSce
 }
 
 /// Parses and validates scene text; `file` names it in messages.
-pub fn parse_scene(text: &str, file: &Path, config: &ValidateConfig) -> Result<Scene, LoadSceneError> {
+pub fn parse_scene(
+    text: &str,
+    file: &Path,
+    config: &ValidateConfig,
+) -> Result<Scene, LoadSceneError> {
     let syntax = |location: Location, message: String| LoadSceneError::Syntax {
         file: file.to_path_buf(),
         location,
         message,
     };
     let doc = DeTable::parse(text).map_err(|e| {
-        let at = e.span().map_or(Location { line: 1, column: 1 }, |s| Location::of_offset(text, s.start));
+        let at = e.span().map_or(Location { line: 1, column: 1 }, |s| {
+            Location::of_offset(text, s.start)
+        });
         syntax(at, format!("TOML syntax error: {}", e.message().trim()))
     })?;
     let root_start = doc.span().start;
@@ -138,7 +144,9 @@ pub fn parse_scene(text: &str, file: &Path, config: &ValidateConfig) -> Result<S
         Some(_) => {}
     }
     let scene: Scene = toml::from_str(text).map_err(|e| {
-        let at = e.span().map_or(Location { line: 1, column: 1 }, |s| Location::of_offset(text, s.start));
+        let at = e.span().map_or(Location { line: 1, column: 1 }, |s| {
+            Location::of_offset(text, s.start)
+        });
         syntax(at, type_error_message(e.message()))
     })?;
     let problems = validate(&scene, config);

@@ -44,7 +44,12 @@ pub struct OccupancyGrid {
 impl OccupancyGrid {
     /// Rasterises every obstacle of `scene`, inflated per `config`.
     pub fn build(scene: &Scene, config: &OccupancyConfig) -> Self {
-        Self::from_obstacles(scene.bounds.min, scene.bounds.max, &obstacles(scene), config)
+        Self::from_obstacles(
+            scene.bounds.min,
+            scene.bounds.max,
+            &obstacles(scene),
+            config,
+        )
     }
 
     /// Rasterises the given obstacles over the rectangle `min..max`.
@@ -68,7 +73,10 @@ impl OccupancyGrid {
         for row in 0..rows {
             for col in 0..cols {
                 let p = grid.center((col, row));
-                let near_edge = p[0] - min[0] < r || max[0] - p[0] < r || p[1] - min[1] < r || max[1] - p[1] < r;
+                let near_edge = p[0] - min[0] < r
+                    || max[0] - p[0] < r
+                    || p[1] - min[1] < r
+                    || max[1] - p[1] < r;
                 if near_edge {
                     grid.blocked[row * cols + col] = true;
                 }
@@ -201,7 +209,16 @@ impl OccupancyGrid {
     /// Free 8-neighbours of a cell with their step cost in metres; a diagonal
     /// step needs both orthogonal cells free so paths never cut corners.
     pub fn neighbours(&self, (col, row): Cell) -> impl Iterator<Item = (Cell, f64)> + '_ {
-        const STEPS: [(i64, i64); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+        const STEPS: [(i64, i64); 8] = [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ];
         let res = self.resolution;
         STEPS.iter().filter_map(move |&(dc, dr)| {
             let c = col as i64 + dc;
@@ -213,10 +230,17 @@ impl OccupancyGrid {
             if !self.is_free(cell) {
                 return None;
             }
-            if dc != 0 && dr != 0 && !(self.is_free((c as usize, row)) && self.is_free((col, r as usize))) {
+            if dc != 0
+                && dr != 0
+                && !(self.is_free((c as usize, row)) && self.is_free((col, r as usize)))
+            {
                 return None;
             }
-            let cost = if dc != 0 && dr != 0 { res * std::f64::consts::SQRT_2 } else { res };
+            let cost = if dc != 0 && dr != 0 {
+                res * std::f64::consts::SQRT_2
+            } else {
+                res
+            };
             Some((cell, cost))
         })
     }

@@ -467,7 +467,8 @@ pub struct Episode {
 impl Episode {
     /// The step limit, explicit or the tier's default.
     pub fn step_limit(&self) -> u32 {
-        self.max_steps.unwrap_or_else(|| self.tier.default_max_steps())
+        self.max_steps
+            .unwrap_or_else(|| self.tier.default_max_steps())
     }
 }
 
@@ -475,9 +476,15 @@ impl Scene {
     /// An empty scene with the given name, kind and bounds, one grey floor material and default lighting.
     pub fn new(name: &str, kind: SceneKind, bounds: Bounds) -> Self {
         let mut materials = BTreeMap::new();
-        materials.insert("floor".to_string(), Material::solid(Colour::rgb(0x80, 0x80, 0x80)));
+        materials.insert(
+            "floor".to_string(),
+            Material::solid(Colour::rgb(0x80, 0x80, 0x80)),
+        );
         let ceiling = (kind == SceneKind::Indoor).then(|| {
-            materials.insert("ceiling".to_string(), Material::solid(Colour::rgb(0xe8, 0xe8, 0xe4)));
+            materials.insert(
+                "ceiling".to_string(),
+                Material::solid(Colour::rgb(0xe8, 0xe8, 0xe4)),
+            );
             "ceiling".to_string()
         });
         Scene {
@@ -507,7 +514,10 @@ impl Scene {
         rest.episodes.clear();
         // Serialising plain structs of numbers, strings and maps cannot fail.
         let body = toml::to_string_pretty(&rest).expect("scene serialises to TOML");
-        format!("# wmnav scene file: see docs/scene-format.md\n{body}\n{}", episodes_to_toml(&self.episodes))
+        format!(
+            "# wmnav scene file: see docs/scene-format.md\n{body}\n{}",
+            episodes_to_toml(&self.episodes)
+        )
     }
 
     /// Number of colliding obstacles (walls, boxes, cylinders).
@@ -525,7 +535,11 @@ fn toml_float(v: f64) -> String {
     if v.is_nan() {
         "nan".to_string()
     } else if v.is_infinite() {
-        if v > 0.0 { "inf".to_string() } else { "-inf".to_string() }
+        if v > 0.0 {
+            "inf".to_string()
+        } else {
+            "-inf".to_string()
+        }
     } else {
         // Debug prints the shortest text that reads back to the same f64, always with a point.
         format!("{v:?}")
@@ -533,7 +547,12 @@ fn toml_float(v: f64) -> String {
 }
 
 fn pose_toml(p: &Pose) -> String {
-    format!("{{ x = {}, y = {}, yaw_deg = {} }}", toml_float(p.x), toml_float(p.y), toml_float(p.yaw_deg))
+    format!(
+        "{{ x = {}, y = {}, yaw_deg = {} }}",
+        toml_float(p.x),
+        toml_float(p.y),
+        toml_float(p.yaw_deg)
+    )
 }
 
 /// Episodes as `[[episodes]]` blocks with inline poses, the compact form people read.
@@ -542,8 +561,16 @@ pub fn episodes_to_toml(episodes: &[Episode]) -> String {
     for e in episodes {
         out.push_str("[[episodes]]\n");
         // Debug-quoting is valid TOML for ids of printable characters.
-        out.push_str(&format!("id = {:?}\ntier = \"{}\"\n", e.id, e.tier.as_str()));
-        out.push_str(&format!("start = {}\ngoal = {}\n", pose_toml(&e.start), pose_toml(&e.goal)));
+        out.push_str(&format!(
+            "id = {:?}\ntier = \"{}\"\n",
+            e.id,
+            e.tier.as_str()
+        ));
+        out.push_str(&format!(
+            "start = {}\ngoal = {}\n",
+            pose_toml(&e.start),
+            pose_toml(&e.goal)
+        ));
         if let Some(m) = e.max_steps {
             out.push_str(&format!("max_steps = {m}\n"));
         }

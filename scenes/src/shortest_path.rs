@@ -34,9 +34,17 @@ pub enum PathError {
 }
 
 /// Shortest collision-free path for the robot centre from `from` to `to`.
-pub fn shortest_path(grid: &OccupancyGrid, from: [f64; 2], to: [f64; 2]) -> Result<GeodesicPath, PathError> {
-    let start = grid.nearest_free(from, SNAP_RADIUS).ok_or(PathError::StartBlocked)?;
-    let goal = grid.nearest_free(to, SNAP_RADIUS).ok_or(PathError::GoalBlocked)?;
+pub fn shortest_path(
+    grid: &OccupancyGrid,
+    from: [f64; 2],
+    to: [f64; 2],
+) -> Result<GeodesicPath, PathError> {
+    let start = grid
+        .nearest_free(from, SNAP_RADIUS)
+        .ok_or(PathError::StartBlocked)?;
+    let goal = grid
+        .nearest_free(to, SNAP_RADIUS)
+        .ok_or(PathError::GoalBlocked)?;
     let cells = astar(grid, start, goal).ok_or(PathError::Unreachable)?;
     let mut raw = Vec::with_capacity(cells.len() + 2);
     raw.push(from);
@@ -49,7 +57,10 @@ pub fn shortest_path(grid: &OccupancyGrid, from: [f64; 2], to: [f64; 2]) -> Resu
 
 /// Length of a polyline.
 pub fn polyline_length(points: &[[f64; 2]]) -> f64 {
-    points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+    points
+        .windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum()
 }
 
 fn astar(grid: &OccupancyGrid, start: Cell, goal: Cell) -> Option<Vec<Cell>> {
@@ -139,7 +150,10 @@ mod tests {
     use crate::occupancy::OccupancyConfig;
 
     fn grid_with(obstacles: &[Obstacle]) -> OccupancyGrid {
-        let cfg = OccupancyConfig { resolution: 0.05, inflation: 0.3 };
+        let cfg = OccupancyConfig {
+            resolution: 0.05,
+            inflation: 0.3,
+        };
         OccupancyGrid::from_obstacles([0.0, 0.0], [10.0, 10.0], obstacles, &cfg)
     }
 
@@ -156,7 +170,11 @@ mod tests {
     fn wall_forces_detour_through_gap() {
         // A wall across x = 5 from y = 0 to y = 8 leaves a gap at the top.
         let wall = Obstacle {
-            shape: Shape::Obb { center: [5.0, 4.0], half: [0.1, 4.0], yaw: 0.0 },
+            shape: Shape::Obb {
+                center: [5.0, 4.0],
+                half: [0.1, 4.0],
+                yaw: 0.0,
+            },
             source: ObstacleSource::Wall(0),
         };
         let grid = grid_with(&[wall]);
@@ -166,7 +184,11 @@ mod tests {
         // square corners (4.6, 8.3) and (5.4, 8.3).
         let lower = 2.0 * 3f64.hypot(6.3);
         let upper = 2.0 * 2.6f64.hypot(6.3) + 0.8;
-        assert!(p.length >= lower && p.length <= upper, "{} not in {lower}..{upper}", p.length);
+        assert!(
+            p.length >= lower && p.length <= upper,
+            "{} not in {lower}..{upper}",
+            p.length
+        );
         for w in p.waypoints.windows(2) {
             assert!(grid.segment_free(w[0], w[1]) || w[0] == [2.0, 2.0] || w[1] == [8.0, 2.0]);
         }
@@ -175,11 +197,21 @@ mod tests {
     #[test]
     fn closed_wall_is_unreachable() {
         let wall = Obstacle {
-            shape: Shape::Obb { center: [5.0, 5.0], half: [0.1, 5.0], yaw: 0.0 },
+            shape: Shape::Obb {
+                center: [5.0, 5.0],
+                half: [0.1, 5.0],
+                yaw: 0.0,
+            },
             source: ObstacleSource::Wall(0),
         };
         let grid = grid_with(&[wall]);
-        assert_eq!(shortest_path(&grid, [2.0, 2.0], [8.0, 2.0]), Err(PathError::Unreachable));
-        assert_eq!(shortest_path(&grid, [5.0, 2.0], [8.0, 2.0]), Err(PathError::StartBlocked));
+        assert_eq!(
+            shortest_path(&grid, [2.0, 2.0], [8.0, 2.0]),
+            Err(PathError::Unreachable)
+        );
+        assert_eq!(
+            shortest_path(&grid, [5.0, 2.0], [8.0, 2.0]),
+            Err(PathError::StartBlocked)
+        );
     }
 }

@@ -48,21 +48,37 @@ fn check_header(s: &Scene, p: &mut Vec<Problem>) {
         ));
     }
     if s.name.trim().is_empty() {
-        p.push(Problem::new(ItemPath::key("name"), "the scene name is empty", "give the scene a short name"));
+        p.push(Problem::new(
+            ItemPath::key("name"),
+            "the scene name is empty",
+            "give the scene a short name",
+        ));
     }
     let b = &s.bounds;
     if !finite(&[b.min[0], b.min[1], b.max[0], b.max[1]]) {
-        p.push(Problem::new(ItemPath::key("bounds"), "bounds are not finite numbers", "use finite metres"));
+        p.push(Problem::new(
+            ItemPath::key("bounds"),
+            "bounds are not finite numbers",
+            "use finite metres",
+        ));
     } else if b.width() <= 1.0 || b.depth() <= 1.0 {
         p.push(Problem::new(
             ItemPath::key("bounds"),
-            format!("bounds are {:.2} m x {:.2} m: max must exceed min by more than 1 m", b.width(), b.depth()),
+            format!(
+                "bounds are {:.2} m x {:.2} m: max must exceed min by more than 1 m",
+                b.width(),
+                b.depth()
+            ),
             "make max larger than min on both axes",
         ));
     } else if b.width() > MAX_SCENE_SIDE || b.depth() > MAX_SCENE_SIDE {
         p.push(Problem::new(
             ItemPath::key("bounds"),
-            format!("bounds are {:.0} m x {:.0} m, more than {MAX_SCENE_SIDE} m on a side", b.width(), b.depth()),
+            format!(
+                "bounds are {:.0} m x {:.0} m, more than {MAX_SCENE_SIDE} m on a side",
+                b.width(),
+                b.depth()
+            ),
             "split the scene into smaller ones",
         ));
     }
@@ -74,7 +90,10 @@ fn check_header(s: &Scene, p: &mut Vec<Problem>) {
             "use a positive distance in metres (default 0.5)",
         ));
     }
-    if !(t.success_heading_deg.is_finite() && t.success_heading_deg > 0.0 && t.success_heading_deg <= 180.0) {
+    if !(t.success_heading_deg.is_finite()
+        && t.success_heading_deg > 0.0
+        && t.success_heading_deg <= 180.0)
+    {
         p.push(Problem::new(
             ItemPath::key("task").field("success_heading_deg"),
             format!("success_heading_deg is {}", t.success_heading_deg),
@@ -116,7 +135,10 @@ fn check_materials(s: &Scene, p: &mut Vec<Problem>) {
             p.push(Problem::new(
                 path,
                 format!("unknown material {name:?}"),
-                format!("define [materials.{name}] or use one of: {}", known.join(", ")),
+                format!(
+                    "define [materials.{name}] or use one of: {}",
+                    known.join(", ")
+                ),
             ));
         }
     };
@@ -136,13 +158,24 @@ fn check_materials(s: &Scene, p: &mut Vec<Problem>) {
         check(ItemPath::item("boxes", i).field("material"), &b.material);
     }
     for (i, c) in s.cylinders.iter().enumerate() {
-        check(ItemPath::item("cylinders", i).field("material"), &c.material);
+        check(
+            ItemPath::item("cylinders", i).field("material"),
+            &c.material,
+        );
         if let Some(crown) = &c.crown {
-            check(ItemPath::item("cylinders", i).field("crown").field("material"), &crown.material);
+            check(
+                ItemPath::item("cylinders", i)
+                    .field("crown")
+                    .field("material"),
+                &crown.material,
+            );
         }
     }
     for (i, l) in s.landmarks.iter().enumerate() {
-        check(ItemPath::item("landmarks", i).field("material"), &l.material);
+        check(
+            ItemPath::item("landmarks", i).field("material"),
+            &l.material,
+        );
     }
     for (i, f) in s.floors.iter().enumerate() {
         check(ItemPath::item("floors", i).field("material"), &f.material);
@@ -151,7 +184,11 @@ fn check_materials(s: &Scene, p: &mut Vec<Problem>) {
 
 fn positive(p: &mut Vec<Problem>, path: ItemPath, what: &str, v: f64) {
     if !(v.is_finite() && v > 0.0) {
-        p.push(Problem::new(path, format!("{what} is {v}"), format!("make {what} a positive number of metres")));
+        p.push(Problem::new(
+            path,
+            format!("{what} is {v}"),
+            format!("make {what} a positive number of metres"),
+        ));
     }
 }
 
@@ -159,11 +196,20 @@ fn check_geometry(s: &Scene, p: &mut Vec<Problem>) {
     for (i, w) in s.walls.iter().enumerate() {
         let at = ItemPath::item("walls", i);
         if !finite(&[w.from[0], w.from[1], w.to[0], w.to[1]]) {
-            p.push(Problem::new(at.clone(), "wall end points are not finite", "use finite coordinates"));
+            p.push(Problem::new(
+                at.clone(),
+                "wall end points are not finite",
+                "use finite coordinates",
+            ));
         } else if w.length() < 0.05 {
             p.push(Problem::new(
                 at.clone(),
-                format!("wall from {:?} to {:?} is {:.3} m long", w.from, w.to, w.length()),
+                format!(
+                    "wall from {:?} to {:?} is {:.3} m long",
+                    w.from,
+                    w.to,
+                    w.length()
+                ),
                 "make the wall at least 0.05 m long or delete it",
             ));
         }
@@ -173,7 +219,11 @@ fn check_geometry(s: &Scene, p: &mut Vec<Problem>) {
     for (i, b) in s.boxes.iter().enumerate() {
         let at = ItemPath::item("boxes", i);
         if !finite(&[b.center[0], b.center[1], b.yaw_deg]) {
-            p.push(Problem::new(at.clone(), "box centre or yaw is not finite", "use finite numbers"));
+            p.push(Problem::new(
+                at.clone(),
+                "box centre or yaw is not finite",
+                "use finite numbers",
+            ));
         }
         positive(p, at.clone().field("size"), "size[0]", b.size[0]);
         positive(p, at.clone().field("size"), "size[1]", b.size[1]);
@@ -182,13 +232,27 @@ fn check_geometry(s: &Scene, p: &mut Vec<Problem>) {
     for (i, c) in s.cylinders.iter().enumerate() {
         let at = ItemPath::item("cylinders", i);
         if !finite(&c.center) {
-            p.push(Problem::new(at.clone(), "cylinder centre is not finite", "use finite coordinates"));
+            p.push(Problem::new(
+                at.clone(),
+                "cylinder centre is not finite",
+                "use finite coordinates",
+            ));
         }
         positive(p, at.clone().field("radius"), "radius", c.radius);
         positive(p, at.clone().field("height"), "height", c.height);
         if let Some(crown) = &c.crown {
-            positive(p, at.clone().field("crown").field("radius"), "crown radius", crown.radius);
-            positive(p, at.field("crown").field("height"), "crown height", crown.height);
+            positive(
+                p,
+                at.clone().field("crown").field("radius"),
+                "crown radius",
+                crown.radius,
+            );
+            positive(
+                p,
+                at.field("crown").field("height"),
+                "crown height",
+                crown.height,
+            );
         }
     }
     for (i, l) in s.landmarks.iter().enumerate() {
@@ -212,9 +276,17 @@ fn check_geometry(s: &Scene, p: &mut Vec<Problem>) {
                 "give at least three [x, y] vertices",
             ));
         } else if !f.polygon.iter().all(|v| finite(v)) {
-            p.push(Problem::new(at, "floor polygon has non-finite vertices", "use finite coordinates"));
+            p.push(Problem::new(
+                at,
+                "floor polygon has non-finite vertices",
+                "use finite coordinates",
+            ));
         } else if polygon_area(&f.polygon).abs() < 1e-4 {
-            p.push(Problem::new(at, "floor polygon has zero area", "spread its vertices apart"));
+            p.push(Problem::new(
+                at,
+                "floor polygon has zero area",
+                "spread its vertices apart",
+            ));
         }
     }
 }
@@ -236,7 +308,11 @@ fn check_episode_fields(s: &Scene, p: &mut Vec<Problem>) {
     for (i, e) in s.episodes.iter().enumerate() {
         let at = ItemPath::item("episodes", i);
         if e.id.trim().is_empty() {
-            p.push(Problem::new(at.clone().field("id"), "episode id is empty", "give every episode a unique id"));
+            p.push(Problem::new(
+                at.clone().field("id"),
+                "episode id is empty",
+                "give every episode a unique id",
+            ));
         } else if !seen.insert(e.id.as_str()) {
             p.push(Problem::new(
                 at.clone().field("id"),
@@ -246,11 +322,19 @@ fn check_episode_fields(s: &Scene, p: &mut Vec<Problem>) {
         }
         for (name, pose) in [("start", e.start), ("goal", e.goal)] {
             if !finite(&[pose.x, pose.y, pose.yaw_deg]) {
-                p.push(Problem::new(at.clone().field(name), format!("{name} pose is not finite"), "use finite numbers"));
+                p.push(Problem::new(
+                    at.clone().field(name),
+                    format!("{name} pose is not finite"),
+                    "use finite numbers",
+                ));
             }
         }
         if e.max_steps == Some(0) {
-            p.push(Problem::new(at.field("max_steps"), "max_steps is 0", "allow at least one step, or omit it"));
+            p.push(Problem::new(
+                at.field("max_steps"),
+                "max_steps is 0",
+                "allow at least one step, or omit it",
+            ));
         }
     }
 }
@@ -265,7 +349,9 @@ fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>)
         let at = ItemPath::item("episodes", i);
         let mut placed = true;
         for (name, pose) in [("start", e.start), ("goal", e.goal)] {
-            if let Some(problem) = pose_problem(s, &obs, &cfg.footprint, pose, at.clone().field(name)) {
+            if let Some(problem) =
+                pose_problem(s, &obs, &cfg.footprint, pose, at.clone().field(name))
+            {
                 p.push(problem);
                 placed = false;
             }
@@ -293,7 +379,11 @@ fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>)
                 }
             }
             Err(err) => {
-                let which = if err == PathError::StartBlocked { "start" } else { "goal" };
+                let which = if err == PathError::StartBlocked {
+                    "start"
+                } else {
+                    "goal"
+                };
                 p.push(Problem::new(
                     at.field(which),
                     format!("goal unreachable: {err} (robot clearance {} m)", cfg.occupancy.inflation),
@@ -308,13 +398,22 @@ fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>)
 }
 
 /// Why the robot cannot stand at `pose`, if it cannot: outside the bounds or overlapping an obstacle.
-pub fn pose_problem(s: &Scene, obs: &[Obstacle], fp: &Footprint, pose: Pose, at: ItemPath) -> Option<Problem> {
+pub fn pose_problem(
+    s: &Scene,
+    obs: &[Obstacle],
+    fp: &Footprint,
+    pose: Pose,
+    at: ItemPath,
+) -> Option<Problem> {
     let body = fp.at(pose.x, pose.y, pose.yaw(), 0.0);
     let where_ = format!("({:.2}, {:.2}, {:.0} deg)", pose.x, pose.y, pose.yaw_deg);
     if !body.inside_rect(s.bounds.min, s.bounds.max) {
         return Some(Problem::new(
             at,
-            format!("the robot's footprint at {where_} leaves the bounds {:?}..{:?}", s.bounds.min, s.bounds.max),
+            format!(
+                "the robot's footprint at {where_} leaves the bounds {:?}..{:?}",
+                s.bounds.min, s.bounds.max
+            ),
             "move the pose inside the bounds, at least 0.6 m from their edges",
         ));
     }

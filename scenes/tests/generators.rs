@@ -6,7 +6,9 @@ use std::path::Path;
 
 use proptest::prelude::*;
 use wmnav_scenes::generate::{generate, GenConfig};
-use wmnav_scenes::{parse_scene, shortest_path, validate, OccupancyGrid, SceneKind, Tier, ValidateConfig};
+use wmnav_scenes::{
+    parse_scene, shortest_path, validate, OccupancyGrid, SceneKind, Tier, ValidateConfig,
+};
 
 #[test]
 fn generate_write_parse_gives_the_same_scene() {
@@ -25,8 +27,12 @@ fn generate_write_parse_gives_the_same_scene() {
 #[test]
 fn indoor_scenes_have_rooms_doors_and_landmarks() {
     let s = generate(&GenConfig::new(SceneKind::Indoor, 9)).unwrap();
-    let wall_materials: std::collections::BTreeSet<&str> = s.walls.iter().map(|w| w.material.as_str()).collect();
-    assert!(wall_materials.len() >= 4, "one wall material per room: {wall_materials:?}");
+    let wall_materials: std::collections::BTreeSet<&str> =
+        s.walls.iter().map(|w| w.material.as_str()).collect();
+    assert!(
+        wall_materials.len() >= 4,
+        "one wall material per room: {wall_materials:?}"
+    );
     assert!(!s.landmarks.is_empty() && !s.boxes.is_empty());
     assert!(s.ceiling.is_some());
 }
@@ -34,7 +40,10 @@ fn indoor_scenes_have_rooms_doors_and_landmarks() {
 #[test]
 fn outdoor_scenes_have_paths_buildings_and_trees() {
     let s = generate(&GenConfig::new(SceneKind::Outdoor, 9)).unwrap();
-    assert!(s.floors.iter().any(|f| f.kind == wmnav_scenes::FloorKind::Path));
+    assert!(s
+        .floors
+        .iter()
+        .any(|f| f.kind == wmnav_scenes::FloorKind::Path));
     assert!(s.cylinders.iter().all(|c| c.crown.is_some()) && !s.cylinders.is_empty());
     assert!(s.boxes.iter().any(|b| b.height > 3.0), "a building");
     assert!(s.ceiling.is_none());

@@ -56,15 +56,26 @@ fn check(from: &str, to: &str, line: usize, column: usize, fragment: &str) {
     let err = parse_scene(&text, Path::new("fixture.toml"), &ValidateConfig::default())
         .expect_err("the malformed file was accepted");
     let (loc, msg) = match &err {
-        LoadSceneError::Syntax { location, message, .. } => (*location, message.clone()),
+        LoadSceneError::Syntax {
+            location, message, ..
+        } => (*location, message.clone()),
         LoadSceneError::Invalid { problems, .. } => {
             let p = &problems[0];
-            (p.location, format!("{}: {} (fix: {})", p.problem.path, p.problem.message, p.problem.fix))
+            (
+                p.location,
+                format!(
+                    "{}: {} (fix: {})",
+                    p.problem.path, p.problem.message, p.problem.fix
+                ),
+            )
         }
         LoadSceneError::Io { .. } => panic!("unexpected io error"),
     };
     let shown = err.to_string();
-    assert!(shown.starts_with(&format!("fixture.toml:{line}:{column}:")), "shown as {shown:?}");
+    assert!(
+        shown.starts_with(&format!("fixture.toml:{line}:{column}:")),
+        "shown as {shown:?}"
+    );
     assert_eq!((loc.line, loc.column), (line, column), "{msg}");
     assert!(msg.contains(fragment), "{msg:?} lacks {fragment:?}");
 }
@@ -78,7 +89,13 @@ fn base_fixture_is_valid() {
 #[test]
 fn syntax_error_has_line_and_column() {
     // The unclosed array runs on into the next table header, where the parser stops.
-    check("max = [12.0, 8.0]", "max = [12.0, 8.0", 11, 1, "TOML syntax error");
+    check(
+        "max = [12.0, 8.0]",
+        "max = [12.0, 8.0",
+        11,
+        1,
+        "TOML syntax error",
+    );
 }
 
 #[test]
@@ -88,7 +105,13 @@ fn wrong_type_has_line_and_column() {
 
 #[test]
 fn unknown_field_is_rejected() {
-    check("scale = 0.25", "scael = 0.25", 17, 1, "unknown field `scael`");
+    check(
+        "scale = 0.25",
+        "scael = 0.25",
+        17,
+        1,
+        "unknown field `scael`",
+    );
 }
 
 #[test]
@@ -98,64 +121,142 @@ fn missing_field_is_named() {
 
 #[test]
 fn bad_colour_is_explained() {
-    check("colour = \"#c03020\"", "colour = \"red\"", 15, 10, "#rrggbb");
+    check(
+        "colour = \"#c03020\"",
+        "colour = \"red\"",
+        15,
+        10,
+        "#rrggbb",
+    );
 }
 
 #[test]
 fn missing_or_other_format_is_refused() {
     check("format = \"wmnav-scene/1\"\n", "", 1, 1, "missing `format`");
-    check("format = \"wmnav-scene/1\"", "format = \"wmnav-scene/9\"", 1, 10, "unsupported scene format");
+    check(
+        "format = \"wmnav-scene/1\"",
+        "format = \"wmnav-scene/9\"",
+        1,
+        10,
+        "unsupported scene format",
+    );
 }
 
 #[test]
 fn unknown_material_names_the_known_ones() {
-    check("to = [6.0, 5.0]\nmaterial = \"red\"", "to = [6.0, 5.0]\nmaterial = \"blue\"", 22, 12, "unknown material \"blue\"");
-    check("to = [6.0, 5.0]\nmaterial = \"red\"", "to = [6.0, 5.0]\nmaterial = \"blue\"", 22, 12, "grey, red");
+    check(
+        "to = [6.0, 5.0]\nmaterial = \"red\"",
+        "to = [6.0, 5.0]\nmaterial = \"blue\"",
+        22,
+        12,
+        "unknown material \"blue\"",
+    );
+    check(
+        "to = [6.0, 5.0]\nmaterial = \"red\"",
+        "to = [6.0, 5.0]\nmaterial = \"blue\"",
+        22,
+        12,
+        "grey, red",
+    );
 }
 
 #[test]
 fn degenerate_geometry_is_refused() {
-    check("to = [6.0, 5.0]", "to = [6.0, 0.01]", 19, 1, "walls[0]: wall from");
-    check("size = [1.0, 1.0]", "size = [1.0, 0.0]", 26, 8, "size[1] is 0");
+    check(
+        "to = [6.0, 5.0]",
+        "to = [6.0, 0.01]",
+        19,
+        1,
+        "walls[0]: wall from",
+    );
+    check(
+        "size = [1.0, 1.0]",
+        "size = [1.0, 0.0]",
+        26,
+        8,
+        "size[1] is 0",
+    );
 }
 
 #[test]
 fn non_finite_geometry_is_refused() {
-    check("center = [9.0, 6.0]", "center = [9.0, nan]", 24, 1, "not finite");
+    check(
+        "center = [9.0, 6.0]",
+        "center = [9.0, nan]",
+        24,
+        1,
+        "not finite",
+    );
     check("to = [6.0, 5.0]", "to = [6.0, inf]", 19, 1, "not finite");
 }
 
 #[test]
 fn duplicate_episode_ids_are_refused() {
-    check("id = \"b\"", "id = \"a\"", 37, 6, "duplicate episode id \"a\"");
+    check(
+        "id = \"b\"",
+        "id = \"a\"",
+        37,
+        6,
+        "duplicate episode id \"a\"",
+    );
 }
 
 #[test]
 fn pose_outside_bounds_is_refused() {
-    check("goal = { x = 4.0, y = 6.0", "goal = { x = 4.0, y = 7.9", 34, 8, "leaves the bounds");
+    check(
+        "goal = { x = 4.0, y = 6.0",
+        "goal = { x = 4.0, y = 7.9",
+        34,
+        8,
+        "leaves the bounds",
+    );
 }
 
 #[test]
 fn pose_overlapping_an_obstacle_is_refused() {
     // The body is 0.99 m long: its nose at x = 2.5 + 0.495 reaches the wall's face at 5.925.
-    check("start = { x = 2.0, y = 2.0, yaw_deg = 0.0 }\ngoal = { x = 4.0", "start = { x = 5.5, y = 2.0, yaw_deg = 0.0 }\ngoal = { x = 4.0", 33, 9, "overlaps walls[0]");
+    check(
+        "start = { x = 2.0, y = 2.0, yaw_deg = 0.0 }\ngoal = { x = 4.0",
+        "start = { x = 5.5, y = 2.0, yaw_deg = 0.0 }\ngoal = { x = 4.0",
+        33,
+        9,
+        "overlaps walls[0]",
+    );
 }
 
 #[test]
 fn unreachable_goal_is_refused() {
     // Close the gap above the wall: the right half becomes unreachable.
-    check("to = [6.0, 5.0]", "to = [6.0, 8.0]", 40, 8, "goal unreachable");
+    check(
+        "to = [6.0, 5.0]",
+        "to = [6.0, 8.0]",
+        40,
+        8,
+        "goal unreachable",
+    );
 }
 
 #[test]
 fn tier_must_match_the_geodesic_distance() {
-    check("tier = \"long\"", "tier = \"short\"", 38, 8, "set tier = \"long\"");
+    check(
+        "tier = \"long\"",
+        "tier = \"short\"",
+        38,
+        8,
+        "set tier = \"long\"",
+    );
 }
 
 #[test]
 fn every_problem_is_reported_not_just_the_first() {
-    let text = BASE.replacen("id = \"b\"", "id = \"a\"", 1).replacen("material = \"red\"", "material = \"blue\"", 1);
-    let Err(LoadSceneError::Invalid { problems, .. }) = parse_scene(&text, Path::new("f.toml"), &ValidateConfig::default()) else {
+    let text = BASE.replacen("id = \"b\"", "id = \"a\"", 1).replacen(
+        "material = \"red\"",
+        "material = \"blue\"",
+        1,
+    );
+    let Err(LoadSceneError::Invalid { problems, .. }) =
+        parse_scene(&text, Path::new("f.toml"), &ValidateConfig::default())
+    else {
         panic!("expected validation problems");
     };
     assert_eq!(problems.len(), 2, "{problems:?}");

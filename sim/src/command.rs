@@ -25,9 +25,18 @@ impl VelocityCommand {
 
 /// The velocity the drive actually delivers: the command clamped to the speed
 /// limits, reached at no more than the acceleration limits.
-pub(crate) fn limited(current: VelocityCommand, target: VelocityCommand, robot: &RobotConfig, dt: f64) -> VelocityCommand {
-    let tv = target.v.clamp(-robot.max_linear_speed, robot.max_linear_speed);
-    let tw = target.omega.clamp(-robot.max_angular_speed, robot.max_angular_speed);
+pub(crate) fn limited(
+    current: VelocityCommand,
+    target: VelocityCommand,
+    robot: &RobotConfig,
+    dt: f64,
+) -> VelocityCommand {
+    let tv = target
+        .v
+        .clamp(-robot.max_linear_speed, robot.max_linear_speed);
+    let tw = target
+        .omega
+        .clamp(-robot.max_angular_speed, robot.max_angular_speed);
     let dv = robot.max_linear_accel * dt;
     let dw = robot.max_angular_accel * dt;
     VelocityCommand {

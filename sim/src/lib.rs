@@ -15,6 +15,6 @@ pub use command::VelocityCommand;
 pub use odometry::{Odometry, OdometryNoise};
 pub use pose::Pose2;
 pub use robot::RobotConfig;
-pub use world::{SimConfig, SimWorld, StepReport};
 pub use wmnav_scenes::occupancy::{OccupancyConfig, OccupancyGrid};
 pub use wmnav_scenes::shortest_path::{shortest_path, GeodesicPath, PathError};
+pub use world::{SimConfig, SimWorld, StepReport};

@@ -16,7 +16,11 @@ pub struct Pose2 {
 impl Pose2 {
     /// A pose; the yaw is wrapped.
     pub fn new(x: f64, y: f64, yaw: f64) -> Self {
-        Pose2 { x, y, yaw: wrap_angle(yaw) }
+        Pose2 {
+            x,
+            y,
+            yaw: wrap_angle(yaw),
+        }
     }
     /// From a scene file pose (degrees).
     pub fn from_scene(p: &wmnav_scenes::Pose) -> Self {
@@ -57,6 +61,10 @@ mod tests {
         assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(0.5) - 0.5).abs() < 1e-12);
-        assert!((Pose2::new(0.0, 0.0, 0.1).heading_error(&Pose2::new(0.0, 0.0, -0.1 + 2.0 * PI)) - 0.2).abs() < 1e-12);
+        assert!(
+            (Pose2::new(0.0, 0.0, 0.1).heading_error(&Pose2::new(0.0, 0.0, -0.1 + 2.0 * PI)) - 0.2)
+                .abs()
+                < 1e-12
+        );
     }
 }

@@ -75,12 +75,26 @@ struct ContactEvents {
 }
 
 impl EventHandler for ContactEvents {
-    fn handle_collision_event(&self, _: &RigidBodySet, _: &ColliderSet, event: CollisionEvent, _: Option<&ContactPair>) {
+    fn handle_collision_event(
+        &self,
+        _: &RigidBodySet,
+        _: &ColliderSet,
+        event: CollisionEvent,
+        _: Option<&ContactPair>,
+    ) {
         if let CollisionEvent::Started(a, b, _) = event {
             self.started.lock().expect("event lock").push((a, b));
         }
     }
-    fn handle_contact_force_event(&self, _: Real, _: &RigidBodySet, _: &ColliderSet, _: &ContactPair, _: Real) {}
+    fn handle_contact_force_event(
+        &self,
+        _: Real,
+        _: &RigidBodySet,
+        _: &ColliderSet,
+        _: &ContactPair,
+        _: Real,
+    ) {
+    }
     fn handle_soft_body_tear_event(&self, _: &SoftBodySet, _: &SoftBodyTearEvent) {}
 }
 
@@ -105,8 +119,12 @@ impl SimWorld {
         let mut sources = HashMap::new();
         for o in obstacles(scene) {
             let collider = match o.shape {
-                Shape::Obb { center, half, yaw } => ColliderBuilder::cuboid(half[0] as Real, half[1] as Real)
-                    .position(Pose::new(Vector::new(center[0] as Real, center[1] as Real), yaw as Real)),
+                Shape::Obb { center, half, yaw } => {
+                    ColliderBuilder::cuboid(half[0] as Real, half[1] as Real).position(Pose::new(
+                        Vector::new(center[0] as Real, center[1] as Real),
+                        yaw as Real,
+                    ))
+                }
                 Shape::Circle { center, radius } => ColliderBuilder::ball(radius as Real)
                     .translation(Vector::new(center[0] as Real, center[1] as Real)),
             };
@@ -125,7 +143,8 @@ impl SimWorld {
         ];
         for (x, y, hx, hy) in slabs {
             let h = world.insert_collider(
-                ColliderBuilder::cuboid(hx as Real, hy as Real).translation(Vector::new(x as Real, y as Real)),
+                ColliderBuilder::cuboid(hx as Real, hy as Real)
+                    .translation(Vector::new(x as Real, y as Real)),
                 None,
             );
             sources.insert(h, "bounds".to_string());
@@ -134,7 +153,10 @@ impl SimWorld {
         let area = (fp.length * fp.width) as Real;
         let (body, collider) = world.insert(
             RigidBodyBuilder::dynamic()
-                .pose(Pose::new(Vector::new(start.x as Real, start.y as Real), start.yaw as Real))
+                .pose(Pose::new(
+                    Vector::new(start.x as Real, start.y as Real),
+                    start.yaw as Real,
+                ))
                 .can_sleep(false)
                 .ccd_enabled(true),
             ColliderBuilder::cuboid((fp.length / 2.0) as Real, (fp.width / 2.0) as Real)
@@ -162,7 +184,11 @@ impl SimWorld {
     /// True pose of the body.
     pub fn pose(&self) -> Pose2 {
         let p = self.world.bodies[self.body].position();
-        Pose2::new(p.translation.x as f64, p.translation.y as f64, p.rotation.angle() as f64)
+        Pose2::new(
+            p.translation.x as f64,
+            p.translation.y as f64,
+            p.rotation.angle() as f64,
+        )
     }
 
     /// The odometry estimate.
@@ -178,7 +204,13 @@ impl SimWorld {
     /// Teleports the robot, at rest, and restarts odometry there.
     pub fn reset(&mut self, pose: Pose2) {
         let rb = &mut self.world.bodies[self.body];
-        rb.set_position(Pose::new(Vector::new(pose.x as Real, pose.y as Real), pose.yaw as Real), true);
+        rb.set_position(
+            Pose::new(
+                Vector::new(pose.x as Real, pose.y as Real),
+                pose.yaw as Real,
+            ),
+            true,
+        );
         rb.set_linvel(Vector::ZERO, true);
         rb.set_angvel(0.0, true);
         self.velocity = VelocityCommand::STOP;
@@ -196,7 +228,13 @@ impl SimWorld {
         self.world
             .contact_pairs_with(self.collider)
             .filter(|p| p.has_any_active_contact())
-            .map(move |p| if p.collider1 == self.collider { p.collider2 } else { p.collider1 })
+            .map(move |p| {
+                if p.collider1 == self.collider {
+                    p.collider2
+                } else {
+                    p.collider1
+                }
+            })
     }
 
     /// Runs one planner step (`step_dt` seconds of physics) holding `command`.
@@ -244,11 +282,17 @@ impl SimWorld {
         self.odometry.integrate(before, after);
         let started = {
             let mut ev = self.events.started.lock().expect("event lock");
-            let n = ev.iter().filter(|(a, b)| *a == self.collider || *b == self.collider).count() as u32;
+            let n = ev
+                .iter()
+                .filter(|(a, b)| *a == self.collider || *b == self.collider)
+                .count() as u32;
             ev.clear();
             n
         };
-        let touched = self.touching().map(|h| self.sources.get(&h).cloned().unwrap_or_default()).collect();
+        let touched = self
+            .touching()
+            .map(|h| self.sources.get(&h).cloned().unwrap_or_default())
+            .collect();
         (started, touched)
     }
 }

@@ -5,19 +5,41 @@ use wmnav_scenes::{Bounds, Colour, Material, Scene, SceneKind, Wall};
 use wmnav_sim::{Pose2, RobotConfig, SimConfig, SimWorld, VelocityCommand};
 
 fn open_room() -> Scene {
-    let mut s = Scene::new("open", SceneKind::Indoor, Bounds { min: [0.0, 0.0], max: [20.0, 20.0] });
-    s.materials.insert("red".into(), Material::solid(Colour::rgb(200, 30, 30)));
+    let mut s = Scene::new(
+        "open",
+        SceneKind::Indoor,
+        Bounds {
+            min: [0.0, 0.0],
+            max: [20.0, 20.0],
+        },
+    );
+    s.materials
+        .insert("red".into(), Material::solid(Colour::rgb(200, 30, 30)));
     s
 }
 
 fn room_with_wall_at_x(x: f64) -> Scene {
     let mut s = open_room();
-    s.walls.push(Wall { from: [x, 2.0], to: [x, 18.0], thickness: 0.2, height: 2.5, material: "red".into(), back_material: None });
+    s.walls.push(Wall {
+        from: [x, 2.0],
+        to: [x, 18.0],
+        thickness: 0.2,
+        height: 2.5,
+        material: "red".into(),
+        back_material: None,
+    });
     s
 }
 
 fn instant_config() -> SimConfig {
-    SimConfig { robot: RobotConfig { max_linear_accel: 1e6, max_angular_accel: 1e6, ..RobotConfig::default() }, ..SimConfig::default() }
+    SimConfig {
+        robot: RobotConfig {
+            max_linear_accel: 1e6,
+            max_angular_accel: 1e6,
+            ..RobotConfig::default()
+        },
+        ..SimConfig::default()
+    }
 }
 
 fn drive(world: &mut SimWorld, cmd: VelocityCommand, steps: usize) -> Vec<wmnav_sim::StepReport> {
@@ -46,7 +68,11 @@ fn acceleration_limit_shortens_the_run_by_the_ramp() {
     drive(&mut w, VelocityCommand::new(1.0, 0.0), 4);
     // Ramping 0 -> 1 m/s at a m/s^2 loses 1 / (2a) metres.
     let expected = 2.0 - 1.0 / (2.0 * cfg.robot.max_linear_accel);
-    assert!((w.pose().x - 5.0 - expected).abs() < 0.02, "x = {}", w.pose().x);
+    assert!(
+        (w.pose().x - 5.0 - expected).abs() < 0.02,
+        "x = {}",
+        w.pose().x
+    );
 }
 
 #[test]
@@ -64,11 +90,17 @@ fn turning_in_place_rotates_without_moving() {
     drive(&mut w, VelocityCommand::new(0.0, 1.0), 2);
     let p = w.pose();
     assert!((p.yaw - 1.0).abs() < 0.02, "yaw = {}", p.yaw);
-    assert!((p.x - 10.0).abs() < 0.01 && (p.y - 10.0).abs() < 0.01, "{p:?}");
+    assert!(
+        (p.x - 10.0).abs() < 0.01 && (p.y - 10.0).abs() < 0.01,
+        "{p:?}"
+    );
     // Heading now 1 rad: driving forward goes along it, with no lateral slip.
     drive(&mut w, VelocityCommand::new(1.0, 0.0), 2);
     let q = w.pose();
-    assert!((q.x - (10.0 + 1.0f64.cos())).abs() < 0.02 && (q.y - (10.0 + 1.0f64.sin())).abs() < 0.02, "{q:?}");
+    assert!(
+        (q.x - (10.0 + 1.0f64.cos())).abs() < 0.02 && (q.y - (10.0 + 1.0f64.sin())).abs() < 0.02,
+        "{q:?}"
+    );
 }
 
 #[test]
@@ -76,13 +108,19 @@ fn driving_into_a_wall_collides_and_stops_at_it() {
     let scene = room_with_wall_at_x(5.0);
     let mut w = SimWorld::new(&scene, Pose2::new(2.0, 10.0, 0.0), SimConfig::default());
     let reports = drive(&mut w, VelocityCommand::new(1.0, 0.0), 12);
-    let first = reports.iter().position(|r| r.collided).expect("a collision is reported");
+    let first = reports
+        .iter()
+        .position(|r| r.collided)
+        .expect("a collision is reported");
     assert!(reports[first].contacts_started >= 1);
     assert_eq!(reports[first].touched, vec!["walls[0]".to_string()]);
     // The front of the body (0.495 m ahead of its centre) rests at the wall face (x = 4.9).
     let x = w.pose().x;
     assert!(x <= 4.9 - 0.495 + 0.01, "passed into the wall: x = {x}");
-    assert!(x >= 4.9 - 0.495 - 0.05, "stopped short of the wall: x = {x}");
+    assert!(
+        x >= 4.9 - 0.495 - 0.05,
+        "stopped short of the wall: x = {x}"
+    );
     // Still pushing: it never passes through.
     drive(&mut w, VelocityCommand::new(1.0, 0.0), 10);
     assert!(w.pose().x <= 4.9 - 0.495 + 0.01);
@@ -94,7 +132,9 @@ fn bounds_are_walls() {
     let scene = open_room();
     let mut w = SimWorld::new(&scene, Pose2::new(18.0, 10.0, 0.0), SimConfig::default());
     let reports = drive(&mut w, VelocityCommand::new(1.0, 0.0), 8);
-    assert!(reports.iter().any(|r| r.touched.contains(&"bounds".to_string())));
+    assert!(reports
+        .iter()
+        .any(|r| r.touched.contains(&"bounds".to_string())));
     assert!(w.pose().x <= 20.0 - 0.495 + 0.01);
 }
 
@@ -113,12 +153,24 @@ fn reset_teleports_and_clears_velocity() {
 fn run_commands(seed: u64) -> Vec<Pose2> {
     let scene = room_with_wall_at_x(12.0);
     let cfg = SimConfig {
-        odometry_noise: wmnav_sim::OdometryNoise { linear_std: 0.05, angular_std: 0.05 },
+        odometry_noise: wmnav_sim::OdometryNoise {
+            linear_std: 0.05,
+            angular_std: 0.05,
+        },
         seed,
         ..SimConfig::default()
     };
     let mut w = SimWorld::new(&scene, Pose2::new(8.0, 9.0, 0.3), cfg);
-    let cmds = [(1.0, 0.0), (0.8, 0.6), (0.5, -1.2), (1.0, 0.0), (1.0, 0.1), (-0.3, 0.9), (1.0, -0.4), (1.0, 0.0)];
+    let cmds = [
+        (1.0, 0.0),
+        (0.8, 0.6),
+        (0.5, -1.2),
+        (1.0, 0.0),
+        (1.0, 0.1),
+        (-0.3, 0.9),
+        (1.0, -0.4),
+        (1.0, 0.0),
+    ];
     let mut out = Vec::new();
     for _ in 0..3 {
         for &(v, om) in &cmds {
@@ -150,7 +202,10 @@ fn odometry_without_noise_tracks_truth() {
         w.step(VelocityCommand::new(0.8, 0.4));
     }
     let (p, o) = (w.pose(), w.odometry());
-    assert!(p.distance(&o) < 1e-4 && p.heading_error(&o) < 1e-4, "{p:?} vs {o:?}");
+    assert!(
+        p.distance(&o) < 1e-4 && p.heading_error(&o) < 1e-4,
+        "{p:?} vs {o:?}"
+    );
 }
 
 /// FNV-1a over the bit patterns of the poses: stable across runs and platforms

@@ -24,7 +24,11 @@ pub struct SimBenchConfig {
 
 impl Default for SimBenchConfig {
     fn default() -> Self {
-        SimBenchConfig { seed: 0, steps: 400, repeats: 5 }
+        SimBenchConfig {
+            seed: 0,
+            steps: 400,
+            repeats: 5,
+        }
     }
 }
 
@@ -56,7 +60,10 @@ pub struct SimBenchReport {
 /// Runs the benchmark.
 pub fn run(cfg: &SimBenchConfig) -> anyhow::Result<SimBenchReport> {
     let scene = generate(&GenConfig::new(SceneKind::Indoor, cfg.seed))?;
-    let ep = scene.episodes.first().ok_or_else(|| anyhow::anyhow!("generated scene has no episodes"))?;
+    let ep = scene
+        .episodes
+        .first()
+        .ok_or_else(|| anyhow::anyhow!("generated scene has no episodes"))?;
     let start = Pose2::from_scene(&ep.start);
     // Varied commands, including into walls, so contacts are exercised.
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -78,18 +85,24 @@ pub fn run(cfg: &SimBenchConfig) -> anyhow::Result<SimBenchReport> {
     let mut big = GenConfig::new(SceneKind::Indoor, cfg.seed);
     big.size = [30.0, 20.0];
     big.episodes.short = 0;
-    big.episodes.long = 12;
+    big.episodes.long = 40;
     let path_scene = generate(&big)?;
     let occ = OccupancyConfig::default();
     let grid = OccupancyGrid::build(&path_scene, &occ);
     let best = path_scene
         .episodes
         .iter()
-        .filter_map(|e| shortest_path(&grid, e.start.xy(), e.goal.xy()).ok().map(|p| (e, p.length)))
+        .filter_map(|e| {
+            shortest_path(&grid, e.start.xy(), e.goal.xy())
+                .ok()
+                .map(|p| (e, p.length))
+        })
         .min_by(|a, b| (a.1 - 25.0).abs().total_cmp(&(b.1 - 25.0).abs()))
         .ok_or_else(|| anyhow::anyhow!("no long episode in the path benchmark scene"))?;
     let (a, b) = (best.0.start.xy(), best.0.goal.xy());
-    let occupancy_ms = median(time_runs(cfg.repeats, || OccupancyGrid::build(&path_scene, &occ))) * 1e3;
+    let occupancy_ms = median(time_runs(cfg.repeats, || {
+        OccupancyGrid::build(&path_scene, &occ)
+    })) * 1e3;
     let shortest_path_ms = median(time_runs(cfg.repeats, || shortest_path(&grid, a, b))) * 1e3;
     Ok(SimBenchReport {
         machine: MachineInfo::detect(),
@@ -111,7 +124,10 @@ impl std::fmt::Display for SimBenchReport {
         writeln!(
             f,
             "physics  {} ({} obstacles): {:.0} ticks/s = {:.0} planner steps/s (median)",
-            self.physics_scene, self.physics_obstacles, self.physics_ticks_per_s, self.planner_steps_per_s
+            self.physics_scene,
+            self.physics_obstacles,
+            self.physics_ticks_per_s,
+            self.planner_steps_per_s
         )?;
         write!(
             f,

@@ -31,9 +31,15 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Sim(a) => {
             if a.steps == 0 || a.repeats == 0 {
-                return Err(super::InputError("--steps and --repeats must be at least 1".into()).into());
+                return Err(
+                    super::InputError("--steps and --repeats must be at least 1".into()).into(),
+                );
             }
-            let report = sim_bench::run(&SimBenchConfig { seed: a.seed, steps: a.steps, repeats: a.repeats })?;
+            let report = sim_bench::run(&SimBenchConfig {
+                seed: a.seed,
+                steps: a.steps,
+                repeats: a.repeats,
+            })?;
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

@@ -10,5 +10,6 @@ pub struct InputError(pub String);
 
 /// Whether any error in the chain is the user's input.
 pub fn is_input_error(err: &anyhow::Error) -> bool {
-    err.chain().any(|e| e.is::<InputError>() || e.is::<LoadSceneError>() || e.is::<GenerateError>())
+    err.chain()
+        .any(|e| e.is::<InputError>() || e.is::<LoadSceneError>() || e.is::<GenerateError>())
 }

@@ -7,7 +7,10 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use wmnav_scenes::generate::{generate, sample_episodes, EpisodeConfig, GenConfig};
-use wmnav_scenes::{load_scene, shortest_path, LoadSceneError, OccupancyGrid, Scene, SceneKind, Tier, ValidateConfig};
+use wmnav_scenes::{
+    load_scene, shortest_path, LoadSceneError, OccupancyGrid, Scene, SceneKind, Tier,
+    ValidateConfig,
+};
 
 use super::InputError;
 
@@ -121,7 +124,10 @@ fn gen(a: GenArgs) -> anyhow::Result<ExitCode> {
     cfg.episodes.long = a.long;
     let scene = generate(&cfg)?;
     let problems = wmnav_scenes::validate(&scene, &ValidateConfig::default());
-    anyhow::ensure!(problems.is_empty(), "internal error: the generator wrote an invalid scene: {problems:?}");
+    anyhow::ensure!(
+        problems.is_empty(),
+        "internal error: the generator wrote an invalid scene: {problems:?}"
+    );
     write_file(&a.output, &scene.to_toml())?;
     println!("wrote {}: {}", a.output.display(), summary(&scene));
     Ok(ExitCode::SUCCESS)
@@ -129,7 +135,8 @@ fn gen(a: GenArgs) -> anyhow::Result<ExitCode> {
 
 fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create folder {}", dir.display()))?;
     }
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
@@ -140,7 +147,11 @@ fn summary(scene: &Scene) -> String {
     let d: Vec<f64> = scene
         .episodes
         .iter()
-        .filter_map(|e| shortest_path(&grid, e.start.xy(), e.goal.xy()).ok().map(|p| p.length))
+        .filter_map(|e| {
+            shortest_path(&grid, e.start.xy(), e.goal.xy())
+                .ok()
+                .map(|p| p.length)
+        })
         .collect();
     let count = |t: Tier| scene.episodes.iter().filter(|e| e.tier == t).count();
     let range = if d.is_empty() {
@@ -217,7 +228,10 @@ fn info(a: InfoArgs) -> anyhow::Result<ExitCode> {
         s.task.success_distance, s.task.success_heading_deg, s.task.end_on_collision
     );
     println!("episodes    {}", s.episodes.len());
-    println!("  {:<12} {:<6} {:>22} {:>22} {:>8} {:>9} {:>6}", "id", "tier", "start (x, y, yaw)", "goal (x, y, yaw)", "euclid", "geodesic", "steps");
+    println!(
+        "  {:<12} {:<6} {:>22} {:>22} {:>8} {:>9} {:>6}",
+        "id", "tier", "start (x, y, yaw)", "goal (x, y, yaw)", "euclid", "geodesic", "steps"
+    );
     for e in &s.episodes {
         let geo = shortest_path(&grid, e.start.xy(), e.goal.xy()).map_or(f64::NAN, |p| p.length);
         let pose = |p: &wmnav_scenes::Pose| format!("({:.2}, {:.2}, {:.0})", p.x, p.y, p.yaw_deg);
@@ -237,13 +251,20 @@ fn info(a: InfoArgs) -> anyhow::Result<ExitCode> {
 
 fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
     let scene = load(&a.file)?;
-    let cfg = EpisodeConfig { short: a.short, long: a.long, ..EpisodeConfig::default() };
+    let cfg = EpisodeConfig {
+        short: a.short,
+        long: a.long,
+        ..EpisodeConfig::default()
+    };
     let mut eps = sample_episodes(&scene, &cfg, a.seed);
     // Number new episodes after the ones the file already has.
     for tier in [Tier::Short, Tier::Long] {
         let mut n = 0;
         for e in eps.iter_mut().filter(|e| e.tier == tier) {
-            while scene.episode(&format!("{}-{n:02}", tier.as_str())).is_some() {
+            while scene
+                .episode(&format!("{}-{n:02}", tier.as_str()))
+                .is_some()
+            {
                 n += 1;
             }
             e.id = format!("{}-{n:02}", tier.as_str());
@@ -263,15 +284,28 @@ fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     if eps.is_empty() {
-        return Err(InputError(format!("{}: no episode could be sampled; nothing appended", a.file.display())).into());
+        return Err(InputError(format!(
+            "{}: no episode could be sampled; nothing appended",
+            a.file.display()
+        ))
+        .into());
     }
     let mut f = std::fs::OpenOptions::new()
         .append(true)
         .open(&a.file)
         .with_context(|| format!("cannot open {} for appending", a.file.display()))?;
-    write!(f, "\n# Episodes sampled by `wmnav scene episodes --seed {}`.\n{text}", a.seed)?;
+    write!(
+        f,
+        "\n# Episodes sampled by `wmnav scene episodes --seed {}`.\n{text}",
+        a.seed
+    )?;
     drop(f);
     let scene = load(&a.file).context("the file no longer validates after appending")?;
-    println!("appended {} episodes to {}: {}", eps.len(), a.file.display(), summary(&scene));
+    println!(
+        "appended {} episodes to {}: {}",
+        eps.len(),
+        a.file.display(),
+        summary(&scene)
+    );
     Ok(ExitCode::SUCCESS)
 }

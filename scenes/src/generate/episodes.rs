@@ -48,21 +48,34 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe915_0de5);
     let grid = OccupancyGrid::build(scene, &OccupancyConfig::default());
     let labels = grid.components();
-    let Some(main) = largest_label(&labels) else { return Vec::new() };
+    let Some(main) = largest_label(&labels) else {
+        return Vec::new();
+    };
     let free: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == main).collect();
     let obs = obstacles(scene);
     let fp = Footprint::HUSKY;
     let mut grown = scene.clone();
-    grown.bounds.min = [scene.bounds.min[0] + cfg.clearance, scene.bounds.min[1] + cfg.clearance];
-    grown.bounds.max = [scene.bounds.max[0] - cfg.clearance, scene.bounds.max[1] - cfg.clearance];
+    grown.bounds.min = [
+        scene.bounds.min[0] + cfg.clearance,
+        scene.bounds.min[1] + cfg.clearance,
+    ];
+    grown.bounds.max = [
+        scene.bounds.max[0] - cfg.clearance,
+        scene.bounds.max[1] - cfg.clearance,
+    ];
     let fits = |p: Pose| {
         let body = fp.at(p.x, p.y, p.yaw(), cfg.clearance);
-        pose_problem(&grown, &[], &fp, p, ItemPath::root()).is_none() && !obs.iter().any(|o| o.shape.intersects(&body))
+        pose_problem(&grown, &[], &fp, p, ItemPath::root()).is_none()
+            && !obs.iter().any(|o| o.shape.intersects(&body))
     };
     let random_pose = |rng: &mut ChaCha8Rng| {
         let i = free[rng.random_range(0..free.len())];
         let c = grid.center((i % grid.cols(), i / grid.cols()));
-        Pose::new(super::cm(c[0]), super::cm(c[1]), rng.random_range(-179..=180) as f64)
+        Pose::new(
+            super::cm(c[0]),
+            super::cm(c[1]),
+            rng.random_range(-179..=180) as f64,
+        )
     };
     let mut out = Vec::new();
     for (tier, want) in [(Tier::Short, cfg.short), (Tier::Long, cfg.long)] {
@@ -78,12 +91,16 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             if euclid > hi || euclid < lo * 0.5 {
                 continue;
             }
-            let Ok(path) = shortest_path(&grid, start.xy(), goal_xy.xy()) else { continue };
+            let Ok(path) = shortest_path(&grid, start.xy(), goal_xy.xy()) else {
+                continue;
+            };
             // Stay off the tier edges so re-validation with other grids agrees.
             if path.length < lo + 0.1 || path.length > hi - 0.1 {
                 continue;
             }
-            if path.length / euclid.max(1e-9) < cfg.straight_ratio && !rng.random_bool(cfg.keep_straight) {
+            if path.length / euclid.max(1e-9) < cfg.straight_ratio
+                && !rng.random_bool(cfg.keep_straight)
+            {
                 continue;
             }
             // The goal faces roughly the way the robot arrives, so the goal image shows what lies ahead.
@@ -110,7 +127,11 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
 
 fn wrap_deg(d: f64) -> f64 {
     let w = (d + 180.0).rem_euclid(360.0) - 180.0;
-    if w == -180.0 { 180.0 } else { w }
+    if w == -180.0 {
+        180.0
+    } else {
+        w
+    }
 }
 
 fn largest_label(labels: &[u32]) -> Option<u32> {
@@ -118,5 +139,8 @@ fn largest_label(labels: &[u32]) -> Option<u32> {
     for &l in labels.iter().filter(|l| **l != u32::MAX) {
         *counts.entry(l).or_insert(0usize) += 1;
     }
-    counts.into_iter().max_by_key(|&(l, c)| (c, std::cmp::Reverse(l))).map(|(l, _)| l)
+    counts
+        .into_iter()
+        .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
+        .map(|(l, _)| l)
 }

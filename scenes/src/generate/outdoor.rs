@@ -11,7 +11,8 @@ use crate::colour::Colour;
 use crate::geometry::Shape;
 use crate::occupancy::OccupancyConfig;
 use crate::scene::{
-    Bounds, BoxObstacle, Crown, Cylinder, FloorKind, FloorRegion, Landmark, Material, Pattern, Scene, SceneKind, Wall,
+    Bounds, BoxObstacle, Crown, Cylinder, FloorKind, FloorRegion, Landmark, Material, Pattern,
+    Scene, SceneKind, Wall,
 };
 
 const FENCE_H: f64 = 1.2;
@@ -38,37 +39,103 @@ impl Strip {
 pub(super) fn generate(cfg: &GenConfig) -> Scene {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0d00_0000);
     let [w, h] = cfg.size;
-    let mut scene = Scene::new(&format!("outdoor-{}", cfg.seed), SceneKind::Outdoor, Bounds { min: [0.0, 0.0], max: [w, h] });
-    scene.description = format!("Generated outdoor ground (seed {}, density {}).", cfg.seed, cfg.density);
+    let mut scene = Scene::new(
+        &format!("outdoor-{}", cfg.seed),
+        SceneKind::Outdoor,
+        Bounds {
+            min: [0.0, 0.0],
+            max: [w, h],
+        },
+    );
+    scene.description = format!(
+        "Generated outdoor ground (seed {}, density {}).",
+        cfg.seed, cfg.density
+    );
     let sun_az: f64 = rng.random_range(0.0..std::f64::consts::TAU);
     scene.lighting.sun_direction = [cm(sun_az.cos() * 0.6), cm(sun_az.sin() * 0.6), 0.8];
-    scene.lighting.sky_zenith = hsv(rng.random_range(0.55..0.62), rng.random_range(0.4..0.65), 0.8);
+    scene.lighting.sky_zenith = hsv(
+        rng.random_range(0.55..0.62),
+        rng.random_range(0.4..0.65),
+        0.8,
+    );
 
     scene.materials.insert(
         "floor".into(),
-        Material::patterned(Colour::rgb(0x5d, 0x8a, 0x3c), Colour::rgb(0x46, 0x6e, 0x2c), Pattern::Noise, 0.35),
+        Material::patterned(
+            Colour::rgb(0x5d, 0x8a, 0x3c),
+            Colour::rgb(0x46, 0x6e, 0x2c),
+            Pattern::Noise,
+            0.35,
+        ),
     );
     scene.materials.insert(
         "path".into(),
-        Material::patterned(Colour::rgb(0xb5, 0xa8, 0x8e), Colour::rgb(0x96, 0x8a, 0x72), Pattern::Noise, 0.15),
+        Material::patterned(
+            Colour::rgb(0xb5, 0xa8, 0x8e),
+            Colour::rgb(0x96, 0x8a, 0x72),
+            Pattern::Noise,
+            0.15,
+        ),
     );
     scene.materials.insert(
         "plaza".into(),
-        Material::patterned(Colour::rgb(0xa8, 0xa8, 0xa4), Colour::rgb(0x88, 0x88, 0x86), Pattern::Checker, 0.6),
+        Material::patterned(
+            Colour::rgb(0xa8, 0xa8, 0xa4),
+            Colour::rgb(0x88, 0x88, 0x86),
+            Pattern::Checker,
+            0.6,
+        ),
     );
     scene.materials.insert(
         "fence".into(),
-        Material::patterned(Colour::rgb(0x8c, 0x6a, 0x45), Colour::rgb(0x5e, 0x45, 0x2a), Pattern::Stripes, 0.12),
+        Material::patterned(
+            Colour::rgb(0x8c, 0x6a, 0x45),
+            Colour::rgb(0x5e, 0x45, 0x2a),
+            Pattern::Stripes,
+            0.12,
+        ),
     );
-    scene.materials.insert("bark".into(), Material::patterned(Colour::rgb(0x5a, 0x3f, 0x2a), Colour::rgb(0x3e, 0x2b, 0x1c), Pattern::Stripes, 0.05));
-    scene.materials.insert("bench".into(), Material::patterned(Colour::rgb(0x9b, 0x5b, 0x2e), Colour::rgb(0x6b, 0x3d, 0x1e), Pattern::Stripes, 0.1));
+    scene.materials.insert(
+        "bark".into(),
+        Material::patterned(
+            Colour::rgb(0x5a, 0x3f, 0x2a),
+            Colour::rgb(0x3e, 0x2b, 0x1c),
+            Pattern::Stripes,
+            0.05,
+        ),
+    );
+    scene.materials.insert(
+        "bench".into(),
+        Material::patterned(
+            Colour::rgb(0x9b, 0x5b, 0x2e),
+            Colour::rgb(0x6b, 0x3d, 0x1e),
+            Pattern::Stripes,
+            0.1,
+        ),
+    );
     for i in 0..3 {
-        let g = hsv(0.25 + 0.05 * i as f64 + rng.random_range(-0.02..0.02), 0.6, 0.45 + 0.1 * i as f64);
-        scene.materials.insert(format!("leaves_{i}"), Material::patterned(g, g.scaled(0.65), Pattern::Noise, 0.25));
+        let g = hsv(
+            0.25 + 0.05 * i as f64 + rng.random_range(-0.02..0.02),
+            0.6,
+            0.45 + 0.1 * i as f64,
+        );
+        scene.materials.insert(
+            format!("leaves_{i}"),
+            Material::patterned(g, g.scaled(0.65), Pattern::Noise, 0.25),
+        );
     }
-    let building_patterns = [Pattern::Bricks, Pattern::Stripes, Pattern::Checker, Pattern::Noise, Pattern::Solid];
+    let building_patterns = [
+        Pattern::Bricks,
+        Pattern::Stripes,
+        Pattern::Checker,
+        Pattern::Noise,
+        Pattern::Solid,
+    ];
     for i in 0..5 {
-        scene.materials.insert(format!("building_{i}"), distinct(&mut rng, i, (0.15, 0.55), (0.5, 0.85), &building_patterns));
+        scene.materials.insert(
+            format!("building_{i}"),
+            distinct(&mut rng, i, (0.15, 0.55), (0.5, 0.85), &building_patterns),
+        );
     }
 
     // Perimeter fence, counter-clockwise.
@@ -86,37 +153,71 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
 
     // Paths: two or three straight strips crossing the ground, and a plaza where they meet.
     let mut strips = Vec::new();
-    let hub = [cm(rng.random_range(0.35 * w..0.65 * w)), cm(rng.random_range(0.35 * h..0.65 * h))];
+    let hub = [
+        cm(rng.random_range(0.35 * w..0.65 * w)),
+        cm(rng.random_range(0.35 * h..0.65 * h)),
+    ];
     let n_paths = rng.random_range(2..=3);
     for k in 0..n_paths {
         let ang = k as f64 * std::f64::consts::TAU / n_paths as f64 + rng.random_range(-0.4..0.4);
         let reach = w.max(h);
-        let end = [(hub[0] + ang.cos() * reach).clamp(0.0, w), (hub[1] + ang.sin() * reach).clamp(0.0, h)];
-        strips.push(Strip { a: hub, b: [cm(end[0]), cm(end[1])], width: cm(rng.random_range(1.8..2.8)) });
+        let end = [
+            (hub[0] + ang.cos() * reach).clamp(0.0, w),
+            (hub[1] + ang.sin() * reach).clamp(0.0, h),
+        ];
+        strips.push(Strip {
+            a: hub,
+            b: [cm(end[0]), cm(end[1])],
+            width: cm(rng.random_range(1.8..2.8)),
+        });
     }
     for s in &strips {
-        let Shape::Obb { center, half, yaw } = s.shape() else { unreachable!() };
+        let Shape::Obb { center, half, yaw } = s.shape() else {
+            unreachable!()
+        };
         let (sn, cs) = yaw.sin_cos();
-        let corner = |u: f64, v: f64| [cm(center[0] + cs * u - sn * v), cm(center[1] + sn * u + cs * v)];
+        let corner = |u: f64, v: f64| {
+            [
+                cm(center[0] + cs * u - sn * v),
+                cm(center[1] + sn * u + cs * v),
+            ]
+        };
         scene.floors.push(FloorRegion {
             kind: FloorKind::Path,
-            polygon: vec![corner(-half[0], -half[1]), corner(half[0], -half[1]), corner(half[0], half[1]), corner(-half[0], half[1])],
+            polygon: vec![
+                corner(-half[0], -half[1]),
+                corner(half[0], -half[1]),
+                corner(half[0], half[1]),
+                corner(-half[0], half[1]),
+            ],
             material: "path".into(),
         });
     }
     let pr = cm(rng.random_range(2.5..4.0));
     scene.floors.push(FloorRegion {
         kind: FloorKind::Other,
-        polygon: vec![[hub[0] - pr, hub[1] - pr], [hub[0] + pr, hub[1] - pr], [hub[0] + pr, hub[1] + pr], [hub[0] - pr, hub[1] + pr]],
+        polygon: vec![
+            [hub[0] - pr, hub[1] - pr],
+            [hub[0] + pr, hub[1] - pr],
+            [hub[0] + pr, hub[1] + pr],
+            [hub[0] - pr, hub[1] + pr],
+        ],
         material: "plaza".into(),
     });
-    let plaza = Shape::Obb { center: hub, half: [pr, pr], yaw: 0.0 };
+    let plaza = Shape::Obb {
+        center: hub,
+        half: [pr, pr],
+        yaw: 0.0,
+    };
     let on_walkway = |s: &Shape, margin: f64| -> bool {
         let grown = grow(s, margin);
         strips.iter().any(|p| p.shape().intersects(&grown)) || plaza.intersects(&grown)
     };
 
-    let occ = OccupancyConfig { resolution: 0.2, inflation: 0.45 };
+    let occ = OccupancyConfig {
+        resolution: 0.2,
+        inflation: 0.45,
+    };
     let mut stray = stray_free_cells(&scene, &occ);
     let area = w * h;
     let mut try_add = |scene: &mut Scene, add: &dyn Fn(&mut Scene)| -> bool {
@@ -138,19 +239,39 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         if placed >= n_buildings {
             break;
         }
-        let size = [cm(rng.random_range(3.5..9.0f64).min(w / 3.0)), cm(rng.random_range(3.5..9.0f64).min(h / 3.0))];
-        let c = [cm(rng.random_range(size[0] / 2.0 + 1.0..w - size[0] / 2.0 - 1.0)), cm(rng.random_range(size[1] / 2.0 + 1.0..h - size[1] / 2.0 - 1.0))];
-        let shape = Shape::Obb { center: c, half: [size[0] / 2.0, size[1] / 2.0], yaw: 0.0 };
+        let size = [
+            cm(rng.random_range(3.5..9.0f64).min(w / 3.0)),
+            cm(rng.random_range(3.5..9.0f64).min(h / 3.0)),
+        ];
+        let c = [
+            cm(rng.random_range(size[0] / 2.0 + 1.0..w - size[0] / 2.0 - 1.0)),
+            cm(rng.random_range(size[1] / 2.0 + 1.0..h - size[1] / 2.0 - 1.0)),
+        ];
+        let shape = Shape::Obb {
+            center: c,
+            half: [size[0] / 2.0, size[1] / 2.0],
+            yaw: 0.0,
+        };
         if on_walkway(&shape, 1.0) || overlaps_any(&scene, &shape, 2.0) {
             continue;
         }
-        let b = BoxObstacle { center: c, size, yaw_deg: 0.0, height: cm(rng.random_range(3.5..9.0)), material: format!("building_{}", rng.random_range(0..5)) };
+        let b = BoxObstacle {
+            center: c,
+            size,
+            yaw_deg: 0.0,
+            height: cm(rng.random_range(3.5..9.0)),
+            material: format!("building_{}", rng.random_range(0..5)),
+        };
         let snapshot = scene.boxes.len();
         if try_add(&mut scene, &|s| s.boxes.push(b.clone())) {
             placed += 1;
             // A mural on the building face looking at the hub.
             let face = if (hub[0] - c[0]).abs() * size[1] > (hub[1] - c[1]).abs() * size[0] {
-                if hub[0] > c[0] { ([c[0] + size[0] / 2.0 + 0.02, c[1]], 0.0) } else { ([c[0] - size[0] / 2.0 - 0.02, c[1]], 180.0) }
+                if hub[0] > c[0] {
+                    ([c[0] + size[0] / 2.0 + 0.02, c[1]], 0.0)
+                } else {
+                    ([c[0] - size[0] / 2.0 - 0.02, c[1]], 180.0)
+                }
             } else if hub[1] > c[1] {
                 ([c[0], c[1] + size[1] / 2.0 + 0.02], 90.0)
             } else {
@@ -158,8 +279,23 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             };
             let name = format!("mural_{placed}");
             let hue = rng.random_range(0.0..1.0);
-            scene.materials.insert(name.clone(), Material::patterned(hsv(hue, 0.8, 0.9), hsv(hue + 0.5, 0.6, 0.3), [Pattern::Checker, Pattern::Stripes][rng.random_range(0..2)], cm(rng.random_range(0.15..0.4))));
-            scene.landmarks.push(Landmark { center: [cm(face.0[0]), cm(face.0[1])], yaw_deg: face.1, width: cm(rng.random_range(1.2..2.5)), height: cm(rng.random_range(1.0..1.8)), elevation: cm(rng.random_range(0.6..1.2)), material: name });
+            scene.materials.insert(
+                name.clone(),
+                Material::patterned(
+                    hsv(hue, 0.8, 0.9),
+                    hsv(hue + 0.5, 0.6, 0.3),
+                    [Pattern::Checker, Pattern::Stripes][rng.random_range(0..2)],
+                    cm(rng.random_range(0.15..0.4)),
+                ),
+            );
+            scene.landmarks.push(Landmark {
+                center: [cm(face.0[0]), cm(face.0[1])],
+                yaw_deg: face.1,
+                width: cm(rng.random_range(1.2..2.5)),
+                height: cm(rng.random_range(1.0..1.8)),
+                elevation: cm(rng.random_range(0.6..1.2)),
+                material: name,
+            });
         } else {
             scene.boxes.truncate(snapshot);
         }
@@ -171,7 +307,10 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         if scene.cylinders.len() >= n_trees {
             break;
         }
-        let c = [cm(rng.random_range(1.0..w - 1.0)), cm(rng.random_range(1.0..h - 1.0))];
+        let c = [
+            cm(rng.random_range(1.0..w - 1.0)),
+            cm(rng.random_range(1.0..h - 1.0)),
+        ];
         let radius = cm(rng.random_range(0.15..0.35));
         let shape = Shape::Circle { center: c, radius };
         if on_walkway(&shape, 0.6) || overlaps_any(&scene, &shape, 1.2) {
@@ -182,7 +321,11 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             radius,
             height: cm(rng.random_range(1.8..3.0)),
             material: "bark".into(),
-            crown: Some(Crown { radius: cm(rng.random_range(1.0..2.0)), height: cm(rng.random_range(1.8..3.2)), material: format!("leaves_{}", rng.random_range(0..3)) }),
+            crown: Some(Crown {
+                radius: cm(rng.random_range(1.0..2.0)),
+                height: cm(rng.random_range(1.8..3.2)),
+                material: format!("leaves_{}", rng.random_range(0..3)),
+            }),
         };
         let n = scene.cylinders.len();
         if !try_add(&mut scene, &|s| s.cylinders.push(t.clone())) {
@@ -204,11 +347,27 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         let n = [-d[1] / len, d[0] / len];
         let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
         let off = s.width / 2.0 + 0.7;
-        let c = [cm(s.a[0] + t * d[0] + side * off * n[0]), cm(s.a[1] + t * d[1] + side * off * n[1])];
+        let c = [
+            cm(s.a[0] + t * d[0] + side * off * n[0]),
+            cm(s.a[1] + t * d[1] + side * off * n[1]),
+        ];
         let yaw = cm(d[1].atan2(d[0]).to_degrees());
-        let b = BoxObstacle { center: c, size: [1.6, 0.5], yaw_deg: yaw, height: 0.45, material: "bench".into() };
-        let shape = Shape::Obb { center: c, half: [0.8, 0.25], yaw: yaw.to_radians() };
-        if !shape.inside_rect([1.0, 1.0], [w - 1.0, h - 1.0]) || overlaps_any(&scene, &shape, 1.0) || on_walkway(&shape, 0.05) {
+        let b = BoxObstacle {
+            center: c,
+            size: [1.6, 0.5],
+            yaw_deg: yaw,
+            height: 0.45,
+            material: "bench".into(),
+        };
+        let shape = Shape::Obb {
+            center: c,
+            half: [0.8, 0.25],
+            yaw: yaw.to_radians(),
+        };
+        if !shape.inside_rect([1.0, 1.0], [w - 1.0, h - 1.0])
+            || overlaps_any(&scene, &shape, 1.0)
+            || on_walkway(&shape, 0.05)
+        {
             continue;
         }
         let k = scene.boxes.len();
@@ -227,12 +386,30 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         let t = rng.random_range(0.4..0.8);
         let n = [-d[1] / len, d[0] / len];
         let off = s.width / 2.0 + 0.4;
-        let c = [cm(s.a[0] + t * d[0] + off * n[0]), cm(s.a[1] + t * d[1] + off * n[1])];
+        let c = [
+            cm(s.a[0] + t * d[0] + off * n[0]),
+            cm(s.a[1] + t * d[1] + off * n[1]),
+        ];
         let name = format!("sign_{k}");
         let hue = rng.random_range(0.0..1.0);
-        scene.materials.insert(name.clone(), Material::patterned(hsv(hue, 0.9, 0.95), Colour::rgb(0xf4, 0xf4, 0xf4), Pattern::Stripes, 0.1));
+        scene.materials.insert(
+            name.clone(),
+            Material::patterned(
+                hsv(hue, 0.9, 0.95),
+                Colour::rgb(0xf4, 0xf4, 0xf4),
+                Pattern::Stripes,
+                0.1,
+            ),
+        );
         // Signs face back along the path towards the hub.
-        scene.landmarks.push(Landmark { center: c, yaw_deg: cm((-d[1]).atan2(-d[0]).to_degrees()), width: 0.9, height: 0.6, elevation: 0.9, material: name });
+        scene.landmarks.push(Landmark {
+            center: c,
+            yaw_deg: cm((-d[1]).atan2(-d[0]).to_degrees()),
+            width: 0.9,
+            height: 0.6,
+            elevation: 0.9,
+            material: name,
+        });
     }
 
     // A few interior fence runs.
@@ -241,13 +418,33 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         if scene.walls.len() >= 4 + n_fences {
             break;
         }
-        let a = [cm(rng.random_range(2.0..w - 2.0)), cm(rng.random_range(2.0..h - 2.0))];
+        let a = [
+            cm(rng.random_range(2.0..w - 2.0)),
+            cm(rng.random_range(2.0..h - 2.0)),
+        ];
         let ang: f64 = [0.0, 90.0][rng.random_range(0..2)];
         let len = cm(rng.random_range(3.0..7.0));
-        let b = [cm(a[0] + len * ang.to_radians().cos()), cm(a[1] + len * ang.to_radians().sin())];
-        let wall = Wall { from: a, to: b, thickness: FENCE_T, height: FENCE_H, material: "fence".into(), back_material: None };
-        let shape = Shape::Obb { center: [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0], half: [len / 2.0, FENCE_T / 2.0], yaw: ang.to_radians() };
-        if !shape.inside_rect([2.0, 2.0], [w - 2.0, h - 2.0]) || on_walkway(&shape, 0.5) || overlaps_any(&scene, &shape, 1.5) {
+        let b = [
+            cm(a[0] + len * ang.to_radians().cos()),
+            cm(a[1] + len * ang.to_radians().sin()),
+        ];
+        let wall = Wall {
+            from: a,
+            to: b,
+            thickness: FENCE_T,
+            height: FENCE_H,
+            material: "fence".into(),
+            back_material: None,
+        };
+        let shape = Shape::Obb {
+            center: [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0],
+            half: [len / 2.0, FENCE_T / 2.0],
+            yaw: ang.to_radians(),
+        };
+        if !shape.inside_rect([2.0, 2.0], [w - 2.0, h - 2.0])
+            || on_walkway(&shape, 0.5)
+            || overlaps_any(&scene, &shape, 1.5)
+        {
             continue;
         }
         let k = scene.walls.len();
@@ -260,12 +457,22 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
 
 fn grow(s: &Shape, m: f64) -> Shape {
     match *s {
-        Shape::Obb { center, half, yaw } => Shape::Obb { center, half: [half[0] + m, half[1] + m], yaw },
-        Shape::Circle { center, radius } => Shape::Circle { center, radius: radius + m },
+        Shape::Obb { center, half, yaw } => Shape::Obb {
+            center,
+            half: [half[0] + m, half[1] + m],
+            yaw,
+        },
+        Shape::Circle { center, radius } => Shape::Circle {
+            center,
+            radius: radius + m,
+        },
     }
 }
 
 fn overlaps_any(scene: &Scene, s: &Shape, margin: f64) -> bool {
     let g = grow(s, margin);
-    crate::geometry::obstacles(scene).iter().skip(4).any(|o| o.shape.intersects(&g))
+    crate::geometry::obstacles(scene)
+        .iter()
+        .skip(4)
+        .any(|o| o.shape.intersects(&g))
 }

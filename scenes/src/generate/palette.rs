@@ -25,7 +25,13 @@ pub fn hsv(h: f64, s: f64, v: f64) -> Colour {
 }
 
 /// The `i`-th of a family of materials with well-spread hues (golden-ratio steps).
-pub fn distinct(rng: &mut ChaCha8Rng, i: usize, sat: (f64, f64), val: (f64, f64), patterns: &[Pattern]) -> Material {
+pub fn distinct(
+    rng: &mut ChaCha8Rng,
+    i: usize,
+    sat: (f64, f64),
+    val: (f64, f64),
+    patterns: &[Pattern],
+) -> Material {
     let hue = (rng.random_range(0.0..1.0) * 0.1 + i as f64 * 0.618_034).rem_euclid(1.0);
     let s = rng.random_range(sat.0..sat.1);
     let v = rng.random_range(val.0..val.1);
@@ -33,7 +39,11 @@ pub fn distinct(rng: &mut ChaCha8Rng, i: usize, sat: (f64, f64), val: (f64, f64)
     let base = hsv(hue, s, v);
     let secondary = match pattern {
         Pattern::Bricks => hsv(hue, s * 0.3, (v * 1.2).min(1.0)),
-        _ => hsv(hue + rng.random_range(-0.08..0.08), s, v * rng.random_range(0.55..0.8)),
+        _ => hsv(
+            hue + rng.random_range(-0.08..0.08),
+            s,
+            v * rng.random_range(0.55..0.8),
+        ),
     };
     let scale: f64 = match pattern {
         Pattern::Bricks => rng.random_range(0.15..0.3),
