@@ -6,5 +6,6 @@
 pub mod bench;
 pub mod machine;
 
+pub use wmnav_renderer as renderer;
 pub use wmnav_scenes as scenes;
 pub use wmnav_sim as sim;

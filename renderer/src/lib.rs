@@ -1,1 +1,22 @@
-//! Off-screen wgpu renderer: first-person views, goal images and top-down maps (issue 3; not built yet).
+//! Off-screen wgpu renderer for wmnav: first-person RGB views of the robot's
+//! camera (batched), goal images, and top-down maps with trajectories drawn
+//! on them. It never opens a window: backends are chosen explicitly (Vulkan,
+//! Metal, DX12) so no display server is probed, and on machines without a
+//! GPU it runs on Mesa's lavapipe software Vulkan driver.
+//!
+//! The renderer only reads scenes; it never simulates.
+
+pub mod camera;
+pub mod gpu;
+pub mod image;
+pub mod mesh;
+pub mod noise;
+pub mod renderer;
+pub mod topdown;
+
+pub use camera::{CameraConfig, ViewPose};
+pub use gpu::{AdapterReport, BackendChoice, CreateRendererError};
+pub use image::RgbImage;
+pub use noise::SensorNoise;
+pub use renderer::{RenderError, Renderer, RendererConfig};
+pub use topdown::TopDownMap;

@@ -1,4 +1,5 @@
 //! Benchmarks run by `wmnav bench ...`: they measure, they never assert.
 
+pub mod render_bench;
 pub mod sim_bench;
 pub mod stats;

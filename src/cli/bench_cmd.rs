@@ -3,12 +3,34 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
+use wmnav::bench::render_bench::{self, RenderBenchConfig};
 use wmnav::bench::sim_bench::{self, SimBenchConfig};
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
     /// Physics steps per second and occupancy + shortest-path time.
     Sim(SimArgs),
+    /// Frames per second of batched views at 96x96 and 224x224, indoor and outdoor.
+    Render(RenderArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Seed of the generated scenes and poses.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Views per timed run.
+    #[arg(long, default_value_t = 1024)]
+    frames: usize,
+    /// Views per submission.
+    #[arg(long, default_value_t = 64)]
+    batch: u32,
+    /// Timed runs (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
 }
 
 #[derive(Args, Debug)]
@@ -40,6 +62,18 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
                 steps: a.steps,
                 repeats: a.repeats,
             })?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("{report}");
+            }
+        }
+        BenchCommand::Render(a) => {
+            if a.frames == 0 || a.repeats == 0 || a.batch == 0 {
+                return Err(super::InputError("--frames, --batch and --repeats must be at least 1".into()).into());
+            }
+            let cfg = RenderBenchConfig { seed: a.seed, frames: a.frames, batch: a.batch, repeats: a.repeats, ..Default::default() };
+            let report = render_bench::run(&cfg)?;
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

@@ -2,6 +2,7 @@
 
 mod bench_cmd;
 mod input_error;
+mod render_cmd;
 mod scene_cmd;
 
 use std::process::ExitCode;
@@ -23,6 +24,8 @@ enum Command {
     /// Generate, check and inspect scene files.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
+    /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
+    Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
     #[command(subcommand)]
     Bench(bench_cmd::BenchCommand),
@@ -33,5 +36,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Scene(c) => scene_cmd::run(c),
         Command::Bench(c) => bench_cmd::run(c),
+        Command::Render(a) => render_cmd::run(a),
     }
 }
