@@ -8,6 +8,12 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan loader asks libwayland for a display, which complains on
+    // stderr when XDG_RUNTIME_DIR is unset (headless machines, CI). We never
+    // use a display; point it at the temp dir to keep the output clean.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,

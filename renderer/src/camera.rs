@@ -92,7 +92,11 @@ impl CameraConfig {
 
 /// An orthographic camera looking straight down on a rectangle of the floor.
 pub fn top_down_view_proj(min: [f64; 2], max: [f64; 2], top: f32) -> Mat4 {
-    let c = Vec3::new(((min[0] + max[0]) / 2.0) as f32, ((min[1] + max[1]) / 2.0) as f32, top + 1.0);
+    let c = Vec3::new(
+        ((min[0] + max[0]) / 2.0) as f32,
+        ((min[1] + max[1]) / 2.0) as f32,
+        top + 1.0,
+    );
     let hw = ((max[0] - min[0]) / 2.0) as f32;
     let hh = ((max[1] - min[1]) / 2.0) as f32;
     let view = Mat4::look_to_rh(c, -Vec3::Z, Vec3::Y);

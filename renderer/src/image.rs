@@ -41,7 +41,11 @@ impl RgbImage {
         for _ in 0..width * height {
             data.extend_from_slice(&fill);
         }
-        RgbImage { width, height, data }
+        RgbImage {
+            width,
+            height,
+            data,
+        }
     }
 
     /// The pixel at (x, y).
@@ -61,11 +65,16 @@ impl RgbImage {
 
     /// Writes a PNG.
     pub fn save_png(&self, path: &Path) -> Result<(), ImageFileError> {
-        image::save_buffer(path, &self.data, self.width, self.height, image::ExtendedColorType::Rgb8).map_err(|source| {
-            ImageFileError::Write {
-                path: path.to_path_buf(),
-                source,
-            }
+        image::save_buffer(
+            path,
+            &self.data,
+            self.width,
+            self.height,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|source| ImageFileError::Write {
+            path: path.to_path_buf(),
+            source,
         })
     }
 
@@ -85,13 +94,15 @@ impl RgbImage {
 
     /// Images side by side, top-aligned, on a background colour.
     pub fn hstack(images: &[&RgbImage], gap: u32, background: [u8; 3]) -> RgbImage {
-        let w = images.iter().map(|i| i.width).sum::<u32>() + gap * images.len().saturating_sub(1) as u32;
+        let w = images.iter().map(|i| i.width).sum::<u32>()
+            + gap * images.len().saturating_sub(1) as u32;
         let h = images.iter().map(|i| i.height).max().unwrap_or(0);
         let mut out = RgbImage::new(w, h, background);
         let mut x0 = 0;
         for img in images {
             for y in 0..img.height {
-                let src = &img.data[(y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize];
+                let src =
+                    &img.data[(y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize];
                 let d = ((y * w + x0) * 3) as usize;
                 out.data[d..d + src.len()].copy_from_slice(src);
             }

@@ -18,5 +18,5 @@ pub use camera::{CameraConfig, ViewPose};
 pub use gpu::{AdapterReport, BackendChoice, CreateRendererError};
 pub use image::RgbImage;
 pub use noise::SensorNoise;
-pub use renderer::{RenderError, Renderer, RendererConfig};
+pub use renderer::{BatchLayout, RenderError, Renderer, RendererConfig};
 pub use topdown::TopDownMap;

@@ -70,24 +70,47 @@ pub struct SceneMesh {
     pub top: f32,
 }
 
+/// Wall ends are extended by half the thickness so corners close (as in
+/// physics), less this inset: an end cap flush with the face of the wall it
+/// meets would z-fight with it and flicker between frames.
+const END_INSET: f64 = 0.003;
+
 /// Segments of cylinder sides and crown rings.
-const CYLINDER_SEGMENTS: usize = 16;
-const CROWN_RINGS: usize = 6;
+const CYLINDER_SEGMENTS: usize = 12;
+const CROWN_RINGS: usize = 5;
 
 impl SceneMesh {
     /// Triangulates a validated scene. Unknown material names (impossible
     /// after validation) fall back to the first material.
     pub fn build(scene: &Scene) -> Self {
-        let names: BTreeMap<&str, u32> = scene.materials.keys().enumerate().map(|(i, k)| (k.as_str(), i as u32)).collect();
+        let names: BTreeMap<&str, u32> = scene
+            .materials
+            .keys()
+            .enumerate()
+            .map(|(i, k)| (k.as_str(), i as u32))
+            .collect();
         let mat = |name: &str| names.get(name).copied().unwrap_or(0);
         let mut m = SceneMesh {
-            materials: scene.materials.values().map(GpuMaterial::from_material).collect(),
+            materials: scene
+                .materials
+                .values()
+                .map(GpuMaterial::from_material)
+                .collect(),
             ..Default::default()
         };
         let b = scene.bounds;
         // Outdoors the ground runs on past the fence to the horizon.
-        let pad = if scene.kind == SceneKind::Outdoor { 150.0 } else { 0.0 };
-        let (x0, y0, x1, y1) = (b.min[0] - pad, b.min[1] - pad, b.max[0] + pad, b.max[1] + pad);
+        let pad = if scene.kind == SceneKind::Outdoor {
+            150.0
+        } else {
+            0.0
+        };
+        let (x0, y0, x1, y1) = (
+            b.min[0] - pad,
+            b.min[1] - pad,
+            b.max[0] + pad,
+            b.max[1] + pad,
+        );
         m.horizontal_quad([x0, y0], [x1, y1], 0.0, mat(&scene.floor), true);
         for (i, f) in scene.floors.iter().enumerate() {
             // Later regions sit a little higher so they draw over earlier ones.
@@ -103,12 +126,32 @@ impl SceneMesh {
             let front = mat(&w.material);
             let back = w.back_material.as_deref().map_or(front, mat);
             // Edges in order: right face (-y local), end, left face (+y local), end.
-            m.prism(obb_corners(center, [len / 2.0 + w.thickness / 2.0, w.thickness / 2.0], yaw), 0.0, w.height, [back, front, front, front], front);
+            m.prism(
+                obb_corners(
+                    center,
+                    [len / 2.0 + w.thickness / 2.0 - END_INSET, w.thickness / 2.0],
+                    yaw,
+                ),
+                0.0,
+                w.height,
+                [back, front, front, front],
+                front,
+            );
             top = top.max(w.height);
         }
         for bx in &scene.boxes {
             let k = mat(&bx.material);
-            m.prism(obb_corners(bx.center, [bx.size[0] / 2.0, bx.size[1] / 2.0], bx.yaw_deg.to_radians()), 0.0, bx.height, [k; 4], k);
+            m.prism(
+                obb_corners(
+                    bx.center,
+                    [bx.size[0] / 2.0, bx.size[1] / 2.0],
+                    bx.yaw_deg.to_radians(),
+                ),
+                0.0,
+                bx.height,
+                [k; 4],
+                k,
+            );
             top = top.max(bx.height);
         }
         for c in &scene.cylinders {
@@ -117,7 +160,12 @@ impl SceneMesh {
             top = top.max(c.height);
             if let Some(crown) = &c.crown {
                 let zc = c.height + crown.height * 0.4;
-                m.ellipsoid([c.center[0], c.center[1], zc], crown.radius, crown.height / 2.0, mat(&crown.material));
+                m.ellipsoid(
+                    [c.center[0], c.center[1], zc],
+                    crown.radius,
+                    crown.height / 2.0,
+                    mat(&crown.material),
+                );
                 top = top.max(zc + crown.height / 2.0);
             }
         }
@@ -128,7 +176,15 @@ impl SceneMesh {
             let c = [l.center[0] + 0.005 * n[0], l.center[1] + 0.005 * n[1]];
             let a = [c[0] - t[0] * l.width / 2.0, c[1] - t[1] * l.width / 2.0];
             let bb = [c[0] + t[0] * l.width / 2.0, c[1] + t[1] * l.width / 2.0];
-            m.vertical_quad(a, bb, l.elevation, l.elevation + l.height, [n[0] as f32, n[1] as f32, 0.0], 0.0, mat(&l.material));
+            m.vertical_quad(
+                a,
+                bb,
+                l.elevation,
+                l.elevation + l.height,
+                [n[0] as f32, n[1] as f32, 0.0],
+                0.0,
+                mat(&l.material),
+            );
         }
         m.top = top as f32;
         let start = m.indices.len() as u32;
@@ -160,17 +216,38 @@ impl SceneMesh {
     }
 
     fn horizontal_quad(&mut self, min: [f64; 2], max: [f64; 2], z: f32, material: u32, up: bool) {
-        let n = if up { [0.0, 0.0, 1.0] } else { [0.0, 0.0, -1.0] };
+        let n = if up {
+            [0.0, 0.0, 1.0]
+        } else {
+            [0.0, 0.0, -1.0]
+        };
         let z = z as f64;
-        let corners = [[min[0], min[1]], [max[0], min[1]], [max[0], max[1]], [min[0], max[1]]];
-        let v: Vec<u32> = corners.iter().map(|c| self.push([c[0], c[1], z], n, *c, material)).collect();
+        let corners = [
+            [min[0], min[1]],
+            [max[0], min[1]],
+            [max[0], max[1]],
+            [min[0], max[1]],
+        ];
+        let v: Vec<u32> = corners
+            .iter()
+            .map(|c| self.push([c[0], c[1], z], n, *c, material))
+            .collect();
         self.tri(v[0], v[1], v[2]);
         self.tri(v[0], v[2], v[3]);
     }
 
     /// A vertical rectangle over the floor segment `a -> b` between heights `z0..z1`.
     #[allow(clippy::too_many_arguments)]
-    fn vertical_quad(&mut self, a: [f64; 2], b: [f64; 2], z0: f64, z1: f64, normal: [f32; 3], u0: f64, material: u32) {
+    fn vertical_quad(
+        &mut self,
+        a: [f64; 2],
+        b: [f64; 2],
+        z0: f64,
+        z1: f64,
+        normal: [f32; 3],
+        u0: f64,
+        material: u32,
+    ) {
         let len = (b[0] - a[0]).hypot(b[1] - a[1]);
         let v0 = self.push([a[0], a[1], z0], normal, [u0, z0], material);
         let v1 = self.push([b[0], b[1], z0], normal, [u0 + len, z0], material);
@@ -192,7 +269,10 @@ impl SceneMesh {
             // Continue the pattern along the perimeter so bricks meet at corners.
             self.vertical_quad(a, b, z0, z1, n, a[0] + a[1], sides[i]);
         }
-        let v: Vec<u32> = corners.iter().map(|c| self.push([c[0], c[1], z1], [0.0, 0.0, 1.0], *c, top)).collect();
+        let v: Vec<u32> = corners
+            .iter()
+            .map(|c| self.push([c[0], c[1], z1], [0.0, 0.0, 1.0], *c, top))
+            .collect();
         self.tri(v[0], v[1], v[2]);
         self.tri(v[0], v[2], v[3]);
     }
@@ -211,18 +291,48 @@ impl SceneMesh {
             let u1 = (i + 1) as f64 / n as f64 * std::f64::consts::TAU * r;
             let np = [p[0] as f32, p[1] as f32, 0.0];
             let nq = [q[0] as f32, q[1] as f32, 0.0];
-            let a = self.push([c[0] + r * p[0], c[1] + r * p[1], z0], np, [u0, z0], material);
-            let b = self.push([c[0] + r * q[0], c[1] + r * q[1], z0], nq, [u1, z0], material);
-            let d = self.push([c[0] + r * q[0], c[1] + r * q[1], z1], nq, [u1, z1], material);
-            let e = self.push([c[0] + r * p[0], c[1] + r * p[1], z1], np, [u0, z1], material);
+            let a = self.push(
+                [c[0] + r * p[0], c[1] + r * p[1], z0],
+                np,
+                [u0, z0],
+                material,
+            );
+            let b = self.push(
+                [c[0] + r * q[0], c[1] + r * q[1], z0],
+                nq,
+                [u1, z0],
+                material,
+            );
+            let d = self.push(
+                [c[0] + r * q[0], c[1] + r * q[1], z1],
+                nq,
+                [u1, z1],
+                material,
+            );
+            let e = self.push(
+                [c[0] + r * p[0], c[1] + r * p[1], z1],
+                np,
+                [u0, z1],
+                material,
+            );
             self.tri(a, b, d);
             self.tri(a, d, e);
         }
         let centre = self.push([c[0], c[1], z1], [0.0, 0.0, 1.0], c, material);
         for i in 0..n {
             let (p, q) = (ring[i], ring[i + 1]);
-            let a = self.push([c[0] + r * p[0], c[1] + r * p[1], z1], [0.0, 0.0, 1.0], [c[0] + r * p[0], c[1] + r * p[1]], material);
-            let b = self.push([c[0] + r * q[0], c[1] + r * q[1], z1], [0.0, 0.0, 1.0], [c[0] + r * q[0], c[1] + r * q[1]], material);
+            let a = self.push(
+                [c[0] + r * p[0], c[1] + r * p[1], z1],
+                [0.0, 0.0, 1.0],
+                [c[0] + r * p[0], c[1] + r * p[1]],
+                material,
+            );
+            let b = self.push(
+                [c[0] + r * q[0], c[1] + r * q[1], z1],
+                [0.0, 0.0, 1.0],
+                [c[0] + r * q[0], c[1] + r * q[1]],
+                material,
+            );
             self.tri(centre, a, b);
         }
     }
@@ -272,7 +382,12 @@ impl SceneMesh {
 pub fn obb_corners(center: [f64; 2], half: [f64; 2], yaw: f64) -> [[f64; 2]; 4] {
     let (s, c) = yaw.sin_cos();
     let at = |u: f64, v: f64| [center[0] + c * u - s * v, center[1] + s * u + c * v];
-    [at(-half[0], -half[1]), at(half[0], -half[1]), at(half[0], half[1]), at(-half[0], half[1])]
+    [
+        at(-half[0], -half[1]),
+        at(half[0], -half[1]),
+        at(half[0], half[1]),
+        at(-half[0], half[1]),
+    ]
 }
 
 /// Ear-clipping triangulation of a simple polygon of either winding.
@@ -281,9 +396,17 @@ pub fn ear_clip(poly: &[[f64; 2]]) -> Vec<[usize; 3]> {
     if n < 3 {
         return Vec::new();
     }
-    let area: f64 = (0..n).map(|i| poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1]).sum();
-    let mut idx: Vec<usize> = if area >= 0.0 { (0..n).collect() } else { (0..n).rev().collect() };
-    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    let area: f64 = (0..n)
+        .map(|i| poly[i][0] * poly[(i + 1) % n][1] - poly[(i + 1) % n][0] * poly[i][1])
+        .sum();
+    let mut idx: Vec<usize> = if area >= 0.0 {
+        (0..n).collect()
+    } else {
+        (0..n).rev().collect()
+    };
+    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    };
     let mut out = Vec::with_capacity(n - 2);
     let mut guard = 0;
     while idx.len() > 3 && guard < n * n {
@@ -326,7 +449,14 @@ mod tests {
     #[test]
     fn ear_clip_covers_the_area() {
         // An L shape of area 3, clockwise.
-        let l = [[0.0, 0.0], [0.0, 2.0], [1.0, 2.0], [1.0, 1.0], [2.0, 1.0], [2.0, 0.0]];
+        let l = [
+            [0.0, 0.0],
+            [0.0, 2.0],
+            [1.0, 2.0],
+            [1.0, 1.0],
+            [2.0, 1.0],
+            [2.0, 0.0],
+        ];
         let tris = ear_clip(&l);
         assert_eq!(tris.len(), 4);
         let area: f64 = tris

@@ -23,7 +23,8 @@ impl SensorNoise {
         if self.std_levels <= 0.0 {
             return;
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ frame_key.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(self.seed ^ frame_key.wrapping_mul(0x9e37_79b9_7f4a_7c15));
         for v in img.data.iter_mut() {
             let u1: f32 = rng.random_range(f32::EPSILON..1.0);
             let u2: f32 = rng.random_range(0.0..1.0);
@@ -39,7 +40,10 @@ mod tests {
 
     #[test]
     fn noise_is_seeded_and_has_the_set_spread() {
-        let n = SensorNoise { std_levels: 8.0, seed: 3 };
+        let n = SensorNoise {
+            std_levels: 8.0,
+            seed: 3,
+        };
         let mut a = RgbImage::new(64, 64, [128, 128, 128]);
         let mut b = a.clone();
         n.apply(&mut a, 1);

@@ -1,5 +1,5 @@
-//! The renderer: a scene uploaded once, batches of views drawn into the tiles
-//! of one off-screen atlas in a single submission with a single readback.
+//! The renderer: a scene uploaded once, batches of views drawn into the
+//! layers of one off-screen texture in a single submission with a single readback.
 
 use bytemuck::{Pod, Zeroable};
 use glam::Mat4;
@@ -19,10 +19,12 @@ use crate::topdown::TopDownMap;
 pub struct RendererConfig {
     /// Graphics API.
     pub backend: BackendChoice,
-    /// Views drawn per submission (tiles of one atlas, one readback). Batching
+    /// Views drawn per submission (layers of one texture, one readback). Batching
     /// is what makes software rendering fast: one readback per view costs
     /// about ten times more than the drawing itself on lavapipe.
     pub max_views_per_submission: u32,
+    /// Tiles (fastest) or layers (batch-invariant to the bit).
+    pub layout: BatchLayout,
 }
 
 impl Default for RendererConfig {
@@ -30,6 +32,7 @@ impl Default for RendererConfig {
         RendererConfig {
             backend: BackendChoice::Auto,
             max_views_per_submission: 64,
+            layout: BatchLayout::Tiles,
         }
     }
 }
@@ -94,13 +97,33 @@ struct GpuScene {
     triangles: usize,
 }
 
-/// An off-screen colour + depth target and its readback buffer.
+/// How a batch of views is laid out in the off-screen texture.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BatchLayout {
+    /// All views are tiles of one layer, drawn in one render pass with a
+    /// viewport each: the fastest on software rasterisers. A view may differ
+    /// from the same view rendered alone at a few pixels on pattern and
+    /// geometry edges, because the viewport offset changes float rounding.
+    #[default]
+    Tiles,
+    /// One layer and one render pass per view, all at the same viewport: a
+    /// view is bit-identical whether rendered alone or in any batch, at some
+    /// cost in speed (see docs/benchmarks.md).
+    Layers,
+}
+
+/// An off-screen colour target holding `capacity` views, a depth buffer the
+/// size of one layer, and the readback buffer of the whole texture.
 struct Target {
-    width: u32,
-    height: u32,
+    tile_w: u32,
+    tile_h: u32,
+    cols: u32,
+    per_layer: u32,
+    capacity: u32,
     padded_row: u32,
     color: wgpu::Texture,
-    color_view: wgpu::TextureView,
+    layer_views: Vec<wgpu::TextureView>,
     depth_view: wgpu::TextureView,
     readback: wgpu::Buffer,
 }
@@ -109,11 +132,23 @@ const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 impl Target {
-    fn new(device: &wgpu::Device, width: u32, height: u32) -> Self {
-        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
+    /// `cols x rows` tiles of `tile_w x tile_h` per layer, `layers` layers,
+    /// holding at most `capacity` views.
+    fn new(
+        device: &wgpu::Device,
+        tile_w: u32,
+        tile_h: u32,
+        (cols, rows, layers): (u32, u32, u32),
+        capacity: u32,
+    ) -> Self {
+        let (width, height) = (cols * tile_w, rows * tile_h);
         let color = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("wmnav colour"),
-            size,
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: layers,
+            },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -123,7 +158,11 @@ impl Target {
         });
         let depth = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("wmnav depth"),
-            size,
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -131,31 +170,73 @@ impl Target {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
             view_formats: &[],
         });
+        let layer_views = (0..layers)
+            .map(|i| {
+                color.create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2),
+                    base_array_layer: i,
+                    array_layer_count: Some(1),
+                    ..Default::default()
+                })
+            })
+            .collect();
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let padded_row = (width * 4).div_ceil(align) * align;
         let readback = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("wmnav readback"),
-            size: padded_row as u64 * height as u64,
+            size: padded_row as u64 * height as u64 * layers as u64,
             usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
             mapped_at_creation: false,
         });
         Target {
-            width,
-            height,
+            tile_w,
+            tile_h,
+            cols,
+            per_layer: cols * rows,
+            capacity: capacity.min(cols * rows * layers),
             padded_row,
-            color_view: color.create_view(&Default::default()),
+            layer_views,
             depth_view: depth.create_view(&Default::default()),
             color,
             readback,
         }
     }
-}
 
-/// One view to draw into one tile.
-struct Tile {
-    uniform: ViewUniform,
-    x: u32,
-    y: u32,
+    fn height(&self) -> u32 {
+        self.per_layer.div_ceil(self.cols) * self.tile_h
+    }
+
+    fn capacity(&self) -> u32 {
+        self.capacity
+    }
+
+    /// Layer and pixel origin of view `i`.
+    fn slot(&self, i: u32) -> (u32, u32, u32) {
+        let k = i % self.per_layer;
+        (
+            i / self.per_layer,
+            (k % self.cols) * self.tile_w,
+            (k / self.cols) * self.tile_h,
+        )
+    }
+
+    /// View `i` out of the mapped readback bytes.
+    fn view_image(&self, bytes: &[u8], i: u32) -> RgbImage {
+        let (layer, x0, y0) = self.slot(i);
+        let (w, h) = (self.tile_w as usize, self.tile_h as usize);
+        let row = self.padded_row as usize;
+        let base =
+            layer as usize * row * self.height() as usize + y0 as usize * row + x0 as usize * 4;
+        let mut img = RgbImage::new(self.tile_w, self.tile_h, [0, 0, 0]);
+        for y in 0..h {
+            let src = &bytes[base + y * row..base + y * row + w * 4];
+            let dst = &mut img.data[y * w * 3..(y + 1) * w * 3];
+            for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
+                d.copy_from_slice(&s[..3]);
+            }
+        }
+        img
+    }
 }
 
 /// The off-screen renderer of one device; scenes are uploaded once and drawn many times.
@@ -170,7 +251,7 @@ pub struct Renderer {
     view_stride: u64,
     view_capacity: u32,
     scene: Option<GpuScene>,
-    atlas: Option<(u32, u32, u32, Target)>,
+    batch_target: Option<Target>,
 }
 
 impl Renderer {
@@ -236,7 +317,11 @@ impl Renderer {
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
-        let pipeline = |label: &str, vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], depth: wgpu::DepthStencilState| {
+        let pipeline = |label: &str,
+                        vs: &str,
+                        fs: &str,
+                        buffers: &[Option<wgpu::VertexBufferLayout>],
+                        depth: wgpu::DepthStencilState| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&layout),
@@ -321,7 +406,7 @@ impl Renderer {
             view_stride,
             view_capacity,
             scene: None,
-            atlas: None,
+            batch_target: None,
         })
     }
 
@@ -357,8 +442,22 @@ impl Renderer {
             [r, g, b, 1.0]
         };
         let globals = Globals {
-            sun: [(d[0] / n) as f32, (d[1] / n) as f32, (d[2] / n) as f32, l.sun_intensity as f32],
-            params: [l.ambient as f32, if scene.kind == SceneKind::Outdoor { 1.0 } else { 0.0 }, 0.0, 0.0],
+            sun: [
+                (d[0] / n) as f32,
+                (d[1] / n) as f32,
+                (d[2] / n) as f32,
+                l.sun_intensity as f32,
+            ],
+            params: [
+                l.ambient as f32,
+                if scene.kind == SceneKind::Outdoor {
+                    1.0
+                } else {
+                    0.0
+                },
+                0.0,
+                0.0,
+            ],
             sky_zenith: c(l.sky_zenith),
             sky_horizon: c(l.sky_horizon),
             void_colour: [0.1, 0.1, 0.1, 1.0],
@@ -377,8 +476,14 @@ impl Renderer {
             label: Some("wmnav scene"),
             layout: &self.scene_layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: globals.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: materials.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: globals.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: materials.as_entire_binding(),
+                },
             ],
         });
         self.scene = Some(GpuScene {
@@ -402,58 +507,70 @@ impl Renderer {
     }
 
     /// Renders the camera's view from each body pose, batched into as few
-    /// submissions as the batch size allows. Images come back in pose order.
-    pub fn render_views(&mut self, poses: &[ViewPose], camera: &CameraConfig) -> Result<Vec<RgbImage>, RenderError> {
+    /// submissions as the batch size allows. Images come back in pose order;
+    /// each view is drawn into its own layer with the same viewport, so a view
+    /// is identical whether rendered alone or in a batch.
+    pub fn render_views(
+        &mut self,
+        poses: &[ViewPose],
+        camera: &CameraConfig,
+    ) -> Result<Vec<RgbImage>, RenderError> {
         if self.scene.is_none() {
             return Err(RenderError::NoScene);
         }
         let (w, h) = (camera.width, camera.height);
         self.check_size(w, h)?;
-        let max_dim = self.gpu.limits.max_texture_dimension_2d;
-        let per = self.view_capacity.min((max_dim / w).max(1) * (max_dim / h).max(1));
-        let cols = per.min(max_dim / w).max(1);
-        let rows = per.div_ceil(cols);
-        if !matches!(&self.atlas, Some((aw, ah, ac, _)) if *aw == w && *ah == h && *ac == cols) {
-            self.atlas = Some((w, h, cols, Target::new(&self.gpu.device, cols * w, rows * h)));
-        }
-        let mut out = Vec::with_capacity(poses.len());
-        for chunk in poses.chunks(per as usize) {
-            let tiles: Vec<Tile> = chunk
-                .iter()
-                .enumerate()
-                .map(|(i, p)| Tile {
-                    uniform: ViewUniform::new(camera.view_proj(p), camera.eye(p)),
-                    x: (i as u32 % cols) * w,
-                    y: (i as u32 / cols) * h,
-                })
-                .collect();
-            let used_rows = (chunk.len() as u32).div_ceil(cols);
-            let target = &self.atlas.as_ref().expect("atlas allocated above").3;
-            let pixels = self.draw(target, &tiles, w, h, true, cols.min(chunk.len() as u32) * w, used_rows * h)?;
-            let row = target.padded_row as usize;
-            for t in &tiles {
-                let mut img = RgbImage::new(w, h, [0, 0, 0]);
-                for y in 0..h as usize {
-                    let src = (t.y as usize + y) * row + t.x as usize * 4;
-                    for x in 0..w as usize {
-                        let s = src + x * 4;
-                        let d = (y * w as usize + x) * 3;
-                        img.data[d..d + 3].copy_from_slice(&pixels[s..s + 3]);
-                    }
-                }
-                out.push(img);
+        let max = self.gpu.limits.max_texture_dimension_2d;
+        let per = self.view_capacity;
+        let (cols, rows, layers) = match self.config.layout {
+            BatchLayout::Tiles => {
+                let cols = per.min(max / w).max(1);
+                let rows = per.div_ceil(cols).min(max / h).max(1);
+                (cols, rows, 1)
             }
+            BatchLayout::Layers => (
+                1,
+                1,
+                per.min(self.gpu.limits.max_texture_array_layers).max(1),
+            ),
+        };
+        if !matches!(&self.batch_target, Some(t) if t.tile_w == w && t.tile_h == h) {
+            self.batch_target = Some(Target::new(
+                &self.gpu.device,
+                w,
+                h,
+                (cols, rows, layers),
+                per,
+            ));
+        }
+        let target = self.batch_target.as_ref().expect("allocated above");
+        let mut out = Vec::with_capacity(poses.len());
+        for chunk in poses.chunks(target.capacity() as usize) {
+            let views: Vec<ViewUniform> = chunk
+                .iter()
+                .map(|p| ViewUniform::new(camera.view_proj(p), camera.eye(p)))
+                .collect();
+            let bytes = self.draw(target, &views, true)?;
+            out.extend((0..chunk.len() as u32).map(|i| target.view_image(&bytes, i)));
         }
         Ok(out)
     }
 
     /// Renders one view.
-    pub fn render_view(&mut self, pose: ViewPose, camera: &CameraConfig) -> Result<RgbImage, RenderError> {
+    pub fn render_view(
+        &mut self,
+        pose: ViewPose,
+        camera: &CameraConfig,
+    ) -> Result<RgbImage, RenderError> {
         Ok(self.render_views(&[pose], camera)?.remove(0))
     }
 
     /// The goal image of an episode: the robot's camera at the goal pose.
-    pub fn render_goal(&mut self, episode: &Episode, camera: &CameraConfig) -> Result<RgbImage, RenderError> {
+    pub fn render_goal(
+        &mut self,
+        episode: &Episode,
+        camera: &CameraConfig,
+    ) -> Result<RgbImage, RenderError> {
         self.render_view(ViewPose::from_scene(&episode.goal), camera)
     }
 
@@ -466,44 +583,59 @@ impl Renderer {
         let h = (b.depth() * pixels_per_metre).round().max(1.0) as u32;
         self.check_size(w, h)?;
         let vp = top_down_view_proj(b.min, b.max, scene.top.max(1.0) + 1.0);
-        let eye = glam::Vec3::new(((b.min[0] + b.max[0]) / 2.0) as f32, ((b.min[1] + b.max[1]) / 2.0) as f32, 100.0);
-        let target = Target::new(&self.gpu.device, w, h);
-        let tiles = [Tile { uniform: ViewUniform::new(vp, eye), x: 0, y: 0 }];
-        let pixels = self.draw(&target, &tiles, w, h, false, w, h)?;
-        let mut img = RgbImage::new(w, h, [0, 0, 0]);
-        for y in 0..h as usize {
-            for x in 0..w as usize {
-                let s = y * target.padded_row as usize + x * 4;
-                let d = (y * w as usize + x) * 3;
-                img.data[d..d + 3].copy_from_slice(&pixels[s..s + 3]);
-            }
-        }
-        Ok(TopDownMap::new(img, b.min, b.max))
+        let eye = glam::Vec3::new(
+            ((b.min[0] + b.max[0]) / 2.0) as f32,
+            ((b.min[1] + b.max[1]) / 2.0) as f32,
+            100.0,
+        );
+        let target = Target::new(&self.gpu.device, w, h, (1, 1, 1), 1);
+        let bytes = self.draw(&target, &[ViewUniform::new(vp, eye)], false)?;
+        Ok(TopDownMap::new(target.view_image(&bytes, 0), b.min, b.max))
     }
 
-    /// Draws every tile into `target` in one pass, copies the used region back
-    /// and returns the padded rows.
-    #[allow(clippy::too_many_arguments)]
-    fn draw(&self, target: &Target, tiles: &[Tile], w: u32, h: u32, first_person: bool, copy_w: u32, copy_h: u32) -> Result<Vec<u8>, RenderError> {
+    /// Draws view `i` into its slot of `target` (one render pass per layer, one
+    /// submission), copies the used layers back and returns the mapped bytes.
+    fn draw(
+        &self,
+        target: &Target,
+        views: &[ViewUniform],
+        first_person: bool,
+    ) -> Result<Vec<u8>, RenderError> {
         let scene = self.scene.as_ref().ok_or(RenderError::NoScene)?;
         let device = &self.gpu.device;
         let queue = &self.gpu.queue;
-        let mut uniforms = vec![0u8; self.view_stride as usize * tiles.len()];
-        for (i, t) in tiles.iter().enumerate() {
+        let n = views.len() as u32;
+        debug_assert!(n <= target.capacity() && n <= self.view_capacity);
+        let mut uniforms = vec![0u8; self.view_stride as usize * views.len()];
+        for (i, v) in views.iter().enumerate() {
             let off = i * self.view_stride as usize;
-            uniforms[off..off + std::mem::size_of::<ViewUniform>()].copy_from_slice(bytemuck::bytes_of(&t.uniform));
+            uniforms[off..off + std::mem::size_of::<ViewUniform>()]
+                .copy_from_slice(bytemuck::bytes_of(v));
         }
         queue.write_buffer(&self.view_buffer, 0, &uniforms);
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("wmnav frame") });
-        {
+        let end = if first_person {
+            scene.index_count
+        } else {
+            scene.ceiling_start
+        };
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("wmnav frame"),
+        });
+        let used_layers = n.div_ceil(target.per_layer);
+        for layer in 0..used_layers {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("wmnav views"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &target.color_view,
+                    view: &target.layer_views[layer as usize],
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.1, g: 0.1, b: 0.1, a: 1.0 }),
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: 0.1,
+                            g: 0.1,
+                            b: 0.1,
+                            a: 1.0,
+                        }),
                         store: wgpu::StoreOp::Store,
                     },
                 })],
@@ -519,24 +651,47 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            let end = if first_person { scene.index_count } else { scene.ceiling_start };
+            let views_here = (layer * target.per_layer)..(n.min((layer + 1) * target.per_layer));
             pass.set_pipeline(&self.scene_pipeline);
             pass.set_bind_group(1, &scene.bind_group, &[]);
             pass.set_vertex_buffer(0, scene.vertices.slice(..));
             pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
-            for (i, t) in tiles.iter().enumerate() {
-                pass.set_viewport(t.x as f32, t.y as f32, w as f32, h as f32, 0.0, 1.0);
-                pass.set_scissor_rect(t.x, t.y, w, h);
-                pass.set_bind_group(0, &self.view_bind_group, &[(i as u64 * self.view_stride) as u32]);
+            for i in views_here.clone() {
+                let (_, x, y) = target.slot(i);
+                pass.set_viewport(
+                    x as f32,
+                    y as f32,
+                    target.tile_w as f32,
+                    target.tile_h as f32,
+                    0.0,
+                    1.0,
+                );
+                pass.set_scissor_rect(x, y, target.tile_w, target.tile_h);
+                pass.set_bind_group(
+                    0,
+                    &self.view_bind_group,
+                    &[(i as u64 * self.view_stride) as u32],
+                );
                 pass.draw_indexed(0..end, 0, 0..1);
             }
             if first_person {
                 pass.set_pipeline(&self.sky_pipeline);
-                pass.set_bind_group(1, &scene.bind_group, &[]);
-                for (i, t) in tiles.iter().enumerate() {
-                    pass.set_viewport(t.x as f32, t.y as f32, w as f32, h as f32, 0.0, 1.0);
-                    pass.set_scissor_rect(t.x, t.y, w, h);
-                    pass.set_bind_group(0, &self.view_bind_group, &[(i as u64 * self.view_stride) as u32]);
+                for i in views_here {
+                    let (_, x, y) = target.slot(i);
+                    pass.set_viewport(
+                        x as f32,
+                        y as f32,
+                        target.tile_w as f32,
+                        target.tile_h as f32,
+                        0.0,
+                        1.0,
+                    );
+                    pass.set_scissor_rect(x, y, target.tile_w, target.tile_h);
+                    pass.set_bind_group(
+                        0,
+                        &self.view_bind_group,
+                        &[(i as u64 * self.view_stride) as u32],
+                    );
                     pass.draw(0..3, 0..1);
                 }
             }
@@ -553,25 +708,35 @@ impl Renderer {
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(target.padded_row),
-                    rows_per_image: Some(target.height),
+                    rows_per_image: Some(target.height()),
                 },
             },
-            wgpu::Extent3d { width: copy_w.min(target.width), height: copy_h.min(target.height), depth_or_array_layers: 1 },
+            wgpu::Extent3d {
+                width: target.cols * target.tile_w,
+                height: target.height(),
+                depth_or_array_layers: used_layers,
+            },
         );
         queue.submit([encoder.finish()]);
-        let bytes = target.padded_row as u64 * copy_h.min(target.height) as u64;
+        let bytes = target.padded_row as u64 * target.height() as u64 * used_layers as u64;
         let slice = target.readback.slice(..bytes);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
         device
-            .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         rx.recv()
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let data = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?.to_vec();
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .to_vec();
         target.readback.unmap();
         Ok(data)
     }

@@ -50,7 +50,8 @@ impl TopDownMap {
         for dy in -r..=r {
             for dx in -r..=r {
                 if ((dx * dx + dy * dy) as f64) <= radius_px * radius_px {
-                    self.image.put(q[0].round() as i64 + dx, q[1].round() as i64 + dy, c);
+                    self.image
+                        .put(q[0].round() as i64 + dx, q[1].round() as i64 + dy, c);
                 }
             }
         }
@@ -82,7 +83,10 @@ impl TopDownMap {
     pub fn pose(&mut self, p: [f64; 2], yaw: f64, c: [u8; 3]) {
         let s = self.scale();
         let r = (0.3 * s).max(4.0);
-        let tip = [p[0] + yaw.cos() * 2.2 * r / s, p[1] + yaw.sin() * 2.2 * r / s];
+        let tip = [
+            p[0] + yaw.cos() * 2.2 * r / s,
+            p[1] + yaw.sin() * 2.2 * r / s,
+        ];
         self.line(p, tip, (r / 2.0).max(2.0) + 2.0, [0, 0, 0]);
         self.line(p, tip, (r / 2.0).max(2.0), c);
         self.disc(p, r + 1.5, [0, 0, 0]);
@@ -93,8 +97,18 @@ impl TopDownMap {
     pub fn cross(&mut self, p: [f64; 2], c: [u8; 3]) {
         let d = 6.0 / self.scale();
         for (a, b) in [([-d, -d], [d, d]), ([-d, d], [d, -d])] {
-            self.line([p[0] + a[0], p[1] + a[1]], [p[0] + b[0], p[1] + b[1]], 4.0, [0, 0, 0]);
-            self.line([p[0] + a[0], p[1] + a[1]], [p[0] + b[0], p[1] + b[1]], 2.0, c);
+            self.line(
+                [p[0] + a[0], p[1] + a[1]],
+                [p[0] + b[0], p[1] + b[1]],
+                4.0,
+                [0, 0, 0],
+            );
+            self.line(
+                [p[0] + a[0], p[1] + a[1]],
+                [p[0] + b[0], p[1] + b[1]],
+                2.0,
+                c,
+            );
         }
     }
 }

@@ -70,9 +70,18 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         }
         BenchCommand::Render(a) => {
             if a.frames == 0 || a.repeats == 0 || a.batch == 0 {
-                return Err(super::InputError("--frames, --batch and --repeats must be at least 1".into()).into());
+                return Err(super::InputError(
+                    "--frames, --batch and --repeats must be at least 1".into(),
+                )
+                .into());
             }
-            let cfg = RenderBenchConfig { seed: a.seed, frames: a.frames, batch: a.batch, repeats: a.repeats, ..Default::default() };
+            let cfg = RenderBenchConfig {
+                seed: a.seed,
+                frames: a.frames,
+                batch: a.batch,
+                repeats: a.repeats,
+                ..Default::default()
+            };
             let report = render_bench::run(&cfg)?;
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);

@@ -11,6 +11,13 @@ pub struct InputError(pub String);
 
 /// Whether any error in the chain is the user's input.
 pub fn is_input_error(err: &anyhow::Error) -> bool {
-    err.chain()
-        .any(|e| e.is::<InputError>() || e.is::<LoadSceneError>() || e.is::<GenerateError>() || matches!(e.downcast_ref::<RenderError>(), Some(RenderError::Size { .. })))
+    err.chain().any(|e| {
+        e.is::<InputError>()
+            || e.is::<LoadSceneError>()
+            || e.is::<GenerateError>()
+            || matches!(
+                e.downcast_ref::<RenderError>(),
+                Some(RenderError::Size { .. })
+            )
+    })
 }

@@ -48,7 +48,11 @@ pub struct RenderArgs {
 }
 
 fn parse_pose(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| pose_help(s))?;
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| pose_help(s))?;
     match v[..] {
         [x, y, yaw] if v.iter().all(|f| f.is_finite()) => Ok([x, y, yaw]),
         _ => Err(pose_help(s)),
@@ -64,20 +68,37 @@ pub fn run(a: RenderArgs) -> anyhow::Result<ExitCode> {
     let episode = match &a.episode {
         Some(id) => Some(scene.episode(id).ok_or_else(|| {
             let ids: Vec<&str> = scene.episodes.iter().map(|e| e.id.as_str()).collect();
-            InputError(format!("{}: no episode {id:?}; the scene has: {}", a.scene.display(), ids.join(", ")))
+            InputError(format!(
+                "{}: no episode {id:?}; the scene has: {}",
+                a.scene.display(),
+                ids.join(", ")
+            ))
         })?),
         None => None,
     };
     if !(a.fov > 1.0 && a.fov < 179.0) {
-        return Err(InputError(format!("--fov {} is out of range: use 1 to 179 degrees", a.fov)).into());
+        return Err(InputError(format!(
+            "--fov {} is out of range: use 1 to 179 degrees",
+            a.fov
+        ))
+        .into());
     }
     if !(a.ppm > 0.0 && a.ppm <= 200.0) {
-        return Err(InputError(format!("--ppm {} is out of range: use up to 200 pixels per metre", a.ppm)).into());
+        return Err(InputError(format!(
+            "--ppm {} is out of range: use up to 200 pixels per metre",
+            a.ppm
+        ))
+        .into());
     }
     let mut renderer = Renderer::new(RendererConfig::default())?;
     eprintln!("adapter: {}", renderer.adapter());
     renderer.upload_scene(&scene);
-    let camera = CameraConfig { width: a.width, height: a.height, hfov_deg: a.fov, ..CameraConfig::default() };
+    let camera = CameraConfig {
+        width: a.width,
+        height: a.height,
+        hfov_deg: a.fov,
+        ..CameraConfig::default()
+    };
     let mut image = if a.map {
         if a.pose.is_some() {
             return Err(InputError("give either --pose or --map, not both".into()).into());
@@ -93,22 +114,34 @@ pub fn run(a: RenderArgs) -> anyhow::Result<ExitCode> {
         }
         map.image
     } else {
-        let pose = match (a.pose, episode) {
-            (Some([x, y, yaw]), _) => ViewPose::new(x, y, yaw.to_radians()),
-            (None, Some(e)) => ViewPose::from_scene(&e.goal),
-            (None, None) => {
-                return Err(InputError("say what to render: --pose X,Y,YAW, --episode ID (its goal image) or --map".into()).into())
-            }
-        };
+        let pose =
+            match (a.pose, episode) {
+                (Some([x, y, yaw]), _) => ViewPose::new(x, y, yaw.to_radians()),
+                (None, Some(e)) => ViewPose::from_scene(&e.goal),
+                (None, None) => return Err(InputError(
+                    "say what to render: --pose X,Y,YAW, --episode ID (its goal image) or --map"
+                        .into(),
+                )
+                .into()),
+            };
         renderer.render_view(pose, &camera)?
     };
     if a.noise > 0.0 {
-        SensorNoise { std_levels: a.noise, seed: a.seed }.apply(&mut image, 0);
+        SensorNoise {
+            std_levels: a.noise,
+            seed: a.seed,
+        }
+        .apply(&mut image, 0);
     }
     if let Some(dir) = a.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     image.save_png(&a.output)?;
-    println!("wrote {} ({} x {})", a.output.display(), image.width, image.height);
+    println!(
+        "wrote {} ({} x {})",
+        a.output.display(),
+        image.width,
+        image.height
+    );
     Ok(ExitCode::SUCCESS)
 }
