@@ -28,6 +28,9 @@ pub struct EpisodeConfig {
     pub keep_straight: f64,
     /// Clearance between the robot body and obstacles at start and goal (m).
     pub clearance: f64,
+    /// Free floor the goal pose must look out on (m): the robot could drive
+    /// this far straight ahead, so the goal image shows a place, not a wall.
+    pub goal_view_clearance: f64,
 }
 
 impl Default for EpisodeConfig {
@@ -38,6 +41,7 @@ impl Default for EpisodeConfig {
             straight_ratio: 1.1,
             keep_straight: 0.3,
             clearance: 0.15,
+            goal_view_clearance: 1.5,
         }
     }
 }
@@ -110,6 +114,13 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             let yaw = (arrive + rng.random_range(-30.0..30.0f64)).round();
             let goal = Pose::new(goal_xy.x, goal_xy.y, wrap_deg(yaw));
             if !fits(start) || !fits(goal) {
+                continue;
+            }
+            let ahead = [
+                goal.x + cfg.goal_view_clearance * goal.yaw().cos(),
+                goal.y + cfg.goal_view_clearance * goal.yaw().sin(),
+            ];
+            if !grid.segment_free(goal.xy(), ahead) {
                 continue;
             }
             out.push(Episode {
