@@ -1,11 +1,16 @@
 //! wmnav: a headless closed-loop testbed for image-goal navigation with
 //! latent world models. This root crate wires the member crates together and
-//! holds the orchestration the CLI runs (benchmarks now; episodes, recording
-//! and evaluation as they arrive).
+//! holds the orchestration the CLI runs: agents, executors, the episode
+//! runner, scoring, suites, evaluation, reports and benchmarks.
 
+pub mod agent;
 pub mod bench;
+pub mod episode;
+pub mod executor;
 pub mod machine;
+pub mod scoring;
 
+pub use wmnav_planner as planner;
 pub use wmnav_renderer as renderer;
 pub use wmnav_scenes as scenes;
 pub use wmnav_sim as sim;

@@ -1,1 +1,13 @@
-//! Frozen encoders, the latent world model, its losses and training, and CEM planning (issues 5-7; not built yet).
+//! wmnav's planning side. It knows nothing of the simulator or the renderer:
+//! it sees images, feature tensors and action vectors only.
+//!
+//! Now: SE(2) body-frame actions and their dead reckoning (`se2`), and the
+//! unicycle prior that CEM samples from and the random agent drives with
+//! (`unicycle_prior`). To come (issues 5-7): frozen encoders, the world
+//! model, its losses and training, CEM and the offline metrics.
+
+pub mod se2;
+pub mod unicycle_prior;
+
+pub use se2::{Action, Waypoint};
+pub use unicycle_prior::UnicyclePrior;

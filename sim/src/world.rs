@@ -6,6 +6,7 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 
+use rapier2d::parry::query::NonlinearRigidMotion;
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
 use wmnav_scenes::geometry::{obstacles, ObstacleSource, Shape};
@@ -164,6 +165,8 @@ impl SimWorld {
                 .friction(0.0)
                 .active_events(ActiveEvents::COLLISION_EVENTS),
         );
+        // Build the broad phase now, so shape casts see the obstacles before the first step.
+        world.detect_collisions(&(), &());
         SimWorld {
             world,
             body,
@@ -235,6 +238,37 @@ impl SimWorld {
                     p.collider1
                 }
             })
+    }
+
+    /// Sweeps the body, grown by `margin` on every side, along the motion that
+    /// holding `command` for one planner step would produce from the current
+    /// state: tick by tick, with the drive's acceleration limits and the same
+    /// per-tick translation + rotation that the physics integrates, each tick a
+    /// parry2d non-linear shape cast against every obstacle. Returns the time
+    /// (s) of the first contact, or `None` when the step is clear. Contacts the
+    /// body is already in and moving away from do not count.
+    pub fn first_contact_along(&self, command: VelocityCommand, margin: f64) -> Option<f64> {
+        let fp = self.config.robot.footprint;
+        let shape = rapier2d::parry::shape::Cuboid::new(Vector::new(
+            (fp.length / 2.0 + margin) as Real,
+            (fp.width / 2.0 + margin) as Real,
+        ));
+        let dt = 1.0 / self.config.physics_hz as f64;
+        let filter = QueryFilter::default().exclude_rigid_body(self.body);
+        let mut pose = self.pose();
+        let mut velocity = self.velocity;
+        for k in 0..self.config.ticks_per_step() {
+            velocity = limited(velocity, command, &self.config.robot, dt);
+            let (s, c) = pose.yaw.sin_cos();
+            let linvel = Vector::new((velocity.v * c) as Real, (velocity.v * s) as Real);
+            let start = Pose::new(Vector::new(pose.x as Real, pose.y as Real), pose.yaw as Real);
+            let motion = NonlinearRigidMotion::new(start, Vector::ZERO, linvel, velocity.omega as Real);
+            if let Some((_, hit)) = self.world.cast_shape_nonlinear(&motion, &shape, 0.0, dt as Real, false, filter) {
+                return Some(k as f64 * dt + hit.time_of_impact as f64);
+            }
+            pose = Pose2::new(pose.x + velocity.v * c * dt, pose.y + velocity.v * s * dt, pose.yaw + velocity.omega * dt);
+        }
+        None
     }
 
     /// Runs one planner step (`step_dt` seconds of physics) holding `command`.

@@ -1,0 +1,103 @@
+//! The unicycle kinematic prior (paper appendix B.5): forward speed and yaw
+//! rate sequences with AR(1)-correlated Gaussian noise, converted to SE(2)
+//! actions. CEM samples its candidates from it; the random agent drives with it.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::se2::Action;
+
+/// Gaussian over (v, omega) per step with AR(1) correlation in time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnicyclePrior {
+    /// Mean forward speed, m/s.
+    pub v_mean: f64,
+    /// Standard deviation of forward speed, m/s.
+    pub v_std: f64,
+    /// Standard deviation of yaw rate, rad/s (mean 0).
+    pub omega_std: f64,
+    /// AR(1) correlation between consecutive steps (paper: 0.5).
+    pub rho: f64,
+    /// Speed limits the samples are clipped to (Husky: 1.0 m/s, 1.5 rad/s).
+    pub v_max: f64,
+    /// Yaw-rate limit, rad/s.
+    pub omega_max: f64,
+    /// Step duration, s (DESIGN.md: 0.5).
+    pub dt: f64,
+}
+
+impl Default for UnicyclePrior {
+    fn default() -> Self {
+        UnicyclePrior { v_mean: 0.5, v_std: 0.35, omega_std: 0.7, rho: 0.5, v_max: 1.0, omega_max: 1.5, dt: 0.5 }
+    }
+}
+
+impl UnicyclePrior {
+    /// Samples `horizon` (v, omega) pairs.
+    pub fn sample_velocities(&self, rng: &mut ChaCha8Rng, horizon: usize) -> Vec<(f64, f64)> {
+        let innov = (1.0 - self.rho * self.rho).max(0.0).sqrt();
+        let (mut ev, mut ew) = (gaussian(rng), gaussian(rng));
+        (0..horizon)
+            .map(|t| {
+                if t > 0 {
+                    ev = self.rho * ev + innov * gaussian(rng);
+                    ew = self.rho * ew + innov * gaussian(rng);
+                }
+                let v = (self.v_mean + self.v_std * ev).clamp(0.0, self.v_max);
+                let w = (self.omega_std * ew).clamp(-self.omega_max, self.omega_max);
+                (v, w)
+            })
+            .collect()
+    }
+
+    /// Samples a plan of `horizon` actions.
+    pub fn sample(&self, rng: &mut ChaCha8Rng, horizon: usize) -> Vec<Action> {
+        self.sample_velocities(rng, horizon).into_iter().map(|(v, w)| Action::from_unicycle(v, w, self.dt)).collect()
+    }
+
+    /// A seeded generator for this prior.
+    pub fn rng(seed: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(seed)
+    }
+}
+
+/// A standard normal sample (Box-Muller).
+pub fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ar1_has_the_set_lag_one_correlation() {
+        let p = UnicyclePrior { v_max: 100.0, omega_max: 100.0, ..UnicyclePrior::default() };
+        let mut rng = UnicyclePrior::rng(1);
+        let (mut num, mut den) = (0.0, 0.0);
+        for _ in 0..4000 {
+            let s = p.sample_velocities(&mut rng, 8);
+            for t in 1..8 {
+                num += s[t].1 * s[t - 1].1;
+                den += s[t - 1].1 * s[t - 1].1;
+            }
+        }
+        let rho = num / den;
+        assert!((rho - 0.5).abs() < 0.03, "lag-1 correlation {rho}");
+    }
+
+    #[test]
+    fn samples_respect_limits_and_seed() {
+        let p = UnicyclePrior::default();
+        let a = p.sample(&mut UnicyclePrior::rng(3), 6);
+        let b = p.sample(&mut UnicyclePrior::rng(3), 6);
+        assert_eq!(a, b);
+        for s in p.sample_velocities(&mut UnicyclePrior::rng(4), 200) {
+            assert!(s.0 >= 0.0 && s.0 <= 1.0 && s.1.abs() <= 1.5);
+        }
+    }
+}

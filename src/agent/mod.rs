@@ -1,0 +1,75 @@
+//! The agent interface of the closed loop, and the built-in agents.
+//!
+//! Each step an agent sees the current RGB frame and the goal image and
+//! returns a plan of body-frame SE(2) actions (DESIGN.md "Actions") or STOP.
+//! Privileged agents may also read the true state and the scene; they say so
+//! in their name (`oracle*`) and `privileged()`, and reports mark them.
+
+mod oracle;
+mod random;
+mod registry;
+
+pub use oracle::{OracleAgent, OracleConfig};
+pub use random::{RandomAgent, RandomConfig};
+pub use registry::{make_agent, AgentSpec, UnknownAgent, AGENT_NAMES};
+
+use wmnav_planner::Action;
+use wmnav_renderer::RgbImage;
+use wmnav_scenes::{Episode, Scene};
+use wmnav_sim::Pose2;
+
+/// What an agent is told when an episode starts.
+pub struct EpisodeStart<'a> {
+    /// The episode.
+    pub episode: &'a Episode,
+    /// The scene; only given to privileged agents.
+    pub scene: Option<&'a Scene>,
+    /// The episode's seed (derived from the suite seed and the episode key).
+    pub seed: u64,
+    /// Seconds per step.
+    pub step_dt: f64,
+}
+
+/// The true state, only given to privileged agents.
+#[derive(Clone, Copy, Debug)]
+pub struct PrivilegedState {
+    /// The robot's true pose.
+    pub pose: Pose2,
+    /// The goal pose.
+    pub goal: Pose2,
+}
+
+/// What an agent sees at one step.
+pub struct Observation<'a> {
+    /// Step index from 0.
+    pub step: u32,
+    /// The current first-person frame.
+    pub frame: &'a RgbImage,
+    /// The goal image, rendered at the goal pose with the same camera.
+    pub goal: &'a RgbImage,
+    /// The true state, for privileged agents only.
+    pub state: Option<PrivilegedState>,
+}
+
+/// An agent's answer.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Decision {
+    /// A plan of body-frame actions; the executor carries out the first (receding horizon).
+    Plan(Vec<Action>),
+    /// The agent believes it has arrived.
+    Stop,
+}
+
+/// A navigation agent.
+pub trait Agent: Send {
+    /// Name shown in reports; privileged agents include what they read.
+    fn name(&self) -> String;
+    /// Whether the agent reads the true state and the scene.
+    fn privileged(&self) -> bool {
+        false
+    }
+    /// Called once before the first step of each episode.
+    fn reset(&mut self, start: &EpisodeStart<'_>);
+    /// One decision per step.
+    fn act(&mut self, obs: &Observation<'_>) -> Decision;
+}

@@ -1,0 +1,57 @@
+//! Agents by name, with their settings from a suite file or the command line.
+
+use serde::{Deserialize, Serialize};
+
+use super::{Agent, OracleAgent, OracleConfig, RandomAgent, RandomConfig};
+
+/// The built-in agent names.
+pub const AGENT_NAMES: [&str; 2] = ["oracle", "random"];
+
+/// An agent name and its settings (a TOML table whose keys depend on the agent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSpec {
+    /// `oracle` or `random` (the world-model agent `wm` comes with the planner).
+    pub name: String,
+    /// Agent settings; unknown keys are errors.
+    #[serde(default)]
+    pub settings: toml::Table,
+}
+
+impl AgentSpec {
+    /// An agent with default settings.
+    pub fn named(name: &str) -> Self {
+        AgentSpec { name: name.to_string(), settings: toml::Table::new() }
+    }
+}
+
+/// An agent name or setting that does not exist.
+#[derive(Debug, thiserror::Error)]
+pub enum UnknownAgent {
+    /// No such agent.
+    #[error("unknown agent {0:?}: use one of {names}", names = AGENT_NAMES.join(", "))]
+    Name(String),
+    /// Bad settings.
+    #[error("agent {agent:?}: invalid settings: {message}")]
+    Settings {
+        /// The agent.
+        agent: String,
+        /// What serde said.
+        message: String,
+    },
+}
+
+fn settings<T: for<'de> Deserialize<'de>>(spec: &AgentSpec) -> Result<T, UnknownAgent> {
+    toml::Value::Table(spec.settings.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| UnknownAgent::Settings { agent: spec.name.clone(), message: e.message().to_string() })
+}
+
+/// Builds the agent a spec names.
+pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
+    match spec.name.as_str() {
+        "oracle" => Ok(Box::new(OracleAgent::new(settings::<OracleConfig>(spec)?))),
+        "random" => Ok(Box::new(RandomAgent::new(settings::<RandomConfig>(spec)?))),
+        other => Err(UnknownAgent::Name(other.to_string())),
+    }
+}
