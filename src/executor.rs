@@ -1,8 +1,9 @@
 //! Executors: turn the first action of a plan into the wheel command held for
 //! one step. `direct` tracks the waypoint; `guarded` is the stand-in for the
 //! paper's Nav2 stage (appendix C): it sweeps the body along the motion with
-//! parry2d shape casts and falls back to 75 %, 50 %, 25 %, 10 % of it before
-//! declaring the waypoint blocked.
+//! parry2d shape casts (through the step and the braking after it) and falls
+//! back to 75 %, 50 %, 25 %, 10 % of it before declaring the waypoint blocked,
+//! in which case the robot brakes to a stop.
 
 use serde::{Deserialize, Serialize};
 use wmnav_planner::Action;
@@ -49,7 +50,9 @@ pub struct Execution {
 /// The arc of `action` as a command within the robot's limits, keeping its curvature.
 pub fn command_for(action: &Action, dt: f64, robot: &RobotConfig) -> VelocityCommand {
     let (v, w) = action.to_unicycle(dt);
-    let k = 1f64.min(robot.max_linear_speed / v.abs().max(1e-12)).min(robot.max_angular_speed / w.abs().max(1e-12));
+    let k = 1f64
+        .min(robot.max_linear_speed / v.abs().max(1e-12))
+        .min(robot.max_angular_speed / w.abs().max(1e-12));
     VelocityCommand::new(v * k, w * k)
 }
 
@@ -58,15 +61,30 @@ pub fn execute(kind: ExecutorKind, sim: &SimWorld, action: &Action) -> Execution
     let cfg = sim.config();
     let dt = cfg.step_dt;
     match kind {
-        ExecutorKind::Direct => Execution { command: command_for(action, dt, &cfg.robot), fraction: 1.0, blocked: false },
+        ExecutorKind::Direct => Execution {
+            command: command_for(action, dt, &cfg.robot),
+            fraction: 1.0,
+            blocked: false,
+        },
         ExecutorKind::Guarded => {
             for &k in &GUARDED_FRACTIONS {
                 let command = command_for(&action.scaled(k), dt, &cfg.robot);
-                if sim.first_contact_along(command, GUARD_MARGIN).is_none() {
-                    return Execution { command, fraction: k, blocked: false };
+                if sim
+                    .first_contact_along(command, GUARD_MARGIN, true)
+                    .is_none()
+                {
+                    return Execution {
+                        command,
+                        fraction: k,
+                        blocked: false,
+                    };
                 }
             }
-            Execution { command: VelocityCommand::STOP, fraction: 0.0, blocked: true }
+            Execution {
+                command: VelocityCommand::STOP,
+                fraction: 0.0,
+                blocked: true,
+            }
         }
     }
 }

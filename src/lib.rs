@@ -6,9 +6,13 @@
 pub mod agent;
 pub mod bench;
 pub mod episode;
+pub mod eval;
 pub mod executor;
+pub mod input_error;
 pub mod machine;
+pub mod report;
 pub mod scoring;
+pub mod suite;
 
 pub use wmnav_planner as planner;
 pub use wmnav_renderer as renderer;

@@ -65,7 +65,13 @@ impl Aggregate {
         let rs: Vec<&EpisodeResult> = results.into_iter().collect();
         let n = rs.len();
         let k = rs.iter().filter(|r| r.success).count();
-        let mean = |f: &dyn Fn(&EpisodeResult) -> f64| if n == 0 { 0.0 } else { rs.iter().map(|r| f(r)).sum::<f64>() / n as f64 };
+        let mean = |f: &dyn Fn(&EpisodeResult) -> f64| {
+            if n == 0 {
+                0.0
+            } else {
+                rs.iter().map(|r| f(r)).sum::<f64>() / n as f64
+            }
+        };
         let (lo, hi) = wilson_interval(k, n);
         Aggregate {
             episodes: n,
@@ -102,7 +108,10 @@ mod tests {
     fn wilson_interval_matches_known_values() {
         // 8 of 10: (0.490, 0.943).
         let (lo, hi) = wilson_interval(8, 10);
-        assert!((lo - 0.4902).abs() < 1e-3 && (hi - 0.9433).abs() < 1e-3, "{lo} {hi}");
+        assert!(
+            (lo - 0.4902).abs() < 1e-3 && (hi - 0.9433).abs() < 1e-3,
+            "{lo} {hi}"
+        );
         let (lo, hi) = wilson_interval(0, 5);
         assert!(lo == 0.0 && (hi - 0.4345).abs() < 1e-3, "{hi}");
         let (lo, hi) = wilson_interval(10, 10);

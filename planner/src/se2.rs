@@ -21,11 +21,21 @@ pub struct Action {
 impl Action {
     /// From a displacement and a heading change in radians.
     pub fn new(dx: f64, dy: f64, dtheta: f64) -> Self {
-        Action { dx, dy, sin_dtheta: dtheta.sin(), cos_dtheta: dtheta.cos() }
+        Action {
+            dx,
+            dy,
+            sin_dtheta: dtheta.sin(),
+            cos_dtheta: dtheta.cos(),
+        }
     }
 
     /// Standing still.
-    pub const IDLE: Action = Action { dx: 0.0, dy: 0.0, sin_dtheta: 0.0, cos_dtheta: 1.0 };
+    pub const IDLE: Action = Action {
+        dx: 0.0,
+        dy: 0.0,
+        sin_dtheta: 0.0,
+        cos_dtheta: 1.0,
+    };
 
     /// The heading change in radians, in (-pi, pi].
     pub fn dtheta(&self) -> f64 {
@@ -71,7 +81,10 @@ impl Action {
         }
         if self.dx < 0.0 {
             // Reversing along an arc mirrors driving forward: (v, w) -> (-v, -w) maps dx -> -dx.
-            let mirrored = Action { dx: -self.dx, ..*self };
+            let mirrored = Action {
+                dx: -self.dx,
+                ..*self
+            };
             let (v, w) = mirrored.to_unicycle(dt);
             return (-v, -w);
         }
@@ -96,12 +109,20 @@ pub struct Waypoint {
 
 /// Dead-reckons a plan: waypoint `t` is the pose after actions `0..=t`.
 pub fn dead_reckon(actions: &[Action]) -> Vec<Waypoint> {
-    let mut p = Waypoint { x: 0.0, y: 0.0, theta: 0.0 };
+    let mut p = Waypoint {
+        x: 0.0,
+        y: 0.0,
+        theta: 0.0,
+    };
     actions
         .iter()
         .map(|a| {
             let (s, c) = p.theta.sin_cos();
-            p = Waypoint { x: p.x + c * a.dx - s * a.dy, y: p.y + s * a.dx + c * a.dy, theta: p.theta + a.dtheta() };
+            p = Waypoint {
+                x: p.x + c * a.dx - s * a.dy,
+                y: p.y + s * a.dx + c * a.dy,
+                theta: p.theta + a.dtheta(),
+            };
             p
         })
         .collect()
@@ -123,18 +144,28 @@ mod tests {
         for &(v, w) in &[(1.0, 0.0), (0.8, 0.9), (0.5, -1.4), (0.0, 1.0), (-0.3, 0.2)] {
             let a = Action::from_unicycle(v, w, 0.5);
             let (v2, w2) = a.to_unicycle(0.5);
-            assert!((v - v2).abs() < 1e-9 && (w - w2).abs() < 1e-9, "{v},{w} -> {v2},{w2}");
+            assert!(
+                (v - v2).abs() < 1e-9 && (w - w2).abs() < 1e-9,
+                "{v},{w} -> {v2},{w2}"
+            );
         }
     }
 
     #[test]
     fn dead_reckoning_composes() {
         // Four quarter turns of a circle of radius 1 return to the start.
-        let q = Action::from_unicycle(std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, 1.0);
+        let q = Action::from_unicycle(
+            std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_2,
+            1.0,
+        );
         let w = dead_reckon(&[q; 4]);
         assert!((w[0].x - 1.0).abs() < 1e-9 && (w[0].y - 1.0).abs() < 1e-9);
         assert!(w[3].x.abs() < 1e-9 && w[3].y.abs() < 1e-9);
-        let r = relative_action([1.0, 2.0, 0.5], [1.0 + 0.5f64.cos(), 2.0 + 0.5f64.sin(), 0.7]);
+        let r = relative_action(
+            [1.0, 2.0, 0.5],
+            [1.0 + 0.5f64.cos(), 2.0 + 0.5f64.sin(), 0.7],
+        );
         assert!((r.dx - 1.0).abs() < 1e-9 && r.dy.abs() < 1e-9 && (r.dtheta() - 0.2).abs() < 1e-9);
     }
 }

@@ -30,7 +30,15 @@ pub struct UnicyclePrior {
 
 impl Default for UnicyclePrior {
     fn default() -> Self {
-        UnicyclePrior { v_mean: 0.5, v_std: 0.35, omega_std: 0.7, rho: 0.5, v_max: 1.0, omega_max: 1.5, dt: 0.5 }
+        UnicyclePrior {
+            v_mean: 0.5,
+            v_std: 0.35,
+            omega_std: 0.7,
+            rho: 0.5,
+            v_max: 1.0,
+            omega_max: 1.5,
+            dt: 0.5,
+        }
     }
 }
 
@@ -54,7 +62,10 @@ impl UnicyclePrior {
 
     /// Samples a plan of `horizon` actions.
     pub fn sample(&self, rng: &mut ChaCha8Rng, horizon: usize) -> Vec<Action> {
-        self.sample_velocities(rng, horizon).into_iter().map(|(v, w)| Action::from_unicycle(v, w, self.dt)).collect()
+        self.sample_velocities(rng, horizon)
+            .into_iter()
+            .map(|(v, w)| Action::from_unicycle(v, w, self.dt))
+            .collect()
     }
 
     /// A seeded generator for this prior.
@@ -76,7 +87,11 @@ mod tests {
 
     #[test]
     fn ar1_has_the_set_lag_one_correlation() {
-        let p = UnicyclePrior { v_max: 100.0, omega_max: 100.0, ..UnicyclePrior::default() };
+        let p = UnicyclePrior {
+            v_max: 100.0,
+            omega_max: 100.0,
+            ..UnicyclePrior::default()
+        };
         let mut rng = UnicyclePrior::rng(1);
         let (mut num, mut den) = (0.0, 0.0);
         for _ in 0..4000 {

@@ -111,6 +111,20 @@ impl RgbImage {
         out
     }
 
+    /// Nearest-neighbour scaling to `width x height`.
+    pub fn resized(&self, width: u32, height: u32) -> RgbImage {
+        let mut out = RgbImage::new(width.max(1), height.max(1), [0, 0, 0]);
+        for y in 0..out.height {
+            let sy = (y as u64 * self.height as u64 / out.height as u64) as u32;
+            for x in 0..out.width {
+                let sx = (x as u64 * self.width as u64 / out.width as u64) as u32;
+                let p = self.get(sx.min(self.width - 1), sy.min(self.height - 1));
+                out.put(x as i64, y as i64, p);
+            }
+        }
+        out
+    }
+
     /// Largest per-channel difference and mean absolute difference to another image of the same size.
     pub fn difference(&self, other: &RgbImage) -> Option<(u8, f64)> {
         if self.width != other.width || self.height != other.height {

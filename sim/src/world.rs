@@ -17,6 +17,10 @@ use crate::odometry::{Odometry, OdometryNoise};
 use crate::pose::Pose2;
 use crate::robot::RobotConfig;
 
+/// A contact is a collision when the solver removes at least this much
+/// approach speed (m/s) from the body.
+pub const COLLISION_SPEED: f64 = 0.01;
+
 /// Simulator settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -228,9 +232,19 @@ impl SimWorld {
     }
 
     fn touching(&self) -> impl Iterator<Item = ColliderHandle> + '_ {
+        // Solver contacts include speculative ones up to the prediction
+        // distance (2 cm) away. A collision is a contact in which the solver
+        // had to take at least COLLISION_SPEED of approach speed out of the
+        // body (impulse / mass), or actual overlap; passing an obstacle a
+        // centimetre away is not one.
+        let min_impulse = (COLLISION_SPEED * self.config.robot.mass) as Real;
         self.world
             .contact_pairs_with(self.collider)
-            .filter(|p| p.has_any_active_contact())
+            .filter(move |p| {
+                p.has_any_active_contact()
+                    && (p.total_impulse_magnitude() > min_impulse
+                        || p.find_deepest_contact().is_some_and(|(_, c)| c.dist <= 0.0))
+            })
             .map(move |p| {
                 if p.collider1 == self.collider {
                     p.collider2
@@ -244,29 +258,79 @@ impl SimWorld {
     /// holding `command` for one planner step would produce from the current
     /// state: tick by tick, with the drive's acceleration limits and the same
     /// per-tick translation + rotation that the physics integrates, each tick a
-    /// parry2d non-linear shape cast against every obstacle. Returns the time
-    /// (s) of the first contact, or `None` when the step is clear. Contacts the
-    /// body is already in and moving away from do not count.
-    pub fn first_contact_along(&self, command: VelocityCommand, margin: f64) -> Option<f64> {
+    /// parry2d non-linear shape cast against every obstacle. With `then_brake`
+    /// the sweep goes on through braking to a standstill after the step, so an
+    /// accepted step always leaves room to stop. Returns the time (s) of the
+    /// first contact, or `None` when the motion is clear. Contacts the body is
+    /// already in and moving away from do not count.
+    pub fn first_contact_along(
+        &self,
+        command: VelocityCommand,
+        margin: f64,
+        then_brake: bool,
+    ) -> Option<f64> {
         let fp = self.config.robot.footprint;
-        let shape = rapier2d::parry::shape::Cuboid::new(Vector::new(
-            (fp.length / 2.0 + margin) as Real,
-            (fp.width / 2.0 + margin) as Real,
-        ));
-        let dt = 1.0 / self.config.physics_hz as f64;
+        let grown = |m: f64| {
+            rapier2d::parry::shape::Cuboid::new(Vector::new(
+                (fp.length / 2.0 + m) as Real,
+                (fp.width / 2.0 + m) as Real,
+            ))
+        };
         let filter = QueryFilter::default().exclude_rigid_body(self.body);
-        let mut pose = self.pose();
+        let now = self.pose();
+        let here = Pose::new(Vector::new(now.x as Real, now.y as Real), now.yaw as Real);
+        // A cast ignores an overlap that exists from the start, so where the
+        // margin already overlaps an obstacle, sweep with the largest smaller
+        // margin that does not. The physics stops the body about a contact
+        // skin (up to rapier's 2 cm prediction distance) short of obstacles,
+        // so the margins below it matter.
+        let shape = [margin, 0.02, 0.01, 0.005, 0.0]
+            .into_iter()
+            .filter(|m| *m <= margin)
+            .map(grown)
+            .find(|s| self.world.intersect_shape(here, s, filter).next().is_none())
+            .unwrap_or_else(|| grown(0.0));
+        let dt = 1.0 / self.config.physics_hz as f64;
+        let mut pose = now;
         let mut velocity = self.velocity;
-        for k in 0..self.config.ticks_per_step() {
-            velocity = limited(velocity, command, &self.config.robot, dt);
+        let step_ticks = self.config.ticks_per_step();
+        let r = &self.config.robot;
+        // Enough ticks to brake from top speed and top yaw rate.
+        let brake_ticks = if then_brake {
+            ((r.max_linear_speed / r.max_linear_accel)
+                .max(r.max_angular_speed / r.max_angular_accel)
+                / dt)
+                .ceil() as u32
+                + 1
+        } else {
+            0
+        };
+        for k in 0..step_ticks + brake_ticks {
+            let target = if k < step_ticks {
+                command
+            } else {
+                VelocityCommand::STOP
+            };
+            velocity = limited(velocity, target, &self.config.robot, dt);
             let (s, c) = pose.yaw.sin_cos();
             let linvel = Vector::new((velocity.v * c) as Real, (velocity.v * s) as Real);
-            let start = Pose::new(Vector::new(pose.x as Real, pose.y as Real), pose.yaw as Real);
-            let motion = NonlinearRigidMotion::new(start, Vector::ZERO, linvel, velocity.omega as Real);
-            if let Some((_, hit)) = self.world.cast_shape_nonlinear(&motion, &shape, 0.0, dt as Real, false, filter) {
+            let start = Pose::new(
+                Vector::new(pose.x as Real, pose.y as Real),
+                pose.yaw as Real,
+            );
+            let motion =
+                NonlinearRigidMotion::new(start, Vector::ZERO, linvel, velocity.omega as Real);
+            if let Some((_, hit)) = self
+                .world
+                .cast_shape_nonlinear(&motion, &shape, 0.0, dt as Real, false, filter)
+            {
                 return Some(k as f64 * dt + hit.time_of_impact as f64);
             }
-            pose = Pose2::new(pose.x + velocity.v * c * dt, pose.y + velocity.v * s * dt, pose.yaw + velocity.omega * dt);
+            pose = Pose2::new(
+                pose.x + velocity.v * c * dt,
+                pose.y + velocity.v * s * dt,
+                pose.yaw + velocity.omega * dt,
+            );
         }
         None
     }

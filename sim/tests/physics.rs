@@ -239,13 +239,30 @@ fn sweep_finds_the_wall_ahead_and_clears_open_motion() {
     let scene = room_with_wall_at_x(5.0);
     let w = SimWorld::new(&scene, Pose2::new(3.0, 10.0, 0.0), SimConfig::default());
     // Half a second at up to 1 m/s from rest covers well under the 1.4 m to the wall face.
-    assert_eq!(w.first_contact_along(VelocityCommand::new(1.0, 0.0), 0.05), None);
+    assert_eq!(
+        w.first_contact_along(VelocityCommand::new(1.0, 0.0), 0.05, false),
+        None
+    );
     // Turning away from the wall or driving back is clear too.
-    assert_eq!(w.first_contact_along(VelocityCommand::new(-1.0, 0.5), 0.05), None);
+    assert_eq!(
+        w.first_contact_along(VelocityCommand::new(-1.0, 0.5), 0.05, false),
+        None
+    );
     let w = SimWorld::new(&scene, Pose2::new(4.1, 10.0, 0.0), SimConfig::default());
     // Nose at 4.595, wall face at 4.9, margin 0.05: contact after about 0.25 m of travel.
-    let t = w.first_contact_along(VelocityCommand::new(1.0, 0.0), 0.05).expect("the wall is hit");
+    let t = w
+        .first_contact_along(VelocityCommand::new(1.0, 0.0), 0.05, false)
+        .expect("the wall is hit");
     assert!(t > 0.2 && t < 0.5, "time of impact {t}");
+    // 0.455 m from the grown nose to the wall: a step from rest covers 0.33 m, braking adds 0.17 m.
+    let w = SimWorld::new(&scene, Pose2::new(3.9, 10.0, 0.0), SimConfig::default());
+    assert_eq!(
+        w.first_contact_along(VelocityCommand::new(1.0, 0.0), 0.05, false),
+        None
+    );
+    assert!(w
+        .first_contact_along(VelocityCommand::new(1.0, 0.0), 0.05, true)
+        .is_some());
     // The sweep predicts what the physics then does.
     let mut w2 = SimWorld::new(&scene, Pose2::new(4.1, 10.0, 0.0), SimConfig::default());
     assert!(w2.step(VelocityCommand::new(1.0, 0.0)).collided);

@@ -30,7 +30,14 @@ pub struct OracleConfig {
 
 impl Default for OracleConfig {
     fn default() -> Self {
-        OracleConfig { lookahead: 0.8, max_speed: 1.0, max_turn: 1.5, turn_in_place_deg: 45.0, arrive_radius: 0.25, clearance: 0.6 }
+        OracleConfig {
+            lookahead: 0.8,
+            max_speed: 1.0,
+            max_turn: 1.5,
+            turn_in_place_deg: 45.0,
+            arrive_radius: 0.25,
+            clearance: 0.6,
+        }
     }
 }
 
@@ -48,7 +55,15 @@ pub struct OracleAgent {
 impl OracleAgent {
     /// An oracle with these settings.
     pub fn new(config: OracleConfig) -> Self {
-        OracleAgent { config, grid: None, fallback: None, obstacles: Vec::new(), bounds: None, dt: 0.5, last_pose: None }
+        OracleAgent {
+            config,
+            grid: None,
+            fallback: None,
+            obstacles: Vec::new(),
+            bounds: None,
+            dt: 0.5,
+            last_pose: None,
+        }
     }
 
     fn path(&self, from: [f64; 2], to: [f64; 2]) -> Option<Vec<[f64; 2]>> {
@@ -97,9 +112,17 @@ impl OracleAgent {
 impl OracleAgent {
     /// Distance from a point to the nearest obstacle or bound.
     fn clearance(&self, p: [f64; 2]) -> f64 {
-        let mut d = self.obstacles.iter().map(|o| o.shape.signed_distance(p)).fold(f64::INFINITY, f64::min);
+        let mut d = self
+            .obstacles
+            .iter()
+            .map(|o| o.shape.signed_distance(p))
+            .fold(f64::INFINITY, f64::min);
         if let Some(b) = self.bounds {
-            d = d.min(p[0] - b.min[0]).min(b.max[0] - p[0]).min(p[1] - b.min[1]).min(b.max[1] - p[1]);
+            d = d
+                .min(p[0] - b.min[0])
+                .min(b.max[0] - p[0])
+                .min(p[1] - b.min[1])
+                .min(b.max[1] - p[1]);
         }
         d
     }
@@ -124,14 +147,16 @@ impl OracleAgent {
         if here >= swing || self.obstacles.is_empty() {
             return (0.0, in_place.0);
         }
-        self.shuffle(pose, target, alpha).unwrap_or((0.0, in_place.0))
+        self.shuffle(pose, target, alpha)
+            .unwrap_or((0.0, in_place.0))
     }
 
     /// A short forward or backward arc that gains clearance and heads towards
     /// `target`, if one keeps the body clear.
     fn shuffle(&self, pose: Pose2, target: [f64; 2], alpha: f64) -> Option<(f64, f64)> {
         let here = self.clearance(pose.xy());
-        let angle_to = |p: Pose2| wrap_angle((target[1] - p.y).atan2(target[0] - p.x) - p.yaw).abs();
+        let angle_to =
+            |p: Pose2| wrap_angle((target[1] - p.y).atan2(target[0] - p.x) - p.yaw).abs();
         let mut best: Option<(f64, (f64, f64))> = None;
         for v in [0.3, -0.3] {
             for w in [-1.2, 0.0, 1.2] {
@@ -167,7 +192,10 @@ fn point_along(path: &[[f64; 2]], dist: f64) -> [f64; 2] {
         let seg = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
         if seg >= left && seg > 0.0 {
             let t = left / seg;
-            return [w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1])];
+            return [
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+            ];
         }
         left -= seg;
     }
@@ -188,7 +216,13 @@ impl Agent for OracleAgent {
         self.last_pose = None;
         if let Some(scene) = start.scene {
             let base = OccupancyConfig::default();
-            self.grid = Some(OccupancyGrid::build(scene, &OccupancyConfig { inflation: self.config.clearance, ..base }));
+            self.grid = Some(OccupancyGrid::build(
+                scene,
+                &OccupancyConfig {
+                    inflation: self.config.clearance,
+                    ..base
+                },
+            ));
             self.fallback = Some(OccupancyGrid::build(scene, &base));
             self.obstacles = obstacles(scene);
             self.bounds = Some(scene.bounds);
@@ -200,12 +234,19 @@ impl Agent for OracleAgent {
             return Decision::Stop;
         };
         // The executor refused the last step (no motion at all): shuffle out of the spot.
-        let stuck = self.last_pose.is_some_and(|p| p.distance(&state.pose) < 0.005 && p.heading_error(&state.pose) < 0.005);
+        let stuck = self.last_pose.is_some_and(|p| {
+            p.distance(&state.pose) < 0.005 && p.heading_error(&state.pose) < 0.005
+        });
         self.last_pose = Some(state.pose);
         let (v, w) = if stuck && state.pose.distance(&state.goal) > self.config.arrive_radius {
-            let target = self.path(state.pose.xy(), state.goal.xy()).map_or(state.goal.xy(), |p| point_along(&p, 0.8));
-            let alpha = wrap_angle((target[1] - state.pose.y).atan2(target[0] - state.pose.x) - state.pose.yaw);
-            self.shuffle(state.pose, target, alpha).unwrap_or_else(|| self.command(state.pose, state.goal))
+            let target = self
+                .path(state.pose.xy(), state.goal.xy())
+                .map_or(state.goal.xy(), |p| point_along(&p, 0.8));
+            let alpha = wrap_angle(
+                (target[1] - state.pose.y).atan2(target[0] - state.pose.x) - state.pose.yaw,
+            );
+            self.shuffle(state.pose, target, alpha)
+                .unwrap_or_else(|| self.command(state.pose, state.goal))
         } else {
             self.command(state.pose, state.goal)
         };

@@ -24,7 +24,10 @@ pub struct RandomAgent {
 impl RandomAgent {
     /// A random agent.
     pub fn new(config: RandomConfig) -> Self {
-        RandomAgent { config, rng: UnicyclePrior::rng(0) }
+        RandomAgent {
+            config,
+            rng: UnicyclePrior::rng(0),
+        }
     }
 }
 

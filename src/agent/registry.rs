@@ -21,7 +21,10 @@ pub struct AgentSpec {
 impl AgentSpec {
     /// An agent with default settings.
     pub fn named(name: &str) -> Self {
-        AgentSpec { name: name.to_string(), settings: toml::Table::new() }
+        AgentSpec {
+            name: name.to_string(),
+            settings: toml::Table::new(),
+        }
     }
 }
 
@@ -44,7 +47,10 @@ pub enum UnknownAgent {
 fn settings<T: for<'de> Deserialize<'de>>(spec: &AgentSpec) -> Result<T, UnknownAgent> {
     toml::Value::Table(spec.settings.clone())
         .try_into()
-        .map_err(|e: toml::de::Error| UnknownAgent::Settings { agent: spec.name.clone(), message: e.message().to_string() })
+        .map_err(|e: toml::de::Error| UnknownAgent::Settings {
+            agent: spec.name.clone(),
+            message: e.message().to_string(),
+        })
 }
 
 /// Builds the agent a spec names.

@@ -1,13 +1,12 @@
 //! Marks errors caused by the user's input (exit code 2) apart from failures of the run (exit code 1).
 
+use wmnav::agent::UnknownAgent;
+use wmnav::eval::ResultsFileError;
+pub use wmnav::input_error::InputError;
+use wmnav::suite::SuiteError;
 use wmnav_renderer::RenderError;
 use wmnav_scenes::generate::GenerateError;
 use wmnav_scenes::LoadSceneError;
-
-/// An error in what the user gave: a flag, a file, a name.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct InputError(pub String);
 
 /// Whether any error in the chain is the user's input.
 pub fn is_input_error(err: &anyhow::Error) -> bool {
@@ -15,6 +14,9 @@ pub fn is_input_error(err: &anyhow::Error) -> bool {
         e.is::<InputError>()
             || e.is::<LoadSceneError>()
             || e.is::<GenerateError>()
+            || e.is::<SuiteError>()
+            || e.is::<UnknownAgent>()
+            || e.is::<ResultsFileError>()
             || matches!(
                 e.downcast_ref::<RenderError>(),
                 Some(RenderError::Size { .. })

@@ -1,6 +1,7 @@
 //! Flag definitions and dispatch of every `wmnav` subcommand.
 
 mod bench_cmd;
+mod eval_cmd;
 mod input_error;
 mod render_cmd;
 mod scene_cmd;
@@ -24,6 +25,14 @@ enum Command {
     /// Generate, check and inspect scene files.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
+    /// Run a suite's episodes headless and score them (results.jsonl, report.md, pictures).
+    Eval(eval_cmd::EvalArgs),
+    /// Merge the folders of independent shards into one run.
+    Merge(eval_cmd::MergeArgs),
+    /// Run a suite and compare each scene's success rate with a baseline; exit 1 on a regression.
+    Regress(eval_cmd::RegressArgs),
+    /// Run one episode and write its pictures, GIF and per-step log.
+    Episode(eval_cmd::EpisodeArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
     Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
@@ -37,5 +46,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Scene(c) => scene_cmd::run(c),
         Command::Bench(c) => bench_cmd::run(c),
         Command::Render(a) => render_cmd::run(a),
+        Command::Eval(a) => eval_cmd::eval(a),
+        Command::Merge(a) => eval_cmd::merge_cmd(a),
+        Command::Regress(a) => eval_cmd::regress(a),
+        Command::Episode(a) => eval_cmd::episode(a),
     }
 }

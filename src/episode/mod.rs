@@ -89,7 +89,13 @@ impl EpisodeResult {
 
     /// A copy with the timing fields zeroed, for comparing runs.
     pub fn without_timing(&self) -> Self {
-        EpisodeResult { wall_time_s: 0.0, render_s: 0.0, agent_s: 0.0, physics_s: 0.0, ..self.clone() }
+        EpisodeResult {
+            wall_time_s: 0.0,
+            render_s: 0.0,
+            agent_s: 0.0,
+            physics_s: 0.0,
+            ..self.clone()
+        }
     }
 }
 

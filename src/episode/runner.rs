@@ -29,7 +29,12 @@ pub struct EpisodeSettings {
 
 impl Default for EpisodeSettings {
     fn default() -> Self {
-        EpisodeSettings { executor: ExecutorKind::Guarded, camera: CameraConfig::default(), sim: SimConfig::default(), noise: None }
+        EpisodeSettings {
+            executor: ExecutorKind::Guarded,
+            camera: CameraConfig::default(),
+            sim: SimConfig::default(),
+            noise: None,
+        }
     }
 }
 
@@ -66,7 +71,10 @@ pub fn run_episode(
     let start = Pose2::from_scene(&episode.start);
     let goal = Pose2::from_scene(&episode.goal);
     let task = scene.task;
-    let sim_cfg = SimConfig { seed, ..settings.sim };
+    let sim_cfg = SimConfig {
+        seed,
+        ..settings.sim
+    };
     let mut sim = SimWorld::new(scene, start, sim_cfg);
     let cam = settings.camera;
     let (mut render_s, mut agent_s, mut physics_s) = (0.0, 0.0, 0.0);
@@ -74,11 +82,23 @@ pub fn run_episode(
     let goal_image = renderer.render_goal(episode, &cam)?;
     render_s += t.elapsed().as_secs_f64();
     let privileged = agent.privileged();
-    agent.reset(&EpisodeStart { episode, scene: privileged.then_some(scene), seed, step_dt: sim_cfg.step_dt });
+    agent.reset(&EpisodeStart {
+        episode,
+        scene: privileged.then_some(scene),
+        seed,
+        step_dt: sim_cfg.step_dt,
+    });
 
-    let geodesic = |p: [f64; 2]| shortest_path(grid, p, goal.xy()).map(|g| g.length).unwrap_or_else(|_| (p[0] - goal.x).hypot(p[1] - goal.y));
+    let geodesic = |p: [f64; 2]| {
+        shortest_path(grid, p, goal.xy())
+            .map(|g| g.length)
+            .unwrap_or_else(|_| (p[0] - goal.x).hypot(p[1] - goal.y))
+    };
     let shortest = geodesic(start.xy());
-    let in_goal = |p: &Pose2| p.distance(&goal) <= task.success_distance && p.heading_error(&goal).to_degrees() <= task.success_heading_deg;
+    let in_goal = |p: &Pose2| {
+        p.distance(&goal) <= task.success_distance
+            && p.heading_error(&goal).to_degrees() <= task.success_heading_deg
+    };
 
     let mut steps = Vec::new();
     let mut trajectory = vec![start];
@@ -92,7 +112,10 @@ pub fn run_episode(
         let t = Instant::now();
         let mut frame = renderer.render_view(ViewPose::new(pose.x, pose.y, pose.yaw), &cam)?;
         if let Some(n) = settings.noise {
-            n.apply(&mut frame, seed.wrapping_mul(1_000_003).wrapping_add(step as u64));
+            n.apply(
+                &mut frame,
+                seed.wrapping_mul(1_000_003).wrapping_add(step as u64),
+            );
         }
         render_s += t.elapsed().as_secs_f64();
         let t = Instant::now();
@@ -161,7 +184,8 @@ pub fn run_episode(
         frames.push(renderer.render_view(ViewPose::new(last.x, last.y, last.yaw), &cam)?);
         render_s += t.elapsed().as_secs_f64();
     }
-    let success = in_goal(&last) && collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
+    let success =
+        in_goal(&last) && collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
     let result = EpisodeResult {
         scene: scene.name.clone(),
         episode: episode.id.clone(),
@@ -186,5 +210,12 @@ pub fn run_episode(
         agent_s,
         physics_s,
     };
-    Ok(EpisodeRun { result, steps, trajectory, collision_points, goal_image, frames })
+    Ok(EpisodeRun {
+        result,
+        steps,
+        trajectory,
+        collision_points,
+        goal_image,
+        frames,
+    })
 }

@@ -1,0 +1,289 @@
+//! `wmnav eval`, `wmnav merge`, `wmnav regress` and `wmnav episode`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Args;
+use wmnav::agent::{make_agent, AgentSpec};
+use wmnav::episode::{run_episode, EpisodeSettings};
+use wmnav::eval::regress::{compare, table};
+use wmnav::eval::{evaluate, merge::merge, EvalOptions, MAP_PPM};
+use wmnav::executor::ExecutorKind;
+use wmnav::report::pictures::{episode_map, frame_strip, write_gif};
+use wmnav::report::Report;
+use wmnav::suite::{Shard, Suite};
+use wmnav_renderer::{Renderer, RendererConfig};
+use wmnav_scenes::{load_scene, OccupancyGrid, ValidateConfig};
+
+use super::InputError;
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Suite file (e.g. scenes/suites/default.toml).
+    #[arg(long)]
+    suite: PathBuf,
+    /// Agent to run instead of the suite's (its default settings).
+    #[arg(long)]
+    agent: Option<String>,
+    /// Run only shard I of N (1-based), e.g. 2/4; shards are independent and deterministic.
+    #[arg(long, default_value = "1/1")]
+    shard: Shard,
+    /// Parallel workers, each with its own renderer.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Output folder; rerunning into it resumes.
+    #[arg(long)]
+    out: PathBuf,
+    /// Skip the per-episode pictures.
+    #[arg(long)]
+    no_pictures: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard folders written by `wmnav eval --shard`.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct RegressArgs {
+    /// Suite file.
+    #[arg(long)]
+    suite: PathBuf,
+    /// Baseline report.json.
+    #[arg(long)]
+    baseline: PathBuf,
+    /// Write this run's report as the new baseline instead of comparing.
+    #[arg(long)]
+    update_baseline: bool,
+    /// Agent to run instead of the suite's.
+    #[arg(long)]
+    agent: Option<String>,
+    /// Parallel workers.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Output folder of the run (default: out/regress-SUITE).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct EpisodeArgs {
+    /// Scene file.
+    #[arg(long)]
+    scene: PathBuf,
+    /// Episode id.
+    #[arg(long)]
+    episode: String,
+    /// Agent.
+    #[arg(long, default_value = "oracle")]
+    agent: String,
+    /// Executor.
+    #[arg(long, value_enum, default_value = "guarded")]
+    executor: ExecutorArg,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum ExecutorArg {
+    Direct,
+    Guarded,
+}
+
+fn agent_spec(suite: &Suite, name: Option<&str>) -> AgentSpec {
+    match name {
+        Some(n) if n != suite.file.agent.name => AgentSpec::named(n),
+        _ => suite.file.agent.clone(),
+    }
+}
+
+fn print_summary(report: &Report, out: &std::path::Path) {
+    let a = &report.overall;
+    println!(
+        "{}: {} episodes, success {:.1} % [{:.1}, {:.1}], SPL {:.3}, collision rate {:.1} %",
+        report.suite,
+        a.episodes,
+        100.0 * a.success_rate,
+        100.0 * a.success_ci_low,
+        100.0 * a.success_ci_high,
+        a.mean_spl,
+        100.0 * a.collision_rate
+    );
+    println!("report: {}", out.join("report.md").display());
+}
+
+pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
+    let suite = Suite::load(&a.suite)?;
+    if a.jobs == 0 {
+        return Err(InputError("--jobs must be at least 1".into()).into());
+    }
+    let agent = agent_spec(&suite, a.agent.as_deref());
+    let opts = EvalOptions {
+        agent,
+        shard: a.shard,
+        jobs: a.jobs,
+        out: a.out.clone(),
+        pictures: !a.no_pictures,
+        progress: true,
+    };
+    evaluate(&suite, &opts)?;
+    let report: Report =
+        serde_json::from_str(&std::fs::read_to_string(a.out.join("report.json"))?)?;
+    print_summary(&report, &a.out);
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn merge_cmd(a: MergeArgs) -> anyhow::Result<ExitCode> {
+    let results = merge(&a.dirs, &a.out)?;
+    let report: Report =
+        serde_json::from_str(&std::fs::read_to_string(a.out.join("report.json"))?)?;
+    println!(
+        "merged {} episodes from {} folders",
+        results.len(),
+        a.dirs.len()
+    );
+    print_summary(&report, &a.out);
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
+    let suite = Suite::load(&a.suite)?;
+    let baseline = if a.update_baseline {
+        None
+    } else {
+        let text = std::fs::read_to_string(&a.baseline).map_err(|e| {
+            InputError(format!(
+                "{}: cannot read the baseline ({e}); create it with --update-baseline",
+                a.baseline.display()
+            ))
+        })?;
+        Some(serde_json::from_str::<Report>(&text).map_err(|e| {
+            InputError(format!(
+                "{}: not a wmnav report.json: {e}",
+                a.baseline.display()
+            ))
+        })?)
+    };
+    let out = a
+        .out
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("regress-{}", suite.file.name)));
+    let agent = agent_spec(&suite, a.agent.as_deref());
+    let opts = EvalOptions {
+        agent,
+        shard: Shard::ALL,
+        jobs: a.jobs.max(1),
+        out: out.clone(),
+        pictures: true,
+        progress: true,
+    };
+    evaluate(&suite, &opts)?;
+    let report: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;
+    let Some(baseline) = baseline else {
+        if let Some(d) = a.baseline.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d)?;
+        }
+        std::fs::write(&a.baseline, serde_json::to_string_pretty(&report)?)?;
+        println!("wrote baseline {}", a.baseline.display());
+        print_summary(&report, &out);
+        return Ok(ExitCode::SUCCESS);
+    };
+    let rows = compare(&baseline, &report, suite.file.regression.tolerance);
+    print!("{}", table(&rows));
+    let regressed: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.regressed)
+        .map(|r| r.scene.as_str())
+        .collect();
+    if regressed.is_empty() {
+        println!("no regression against {}", a.baseline.display());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!(
+            "regressed: {} (below the baseline's 95 % interval less tolerance {})",
+            regressed.join(", "),
+            suite.file.regression.tolerance
+        );
+        Ok(ExitCode::from(1))
+    }
+}
+
+pub fn episode(a: EpisodeArgs) -> anyhow::Result<ExitCode> {
+    let scene = load_scene(&a.scene, &ValidateConfig::default())?;
+    let ep = scene.episode(&a.episode).ok_or_else(|| {
+        let ids: Vec<&str> = scene.episodes.iter().map(|e| e.id.as_str()).collect();
+        InputError(format!(
+            "{}: no episode {:?}; the scene has: {}",
+            a.scene.display(),
+            a.episode,
+            ids.join(", ")
+        ))
+    })?;
+    let mut agent = make_agent(&AgentSpec::named(&a.agent))?;
+    let mut renderer = Renderer::new(RendererConfig::default())?;
+    eprintln!("adapter: {}", renderer.adapter());
+    renderer.upload_scene(&scene);
+    let grid = OccupancyGrid::build(&scene, &Default::default());
+    let executor = match a.executor {
+        ExecutorArg::Direct => ExecutorKind::Direct,
+        ExecutorArg::Guarded => ExecutorKind::Guarded,
+    };
+    let settings = EpisodeSettings {
+        executor,
+        ..EpisodeSettings::default()
+    };
+    let run = run_episode(
+        &scene,
+        &grid,
+        ep,
+        agent.as_mut(),
+        &mut renderer,
+        &settings,
+        a.seed,
+        true,
+    )?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let base = renderer.render_map(MAP_PPM)?;
+    episode_map(&base, ep, &run)
+        .image
+        .save_png(&a.out.join("map.png"))?;
+    if let (Some(first), Some(last)) = (run.frames.first(), run.frames.last()) {
+        frame_strip(first, &run.goal_image, last, 192).save_png(&a.out.join("frames.png"))?;
+    }
+    run.goal_image.save_png(&a.out.join("goal.png"))?;
+    write_gif(&a.out.join("episode.gif"), &base, ep, &run, 192)
+        .context("cannot write episode.gif")?;
+    let mut log = std::fs::File::create(a.out.join("steps.jsonl"))?;
+    for s in &run.steps {
+        writeln!(log, "{}", serde_json::to_string(s)?)?;
+    }
+    std::fs::write(
+        a.out.join("result.json"),
+        serde_json::to_string_pretty(&run.result)?,
+    )?;
+    let r = &run.result;
+    println!(
+        "{} {}: {} after {} steps ({}), SPL {:.3}, final distance {:.2} m, heading error {:.0} deg",
+        r.scene,
+        r.episode,
+        if r.success { "success" } else { "failure" },
+        r.steps,
+        r.end_reason.as_str(),
+        r.spl,
+        r.final_distance,
+        r.final_heading_error_deg
+    );
+    println!("pictures and log: {}", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}

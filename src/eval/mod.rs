@@ -1,0 +1,365 @@
+//! Evaluation of a suite: runs its episodes headless in parallel workers,
+//! appends each result to `results.jsonl` as it ends (a rerun resumes and
+//! duplicates nothing), and writes the reports and pictures.
+
+pub mod merge;
+pub mod regress;
+mod results_file;
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use wmnav_renderer::{Renderer, RendererConfig, TopDownMap};
+use wmnav_scenes::OccupancyGrid;
+
+pub use results_file::{read_results, ResultsFileError};
+
+use crate::agent::{make_agent, AgentSpec};
+use crate::episode::{run_episode, EpisodeResult, EpisodeRun, EpisodeSettings};
+use crate::report::chart::success_chart_svg;
+use crate::report::pictures::{episode_map, frame_strip};
+use crate::report::Report;
+use crate::suite::{RunKey, Shard, Suite};
+
+/// Map resolution of episode pictures, pixels per metre.
+pub const MAP_PPM: f64 = 24.0;
+
+/// How to run a suite.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    /// The agent (the suite's unless overridden).
+    pub agent: AgentSpec,
+    /// Which shard.
+    pub shard: Shard,
+    /// Parallel workers, each with its own renderer.
+    pub jobs: usize,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Write a map and a frame strip per episode.
+    pub pictures: bool,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// What a run folder was made with; a rerun into the same folder must match it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunManifest {
+    /// Suite name.
+    pub suite: String,
+    /// Agent and settings.
+    pub agent: AgentSpec,
+    /// Episode settings (executor, camera, simulator).
+    pub settings: EpisodeSettings,
+    /// Scene names in suite order.
+    pub scenes: Vec<String>,
+    /// Every run of the whole suite, in order.
+    pub suite_runs: Vec<(String, String, u64)>,
+    /// The shard this folder holds.
+    pub shard: Shard,
+}
+
+impl RunManifest {
+    /// The manifest of a suite run.
+    pub fn new(suite: &Suite, agent: &AgentSpec, shard: Shard) -> Self {
+        RunManifest {
+            suite: suite.file.name.clone(),
+            agent: agent.clone(),
+            settings: EpisodeSettings {
+                executor: suite.file.executor,
+                ..EpisodeSettings::default()
+            },
+            scenes: suite.scenes.iter().map(|s| s.name.clone()).collect(),
+            suite_runs: suite
+                .runs
+                .iter()
+                .map(|r| (r.scene.clone(), r.episode.clone(), r.seed))
+                .collect(),
+            shard,
+        }
+    }
+
+    /// The runs of this manifest's shard.
+    pub fn shard_runs(&self) -> Vec<(String, String, u64)> {
+        self.suite_runs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.shard.contains(*i))
+            .map(|(_, r)| r.clone())
+            .collect()
+    }
+
+    /// Reads `DIR/run.json`.
+    pub fn read(dir: &Path) -> anyhow::Result<Option<Self>> {
+        let p = dir.join("run.json");
+        if !p.exists() {
+            return Ok(None);
+        }
+        let text =
+            std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
+        Ok(Some(serde_json::from_str(&text).with_context(|| {
+            format!("{} is not a wmnav run manifest", p.display())
+        })?))
+    }
+}
+
+/// The seed of one run, derived from the suite seed and the episode's identity
+/// so that it does not depend on sharding, ordering or workers.
+pub fn run_seed(scene: &str, episode: &str, seed: u64) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    for b in scene.bytes().chain([0u8]).chain(episode.bytes()) {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+/// The picture folder of a run.
+pub fn picture_dir(out: &Path, scene: &str, episode: &str, seed: u64) -> PathBuf {
+    out.join("episodes")
+        .join(scene)
+        .join(format!("{episode}-s{seed}"))
+}
+
+/// Per-worker state: a renderer and the scene it holds.
+struct Worker {
+    renderer: Renderer,
+    scene: Option<usize>,
+    grid: Option<OccupancyGrid>,
+    map: Option<TopDownMap>,
+}
+
+impl Worker {
+    fn prepare(&mut self, suite: &Suite, index: usize, pictures: bool) -> anyhow::Result<()> {
+        if self.scene != Some(index) {
+            let scene = &suite.scenes[index];
+            self.renderer.upload_scene(scene);
+            self.grid = Some(OccupancyGrid::build(scene, &Default::default()));
+            self.map = if pictures {
+                Some(self.renderer.render_map(MAP_PPM)?)
+            } else {
+                None
+            };
+            self.scene = Some(index);
+        }
+        Ok(())
+    }
+}
+
+fn write_pictures(
+    out: &Path,
+    base: &TopDownMap,
+    suite: &Suite,
+    key: &RunKey,
+    run: &EpisodeRun,
+) -> anyhow::Result<()> {
+    let scene = &suite.scenes[key.scene_index];
+    let episode = scene
+        .episode(&key.episode)
+        .expect("run keys name existing episodes");
+    let dir = picture_dir(out, &key.scene, &key.episode, key.seed);
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    episode_map(base, episode, run)
+        .image
+        .save_png(&dir.join("map.png"))?;
+    if let (Some(first), Some(last)) = (run.frames.first(), run.frames.last()) {
+        frame_strip(first, &run.goal_image, last, 192).save_png(&dir.join("frames.png"))?;
+    }
+    Ok(())
+}
+
+/// Runs one episode of the suite on a worker.
+fn run_one(
+    worker: &mut Worker,
+    suite: &Suite,
+    agent: &AgentSpec,
+    key: &RunKey,
+    opts_pictures: bool,
+) -> anyhow::Result<EpisodeRun> {
+    worker.prepare(suite, key.scene_index, opts_pictures)?;
+    let scene = &suite.scenes[key.scene_index];
+    let episode = scene
+        .episode(&key.episode)
+        .expect("run keys name existing episodes");
+    let mut a = make_agent(agent)?;
+    let settings = EpisodeSettings {
+        executor: suite.file.executor,
+        ..EpisodeSettings::default()
+    };
+    let grid = worker.grid.as_ref().expect("prepared");
+    let mut run = run_episode(
+        scene,
+        grid,
+        episode,
+        a.as_mut(),
+        &mut worker.renderer,
+        &settings,
+        run_seed(&key.scene, &key.episode, key.seed),
+        opts_pictures,
+    )?;
+    // Results are keyed by the suite seed, not the derived per-run seed.
+    run.result.seed = key.seed;
+    Ok(run)
+}
+
+/// Runs (or resumes) a suite shard into `opts.out`; returns all results of the shard.
+pub fn evaluate(suite: &Suite, opts: &EvalOptions) -> anyhow::Result<Vec<EpisodeResult>> {
+    make_agent(&opts.agent).map_err(|e| crate::input_error::InputError(e.to_string()))?;
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("cannot create {}", opts.out.display()))?;
+    let manifest = RunManifest::new(suite, &opts.agent, opts.shard);
+    match RunManifest::read(&opts.out)? {
+        Some(old) if old != manifest => {
+            return Err(crate::input_error::InputError(format!(
+                "{} holds a run with other settings (suite {:?}, agent {:?}, shard {}); resume only with the same suite, agent and shard, or choose another --out",
+                opts.out.display(),
+                old.suite,
+                old.agent.name,
+                old.shard
+            ))
+            .into())
+        }
+        Some(_) => {}
+        None => std::fs::write(opts.out.join("run.json"), serde_json::to_string_pretty(&manifest)?)?,
+    }
+    let results_path = opts.out.join("results.jsonl");
+    let mut results = results_file::recover(&results_path)?;
+    let wanted: BTreeSet<(String, String, u64)> = manifest.shard_runs().into_iter().collect();
+    if let Some(r) = results.iter().find(|r| !wanted.contains(&r.key())) {
+        anyhow::bail!(
+            "{}: episode {}/{} seed {} is not part of this suite shard",
+            results_path.display(),
+            r.scene,
+            r.episode,
+            r.seed
+        );
+    }
+    let done: BTreeSet<(String, String, u64)> = results.iter().map(|r| r.key()).collect();
+    let todo: Vec<RunKey> = suite
+        .runs
+        .iter()
+        .enumerate()
+        .filter(|(i, r)| {
+            opts.shard.contains(*i) && !done.contains(&(r.scene.clone(), r.episode.clone(), r.seed))
+        })
+        .map(|(_, r)| r.clone())
+        .collect();
+
+    let bar = progress_bar(opts.progress, wanted.len() as u64, done.len() as u64);
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel::<anyhow::Result<EpisodeResult>>();
+    let todo = Arc::new(todo);
+    let mut writer = results_file::Appender::open(&results_path)?;
+    let mut failure = None;
+    std::thread::scope(|scope| {
+        for _ in 0..opts.jobs.max(1).min(todo.len().max(1)) {
+            let tx = tx.clone();
+            let (todo, next, stop) = (Arc::clone(&todo), &next, &stop);
+            scope.spawn(move || {
+                let mut worker = match Renderer::new(RendererConfig::default()) {
+                    Ok(renderer) => Worker {
+                        renderer,
+                        scene: None,
+                        grid: None,
+                        map: None,
+                    },
+                    Err(e) => {
+                        let _ = tx.send(Err(e.into()));
+                        return;
+                    }
+                };
+                while !stop.load(Ordering::Relaxed) {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(key) = todo.get(i) else { break };
+                    let out = run_one(&mut worker, suite, &opts.agent, key, opts.pictures)
+                        .and_then(|run| {
+                            if let Some(map) = &worker.map {
+                                write_pictures(&opts.out, map, suite, key, &run)?;
+                            }
+                            Ok(run.result)
+                        });
+                    if tx.send(out).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for msg in rx {
+            match msg {
+                Ok(r) => {
+                    if let Err(e) = writer.append(&r) {
+                        failure.get_or_insert(e);
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                    bar.inc(1);
+                    bar.set_message(format!(
+                        "{} {}: {}",
+                        r.scene,
+                        r.episode,
+                        r.end_reason.as_str()
+                    ));
+                    results.push(r);
+                }
+                Err(e) => {
+                    failure.get_or_insert(e);
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+    });
+    bar.finish_and_clear();
+    if let Some(e) = failure {
+        return Err(e.context(format!(
+            "the run stopped; finished episodes are kept in {}",
+            results_path.display()
+        )));
+    }
+    let order: Vec<(String, String, u64)> = manifest.suite_runs.clone();
+    results.sort_by_key(|r| order.iter().position(|k| *k == r.key()));
+    write_reports(&opts.out, &manifest, &results, opts.pictures)?;
+    Ok(results)
+}
+
+/// Writes `report.json`, `report.md` and `success_rate.svg`.
+pub fn write_reports(
+    out: &Path,
+    manifest: &RunManifest,
+    results: &[EpisodeResult],
+    pictures: bool,
+) -> anyhow::Result<Report> {
+    let report = Report::build(
+        &manifest.suite,
+        &manifest.shard.to_string(),
+        manifest.settings.executor.as_str(),
+        &manifest.scenes,
+        results,
+    );
+    std::fs::write(
+        out.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    std::fs::write(out.join("report.md"), report.to_markdown(results, pictures))?;
+    std::fs::write(out.join("success_rate.svg"), success_chart_svg(&report))?;
+    Ok(report)
+}
+
+fn progress_bar(show: bool, total: u64, done: u64) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes, eta {eta} {msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(done);
+    bar
+}
