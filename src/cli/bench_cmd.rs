@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
+use wmnav::bench::episode_bench::{self, EpisodeBenchConfig};
 use wmnav::bench::render_bench::{self, RenderBenchConfig};
 use wmnav::bench::sim_bench::{self, SimBenchConfig};
 
@@ -12,6 +13,21 @@ pub enum BenchCommand {
     Sim(SimArgs),
     /// Frames per second of batched views at 96x96 and 224x224, indoor and outdoor.
     Render(RenderArgs),
+    /// Closed-loop steps/s and episodes/min of the oracle with 1 and 2 workers, split into render / physics / agent time.
+    Episode(EpisodeArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct EpisodeArgs {
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Suite to run.
+    #[arg(long, default_value = "scenes/suites/default.toml")]
+    suite: std::path::PathBuf,
+    /// Timed runs per worker count (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
 }
 
 #[derive(Args, Debug)]
@@ -62,6 +78,19 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
                 steps: a.steps,
                 repeats: a.repeats,
             })?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("{report}");
+            }
+        }
+        BenchCommand::Episode(a) => {
+            let cfg = EpisodeBenchConfig {
+                suite: a.suite,
+                jobs: vec![1, 2],
+                repeats: a.repeats,
+            };
+            let report = episode_bench::run(&cfg)?;
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

@@ -18,7 +18,7 @@ use wmnav_scenes::OccupancyGrid;
 
 pub use results_file::{read_results, ResultsFileError};
 
-use crate::agent::{make_agent, AgentSpec};
+use crate::agent::{make_agent, Agent, AgentSpec};
 use crate::episode::{run_episode, EpisodeResult, EpisodeRun, EpisodeSettings};
 use crate::report::chart::success_chart_svg;
 use crate::report::pictures::{episode_map, frame_strip};
@@ -171,11 +171,14 @@ fn write_pictures(
     Ok(())
 }
 
+/// Builds a fresh agent for each episode.
+pub type AgentFactory<'a> = dyn Fn() -> anyhow::Result<Box<dyn Agent>> + Sync + 'a;
+
 /// Runs one episode of the suite on a worker.
 fn run_one(
     worker: &mut Worker,
     suite: &Suite,
-    agent: &AgentSpec,
+    make: &AgentFactory<'_>,
     key: &RunKey,
     opts_pictures: bool,
 ) -> anyhow::Result<EpisodeRun> {
@@ -184,7 +187,7 @@ fn run_one(
     let episode = scene
         .episode(&key.episode)
         .expect("run keys name existing episodes");
-    let mut a = make_agent(agent)?;
+    let mut a = make()?;
     let settings = EpisodeSettings {
         executor: suite.file.executor,
         ..EpisodeSettings::default()
@@ -205,9 +208,20 @@ fn run_one(
     Ok(run)
 }
 
-/// Runs (or resumes) a suite shard into `opts.out`; returns all results of the shard.
+/// Runs (or resumes) a suite shard into `opts.out` with a built-in agent
+/// named by `opts.agent`; returns all results of the shard.
 pub fn evaluate(suite: &Suite, opts: &EvalOptions) -> anyhow::Result<Vec<EpisodeResult>> {
     make_agent(&opts.agent).map_err(|e| crate::input_error::InputError(e.to_string()))?;
+    evaluate_with(suite, opts, &|| Ok(make_agent(&opts.agent)?))
+}
+
+/// Runs (or resumes) a suite shard with agents from `make` (one per episode):
+/// how a user's own agent is evaluated. `opts.agent` names it in the run manifest.
+pub fn evaluate_with(
+    suite: &Suite,
+    opts: &EvalOptions,
+    make: &AgentFactory<'_>,
+) -> anyhow::Result<Vec<EpisodeResult>> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let manifest = RunManifest::new(suite, &opts.agent, opts.shard);
@@ -275,8 +289,8 @@ pub fn evaluate(suite: &Suite, opts: &EvalOptions) -> anyhow::Result<Vec<Episode
                 while !stop.load(Ordering::Relaxed) {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(key) = todo.get(i) else { break };
-                    let out = run_one(&mut worker, suite, &opts.agent, key, opts.pictures)
-                        .and_then(|run| {
+                    let out =
+                        run_one(&mut worker, suite, make, key, opts.pictures).and_then(|run| {
                             if let Some(map) = &worker.map {
                                 write_pictures(&opts.out, map, suite, key, &run)?;
                             }
