@@ -451,3 +451,45 @@ fn episode_command_writes_pictures_gif_and_log() {
     let gif = std::fs::read(out.join("episode.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
 }
+
+#[test]
+fn the_guarded_executor_keeps_the_random_agent_off_obstacles() {
+    // The random agent drives into things all the time; the guard must refuse every such step.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/library/apartment.toml");
+    let scene = wmnav::scenes::load_scene(&path, &Default::default()).unwrap();
+    let mut r = Renderer::new(RendererConfig::default()).unwrap();
+    r.upload_scene(&scene);
+    let grid = OccupancyGrid::build(&scene, &Default::default());
+    let (mut blocked, mut direct_collisions) = (0, 0);
+    for (i, e) in scene.episodes.iter().enumerate() {
+        let mut agent = make_agent(&AgentSpec::named("random")).unwrap();
+        for executor in [ExecutorKind::Guarded, ExecutorKind::Direct] {
+            let settings = EpisodeSettings {
+                executor,
+                ..EpisodeSettings::default()
+            };
+            let res = run_episode(
+                &scene,
+                &grid,
+                e,
+                agent.as_mut(),
+                &mut r,
+                &settings,
+                i as u64,
+                false,
+            )
+            .unwrap()
+            .result;
+            match executor {
+                ExecutorKind::Guarded => {
+                    assert_eq!(res.collisions, 0, "{}: {res:?}", e.id);
+                    blocked += res.blocked_steps;
+                }
+                ExecutorKind::Direct => direct_collisions += res.collisions,
+            }
+        }
+    }
+    // It had to intervene, and without it the same agent collides: otherwise this test would prove nothing.
+    assert!(blocked > 20, "only {blocked} blocked steps");
+    assert!(direct_collisions > 0);
+}

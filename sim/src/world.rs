@@ -6,7 +6,6 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 
-use rapier2d::parry::query::NonlinearRigidMotion;
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
 use wmnav_scenes::geometry::{obstacles, ObstacleSource, Shape};
@@ -254,15 +253,19 @@ impl SimWorld {
             })
     }
 
-    /// Sweeps the body, grown by `margin` on every side, along the motion that
-    /// holding `command` for one planner step would produce from the current
-    /// state: tick by tick, with the drive's acceleration limits and the same
-    /// per-tick translation + rotation that the physics integrates, each tick a
-    /// parry2d non-linear shape cast against every obstacle. With `then_brake`
-    /// the sweep goes on through braking to a standstill after the step, so an
-    /// accepted step always leaves room to stop. Returns the time (s) of the
-    /// first contact, or `None` when the motion is clear. Contacts the body is
-    /// already in and moving away from do not count.
+    /// Sweeps the body along the motion that holding `command` for one
+    /// planner step would produce from the current state: tick by tick, with
+    /// the drive's acceleration limits and the same per-tick translation +
+    /// rotation that the physics integrates, measuring at every tick the signed
+    /// distance (parry2d contact queries) from the body to every obstacle
+    /// within reach. With `then_brake` the sweep goes on through braking to a
+    /// standstill after the step, so an accepted step always leaves room to
+    /// stop. The motion is clear when it keeps `margin` from every obstacle,
+    /// or, for an obstacle already closer than that at the start, never gets
+    /// closer to it than it already is (so a robot stopped next to a wall can
+    /// turn or back away, but not press into it). Returns the time (s) of the
+    /// first violation, or `None` when clear. One tick moves the body at most
+    /// 1.7 cm, less than the margin and far less than any obstacle is thick.
     pub fn first_contact_along(
         &self,
         command: VelocityCommand,
@@ -270,31 +273,9 @@ impl SimWorld {
         then_brake: bool,
     ) -> Option<f64> {
         let fp = self.config.robot.footprint;
-        let grown = |m: f64| {
-            rapier2d::parry::shape::Cuboid::new(Vector::new(
-                (fp.length / 2.0 + m) as Real,
-                (fp.width / 2.0 + m) as Real,
-            ))
-        };
-        let filter = QueryFilter::default().exclude_rigid_body(self.body);
-        let now = self.pose();
-        let here = Pose::new(Vector::new(now.x as Real, now.y as Real), now.yaw as Real);
-        // A cast ignores an overlap that exists from the start, so where the
-        // margin already overlaps an obstacle, sweep with the largest smaller
-        // margin that does not. The physics stops the body about a contact
-        // skin (up to rapier's 2 cm prediction distance) short of obstacles,
-        // so the margins below it matter.
-        let shape = [margin, 0.02, 0.01, 0.005, 0.0]
-            .into_iter()
-            .filter(|m| *m <= margin)
-            .map(grown)
-            .find(|s| self.world.intersect_shape(here, s, filter).next().is_none())
-            .unwrap_or_else(|| grown(0.0));
-        let dt = 1.0 / self.config.physics_hz as f64;
-        let mut pose = now;
-        let mut velocity = self.velocity;
-        let step_ticks = self.config.ticks_per_step();
         let r = &self.config.robot;
+        let dt = 1.0 / self.config.physics_hz as f64;
+        let step_ticks = self.config.ticks_per_step();
         // Enough ticks to brake from top speed and top yaw rate.
         let brake_ticks = if then_brake {
             ((r.max_linear_speed / r.max_linear_accel)
@@ -305,6 +286,35 @@ impl SimWorld {
         } else {
             0
         };
+        let body = rapier2d::parry::shape::Cuboid::new(Vector::new(
+            (fp.length / 2.0) as Real,
+            (fp.width / 2.0) as Real,
+        ));
+        let reach =
+            r.max_linear_speed * (step_ticks + brake_ticks) as f64 * dt + fp.length / 2.0 + margin;
+        let reach_box =
+            rapier2d::parry::shape::Cuboid::new(Vector::new(reach as Real, reach as Real));
+        let at = |p: Pose2| Pose::new(Vector::new(p.x as Real, p.y as Real), p.yaw as Real);
+        let now = self.pose();
+        let cap = margin as Real + 0.05;
+        let own = QueryFilter::default().exclude_rigid_body(self.body);
+        // Every obstacle within reach, with the clearance it must keep.
+        let limits: Vec<(&Collider, Real)> = self
+            .world
+            .intersect_shape(
+                Pose::new(Vector::new(now.x as Real, now.y as Real), 0.0),
+                &reach_box,
+                own,
+            )
+            .map(|(_, c)| {
+                (
+                    c,
+                    signed_distance(&at(now), &body, c, cap).min(margin as Real) - 1e-3,
+                )
+            })
+            .collect();
+        let mut pose = now;
+        let mut velocity = self.velocity;
         for k in 0..step_ticks + brake_ticks {
             let target = if k < step_ticks {
                 command
@@ -313,24 +323,17 @@ impl SimWorld {
             };
             velocity = limited(velocity, target, &self.config.robot, dt);
             let (s, c) = pose.yaw.sin_cos();
-            let linvel = Vector::new((velocity.v * c) as Real, (velocity.v * s) as Real);
-            let start = Pose::new(
-                Vector::new(pose.x as Real, pose.y as Real),
-                pose.yaw as Real,
-            );
-            let motion =
-                NonlinearRigidMotion::new(start, Vector::ZERO, linvel, velocity.omega as Real);
-            if let Some((_, hit)) = self
-                .world
-                .cast_shape_nonlinear(&motion, &shape, 0.0, dt as Real, false, filter)
-            {
-                return Some(k as f64 * dt + hit.time_of_impact as f64);
-            }
             pose = Pose2::new(
                 pose.x + velocity.v * c * dt,
                 pose.y + velocity.v * s * dt,
                 pose.yaw + velocity.omega * dt,
             );
+            if limits
+                .iter()
+                .any(|(col, min)| signed_distance(&at(pose), &body, col, cap) < *min)
+            {
+                return Some((k + 1) as f64 * dt);
+            }
         }
         None
     }
@@ -393,6 +396,20 @@ impl SimWorld {
             .collect();
         (started, touched)
     }
+}
+
+/// Signed distance between the body at `pos` and a collider (negative when
+/// they overlap), capped at `cap` when further apart than that.
+fn signed_distance(
+    pos: &Pose,
+    body: &rapier2d::parry::shape::Cuboid,
+    collider: &Collider,
+    cap: Real,
+) -> Real {
+    rapier2d::parry::query::contact(pos, body, collider.position(), collider.shape(), cap)
+        .ok()
+        .flatten()
+        .map_or(cap, |c| c.dist)
 }
 
 fn source_name(s: ObstacleSource) -> String {
