@@ -10,6 +10,7 @@ pub mod eval;
 pub mod executor;
 pub mod input_error;
 pub mod machine;
+pub mod record;
 pub mod report;
 pub mod scoring;
 pub mod suite;

@@ -3,6 +3,7 @@
 use wmnav::agent::UnknownAgent;
 use wmnav::eval::ResultsFileError;
 pub use wmnav::input_error::InputError;
+use wmnav::record::DatasetError;
 use wmnav::suite::SuiteError;
 use wmnav_renderer::RenderError;
 use wmnav_scenes::generate::GenerateError;
@@ -17,6 +18,7 @@ pub fn is_input_error(err: &anyhow::Error) -> bool {
             || e.is::<SuiteError>()
             || e.is::<UnknownAgent>()
             || e.is::<ResultsFileError>()
+            || e.is::<DatasetError>()
             || matches!(
                 e.downcast_ref::<RenderError>(),
                 Some(RenderError::Size { .. })

@@ -3,6 +3,7 @@
 mod bench_cmd;
 mod eval_cmd;
 mod input_error;
+mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
 
@@ -33,6 +34,8 @@ enum Command {
     Regress(eval_cmd::RegressArgs),
     /// Run one episode and write its pictures, GIF and per-step log.
     Episode(eval_cmd::EpisodeArgs),
+    /// Record a trajectory dataset (frames, poses, actions) from generated scenes.
+    Record(record_cmd::RecordArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
     Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
@@ -47,6 +50,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(c) => bench_cmd::run(c),
         Command::Render(a) => render_cmd::run(a),
         Command::Eval(a) => eval_cmd::eval(a),
+        Command::Record(a) => record_cmd::run(a),
         Command::Merge(a) => eval_cmd::merge_cmd(a),
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),

@@ -1,0 +1,69 @@
+//! `wmnav record`: record a trajectory dataset from generated scenes.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, ValueEnum};
+use wmnav::record::{record, RecordConfig, RecordKind};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum KindArg {
+    Indoor,
+    Outdoor,
+    Mixed,
+}
+
+#[derive(Args, Debug)]
+pub struct RecordArgs {
+    /// Which generator makes the scenes.
+    #[arg(long, value_enum, default_value = "mixed")]
+    kind: KindArg,
+    /// Generated scenes (split by scene into train / val / test).
+    #[arg(long, default_value_t = 20)]
+    scenes: usize,
+    /// Trajectories per scene.
+    #[arg(long, default_value_t = 10)]
+    trajectories: usize,
+    /// Steps per trajectory (0.5 s each).
+    #[arg(long, default_value_t = 64)]
+    steps: usize,
+    /// Seed of everything.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Image side in pixels (96 by default; 224 for DINOv2).
+    #[arg(long, default_value_t = 96)]
+    size: u32,
+    /// Output folder; rerunning into it resumes.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
+    let kind = match a.kind {
+        KindArg::Indoor => RecordKind::Indoor,
+        KindArg::Outdoor => RecordKind::Outdoor,
+        KindArg::Mixed => RecordKind::Mixed,
+    };
+    let mut cfg = RecordConfig::new(kind, a.scenes, a.trajectories, a.steps, a.seed);
+    if a.size == 0 || a.size > 1024 {
+        return Err(super::InputError(format!(
+            "--size {} is out of range: use 1 to 1024 pixels",
+            a.size
+        ))
+        .into());
+    }
+    cfg.camera.width = a.size;
+    cfg.camera.height = a.size;
+    let s = record(&cfg, &a.out, true)?;
+    println!(
+        "recorded {} trajectories ({} already there), {} frames in {:.1} s ({:.0} frames/s), {:.0} bytes per frame on disk",
+        s.written,
+        s.skipped,
+        s.frames,
+        s.seconds,
+        s.frames as f64 / s.seconds.max(1e-9),
+        s.bytes as f64 / (s.frames.max(1)) as f64
+    );
+    println!("dataset: {}", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}

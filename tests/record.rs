@@ -1,0 +1,194 @@
+//! The dataset recorder: determinism, alignment of actions and frames,
+//! splits by scene, resuming.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use wmnav::record::{
+    check_alignment, record, windows, Dataset, RecordConfig, RecordKind, Split, WindowSpec,
+};
+use wmnav::renderer::{Renderer, RendererConfig, ViewPose};
+use wmnav::scenes::{load_scene, ValidateConfig};
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("wmnav-record-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn small() -> RecordConfig {
+    RecordConfig::new(RecordKind::Mixed, 3, 2, 24, 7)
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for sub in ["", "scenes", "trajectories"] {
+        let d = dir.join(sub);
+        let mut names: Vec<_> = std::fs::read_dir(&d)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.is_file())
+            .collect();
+        names.sort();
+        for p in names {
+            out.push((
+                p.strip_prefix(dir).unwrap().display().to_string(),
+                std::fs::read(&p).unwrap(),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn recording_is_deterministic_per_seed_and_resumes_exactly() {
+    let (a, b) = (temp("a"), temp("b"));
+    record(&small(), &a, false).unwrap();
+    record(&small(), &b, false).unwrap();
+    let fa = files(&a);
+    assert_eq!(
+        fa.len(),
+        1 + 3 + 3 + 6,
+        "{:?}",
+        fa.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    assert_eq!(fa, files(&b));
+    // Another seed, other data.
+    let c = temp("c");
+    let mut other = small();
+    other.seed = 8;
+    record(&other, &c, false).unwrap();
+    assert_ne!(files(&c), fa);
+    // Interrupt: lose two trajectories and the manifests, leave a torn temporary file.
+    let traj = std::fs::read_dir(b.join("trajectories"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect::<Vec<_>>();
+    std::fs::remove_file(&traj[0]).unwrap();
+    std::fs::remove_file(&traj[3]).unwrap();
+    std::fs::write(traj[0].with_extension("safetensors.tmp"), b"torn").unwrap();
+    for s in ["train", "val", "test"] {
+        std::fs::remove_file(b.join(format!("manifest-{s}.json"))).unwrap();
+    }
+    let s = record(&small(), &b, false).unwrap();
+    assert_eq!((s.written, s.skipped), (2, 4));
+    let _ = std::fs::remove_file(traj[0].with_extension("safetensors.tmp"));
+    assert_eq!(files(&b), fa);
+}
+
+#[test]
+fn splits_are_disjoint_by_scene_and_exclude_the_library() {
+    let d = temp("splits");
+    let mut cfg = RecordConfig::new(RecordKind::Indoor, 6, 1, 8, 3);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &d, false).unwrap();
+    let ds = Dataset::open(&d).unwrap();
+    let mut seen = BTreeSet::new();
+    let library: BTreeSet<String> = [
+        "office",
+        "apartment",
+        "warehouse",
+        "park",
+        "campus",
+        "parking_lot",
+    ]
+    .map(String::from)
+    .into();
+    let mut counts = Vec::new();
+    for split in Split::ALL {
+        let m = ds.manifest(split).unwrap();
+        counts.push(m.scenes.len());
+        for s in &m.scenes {
+            assert!(seen.insert(s.clone()), "scene {s} in two splits");
+            assert!(!library.contains(s));
+        }
+        for t in &m.trajectories {
+            assert!(m.scenes.contains(&t.scene) && t.split == split);
+        }
+    }
+    assert_eq!(counts, vec![4, 1, 1]);
+}
+
+#[test]
+fn windows_align_actions_and_frames() {
+    let d = temp("windows");
+    record(&small(), &d, false).unwrap();
+    let ds = Dataset::open(&d).unwrap();
+    let meta = ds.manifest(Split::Train).unwrap().trajectories[0].clone();
+    let mut t = ds.load(&meta).unwrap();
+    assert_eq!(
+        (t.poses.len(), t.actions.len(), t.collisions.len()),
+        (25, 24, 24)
+    );
+    check_alignment(&t, 1e-4).unwrap();
+    // The frames are the camera's views of the poses.
+    let scene = load_scene(&d.join(&meta.scene_file), &ValidateConfig::default()).unwrap();
+    let mut r = Renderer::new(RendererConfig::default()).unwrap();
+    r.upload_scene(&scene);
+    let views: Vec<ViewPose> = t
+        .poses
+        .iter()
+        .map(|p| ViewPose::new(p[0], p[1], p[2]))
+        .collect();
+    let again = r.render_views(&views, &meta.camera).unwrap();
+    for (i, img) in again.iter().enumerate() {
+        assert!(
+            img.data == t.frame(i),
+            "frame {i} is not the view of pose {i}"
+        );
+    }
+    let spec = WindowSpec {
+        context: 4,
+        future: 3,
+        goal_offset: 6,
+        stride: 5,
+    };
+    let ws = windows(&t, spec);
+    assert_eq!(ws.len(), 4); // starts 0, 5, 10, 15: the last needs frame 15 + 3 + 6 = 24.
+    for w in &ws {
+        assert_eq!(w.context_frames, (w.start..w.start + 4).collect::<Vec<_>>());
+        assert_eq!(w.future_frames, vec![w.start + 4, w.start + 5, w.start + 6]);
+        assert_eq!(w.goal_frame, w.start + 3 + 6);
+        for (i, a) in w.context_actions.iter().enumerate() {
+            assert_eq!(*a, t.actions[w.context_frames[i]]);
+        }
+        assert_eq!(w.future_actions.len(), 2);
+    }
+    // The check fails on a tampered action.
+    t.actions[5][0] += 0.01;
+    let e = check_alignment(&t, 1e-4).unwrap_err();
+    assert_eq!(e.t, 5);
+}
+
+#[test]
+fn record_command_refuses_other_settings_in_the_same_folder() {
+    let d = temp("cli");
+    let run = |seed: &str| {
+        Command::new(env!("CARGO_BIN_EXE_wmnav"))
+            .args([
+                "record",
+                "--scenes",
+                "1",
+                "--trajectories",
+                "1",
+                "--steps",
+                "4",
+                "--size",
+                "16",
+                "--seed",
+                seed,
+                "--out",
+                d.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap()
+    };
+    let o = run("1");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("recorded 1 trajectories"));
+    let o = run("2");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("recorded with other settings"));
+}
