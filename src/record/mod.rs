@@ -200,11 +200,10 @@ pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<
             trajectories: Vec::new(),
         })
         .collect();
-    for i in 0..cfg.scenes {
+    for (i, &split) in splits.iter().enumerate() {
         let scene = generate(&scene_config(cfg, i))?;
         let scene_file = format!("scenes/{}.toml", scene.name);
         std::fs::write(out.join(&scene_file), scene.to_toml())?;
-        let split = splits[i];
         let m = manifests
             .iter_mut()
             .find(|m| m.split == split)
