@@ -1,6 +1,7 @@
 //! Flag definitions and dispatch of every `wmnav` subcommand.
 
 mod bench_cmd;
+mod encode_cmd;
 mod eval_cmd;
 mod input_error;
 mod record_cmd;
@@ -36,6 +37,10 @@ enum Command {
     Episode(eval_cmd::EpisodeArgs),
     /// Record a trajectory dataset (frames, poses, actions) from generated scenes.
     Record(record_cmd::RecordArgs),
+    /// Encode every frame of a dataset once with a frozen encoder into the feature cache.
+    Encode(encode_cmd::EncodeArgs),
+    /// Compare encoders on held-out frames: embedding vs pose distance correlations and goal retrieval.
+    EncoderProbe(encode_cmd::ProbeArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
     Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
@@ -51,6 +56,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Render(a) => render_cmd::run(a),
         Command::Eval(a) => eval_cmd::eval(a),
         Command::Record(a) => record_cmd::run(a),
+        Command::Encode(a) => encode_cmd::encode(a),
+        Command::EncoderProbe(a) => encode_cmd::encoder_probe(a),
         Command::Merge(a) => eval_cmd::merge_cmd(a),
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),

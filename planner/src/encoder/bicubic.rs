@@ -5,7 +5,16 @@
 /// Resizes `src` (`m_h x m_w` cells of `dim` values, row-major) to `out_h x
 /// out_w`. The source coordinate of output cell `i` is `(i + 0.5) / scale - 0.5`
 /// with the given per-axis scale (PyTorch's `scale_factor`).
-pub fn bicubic_resize(src: &[f32], m_h: usize, m_w: usize, dim: usize, out_h: usize, out_w: usize, scale_h: f64, scale_w: f64) -> Vec<f32> {
+pub fn bicubic_resize(
+    src: &[f32],
+    m_h: usize,
+    m_w: usize,
+    dim: usize,
+    out_h: usize,
+    out_w: usize,
+    scale_h: f64,
+    scale_w: f64,
+) -> Vec<f32> {
     const A: f64 = -0.75;
     let cubic = |x: f64| {
         let x = x.abs();

@@ -107,23 +107,47 @@ pub const ENCODER_NAMES: [&str; 3] = ["pixels", "random-vit", "dinov2-vits14"];
 
 /// Builds an encoder by name. `weights` is the DINOv2 safetensors file
 /// (default: `$WMNAV_DINOV2_WEIGHTS`, then `models/dinov2_vits14.safetensors`).
-pub fn load_encoder(name: &str, weights: Option<&Path>, device: &Device) -> Result<Box<dyn Encoder>, EncoderError> {
+pub fn load_encoder(
+    name: &str,
+    weights: Option<&Path>,
+    device: &Device,
+) -> Result<Box<dyn Encoder>, EncoderError> {
     match name {
         "pixels" => Ok(Box::new(PixelsEncoder::new(8, device.clone()))),
         "random-vit" => {
             let cfg = VitConfig::random_vit();
             let w = random_vit_weights(&cfg, 0, device)?;
-            Ok(Box::new(VitEncoder::from_weights("random-vit", w, cfg.image_size, device, None)?))
+            Ok(Box::new(VitEncoder::from_weights(
+                "random-vit",
+                w,
+                cfg.image_size,
+                device,
+                None,
+            )?))
         }
         "dinov2-vits14" => {
             let path = weights.map(Path::to_path_buf).unwrap_or_else(|| {
-                std::env::var_os("WMNAV_DINOV2_WEIGHTS").map_or_else(|| PathBuf::from("models/dinov2_vits14.safetensors"), PathBuf::from)
+                std::env::var_os("WMNAV_DINOV2_WEIGHTS").map_or_else(
+                    || PathBuf::from("models/dinov2_vits14.safetensors"),
+                    PathBuf::from,
+                )
             });
             if !path.exists() {
                 return Err(EncoderError::MissingWeights(path));
             }
-            let w = candle_core::safetensors::load(&path, device).map_err(|e| EncoderError::Layout { file: path.clone(), message: e.to_string() })?;
-            Ok(Box::new(VitEncoder::from_weights("dinov2-vits14", w, 224, device, Some(&path))?))
+            let w = candle_core::safetensors::load(&path, device).map_err(|e| {
+                EncoderError::Layout {
+                    file: path.clone(),
+                    message: e.to_string(),
+                }
+            })?;
+            Ok(Box::new(VitEncoder::from_weights(
+                "dinov2-vits14",
+                w,
+                224,
+                device,
+                Some(&path),
+            )?))
         }
         other => Err(EncoderError::Unknown(other.to_string())),
     }

@@ -36,11 +36,21 @@ pub struct VitConfig {
 impl VitConfig {
     /// DINOv2 ViT-S/14: 384 wide, 12 blocks, 6 heads, 37 x 37 position grid (518 px).
     pub fn vits14() -> Self {
-        VitConfig { dim: 384, depth: 12, heads: 6, patch: 14, pos_grid: 37, image_size: 224 }
+        VitConfig {
+            dim: 384,
+            depth: 12,
+            heads: 6,
+            patch: 14,
+            pos_grid: 37,
+            image_size: 224,
+        }
     }
     /// The `random-vit` baseline: ViT-S/14's architecture at 98 px input, untrained.
     pub fn random_vit() -> Self {
-        VitConfig { image_size: 98, ..VitConfig::vits14() }
+        VitConfig {
+            image_size: 98,
+            ..VitConfig::vits14()
+        }
     }
 }
 
@@ -70,27 +80,51 @@ pub struct VitEncoder {
 
 /// Seeded random weights in Meta's layout (truncated-normal-like 0.02 init,
 /// LayerScale 1): the `random-vit` baseline, and synthetic test checkpoints.
-pub fn random_vit_weights(cfg: &VitConfig, seed: u64, device: &Device) -> candle_core::Result<HashMap<String, Tensor>> {
+pub fn random_vit_weights(
+    cfg: &VitConfig,
+    seed: u64,
+    device: &Device,
+) -> candle_core::Result<HashMap<String, Tensor>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut normal = |shape: &[usize], std: f32| {
         let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n).map(|_| (crate::unicycle_prior::gaussian(&mut rng) as f32).clamp(-2.0, 2.0) * std).collect();
+        let v: Vec<f32> = (0..n)
+            .map(|_| (crate::unicycle_prior::gaussian(&mut rng) as f32).clamp(-2.0, 2.0) * std)
+            .collect();
         Tensor::from_vec(v, shape, device)
     };
     let d = cfg.dim;
     let mut w = HashMap::new();
     w.insert("cls_token".to_string(), normal(&[1, 1, d], 0.02)?);
-    w.insert("pos_embed".to_string(), normal(&[1, 1 + cfg.pos_grid * cfg.pos_grid, d], 0.02)?);
-    w.insert("patch_embed.proj.weight".to_string(), normal(&[d, 3, cfg.patch, cfg.patch], 0.02)?);
-    w.insert("patch_embed.proj.bias".to_string(), Tensor::zeros(d, DType::F32, device)?);
+    w.insert(
+        "pos_embed".to_string(),
+        normal(&[1, 1 + cfg.pos_grid * cfg.pos_grid, d], 0.02)?,
+    );
+    w.insert(
+        "patch_embed.proj.weight".to_string(),
+        normal(&[d, 3, cfg.patch, cfg.patch], 0.02)?,
+    );
+    w.insert(
+        "patch_embed.proj.bias".to_string(),
+        Tensor::zeros(d, DType::F32, device)?,
+    );
     for i in 0..cfg.depth {
         let k = |s: &str| format!("blocks.{i}.{s}");
         for n in ["norm1", "norm2"] {
-            w.insert(k(&format!("{n}.weight")), Tensor::ones(d, DType::F32, device)?);
-            w.insert(k(&format!("{n}.bias")), Tensor::zeros(d, DType::F32, device)?);
+            w.insert(
+                k(&format!("{n}.weight")),
+                Tensor::ones(d, DType::F32, device)?,
+            );
+            w.insert(
+                k(&format!("{n}.bias")),
+                Tensor::zeros(d, DType::F32, device)?,
+            );
         }
         w.insert(k("attn.qkv.weight"), normal(&[3 * d, d], 0.02)?);
-        w.insert(k("attn.qkv.bias"), Tensor::zeros(3 * d, DType::F32, device)?);
+        w.insert(
+            k("attn.qkv.bias"),
+            Tensor::zeros(3 * d, DType::F32, device)?,
+        );
         w.insert(k("attn.proj.weight"), normal(&[d, d], 0.02)?);
         w.insert(k("attn.proj.bias"), Tensor::zeros(d, DType::F32, device)?);
         w.insert(k("mlp.fc1.weight"), normal(&[4 * d, d], 0.02)?);
@@ -100,8 +134,14 @@ pub fn random_vit_weights(cfg: &VitConfig, seed: u64, device: &Device) -> candle
         w.insert(k("ls1.gamma"), Tensor::ones(d, DType::F32, device)?);
         w.insert(k("ls2.gamma"), Tensor::ones(d, DType::F32, device)?);
     }
-    w.insert("norm.weight".to_string(), Tensor::ones(d, DType::F32, device)?);
-    w.insert("norm.bias".to_string(), Tensor::zeros(d, DType::F32, device)?);
+    w.insert(
+        "norm.weight".to_string(),
+        Tensor::ones(d, DType::F32, device)?,
+    );
+    w.insert(
+        "norm.bias".to_string(),
+        Tensor::zeros(d, DType::F32, device)?,
+    );
     Ok(w)
 }
 
@@ -112,33 +152,71 @@ impl VitEncoder {
     /// Builds the encoder from weights in Meta's layout; the architecture is
     /// read from the tensor shapes. `image_size` is the input side images are
     /// resized to (rounded to the patch size).
-    pub fn from_weights(name: &str, mut w: HashMap<String, Tensor>, image_size: u32, device: &Device, file: Option<&Path>) -> Result<Self, EncoderError> {
-        let file = file.map(Path::to_path_buf).unwrap_or_else(|| "(generated)".into());
-        let layout = |message: String| EncoderError::Layout { file: file.clone(), message };
-        let depth = (0..).take_while(|i| w.contains_key(&format!("blocks.{i}.norm1.weight"))).count();
-        let mut take = |k: &str| w.remove(k).ok_or_else(|| layout(format!("missing tensor {k}"))).and_then(|t| t.to_dtype(DType::F32).map_err(EncoderError::from));
+    pub fn from_weights(
+        name: &str,
+        mut w: HashMap<String, Tensor>,
+        image_size: u32,
+        device: &Device,
+        file: Option<&Path>,
+    ) -> Result<Self, EncoderError> {
+        let file = file
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| "(generated)".into());
+        let layout = |message: String| EncoderError::Layout {
+            file: file.clone(),
+            message,
+        };
+        let depth = (0..)
+            .take_while(|i| w.contains_key(&format!("blocks.{i}.norm1.weight")))
+            .count();
+        let mut take = |k: &str| {
+            w.remove(k)
+                .ok_or_else(|| layout(format!("missing tensor {k}")))
+                .and_then(|t| t.to_dtype(DType::F32).map_err(EncoderError::from))
+        };
         let cls = take("cls_token")?;
-        let dim = *cls.dims().last().ok_or_else(|| layout("cls_token has no dimensions".into()))?;
+        let dim = *cls
+            .dims()
+            .last()
+            .ok_or_else(|| layout("cls_token has no dimensions".into()))?;
         let patch_w = take("patch_embed.proj.weight")?;
         let dims = patch_w.dims().to_vec();
         if dims.len() != 4 || dims[0] != dim || dims[1] != 3 || dims[2] != dims[3] {
-            return Err(layout(format!("patch_embed.proj.weight has shape {dims:?}, expected [{dim}, 3, p, p]")));
+            return Err(layout(format!(
+                "patch_embed.proj.weight has shape {dims:?}, expected [{dim}, 3, p, p]"
+            )));
         }
         let patch = dims[2];
-        let patch_w = patch_w.reshape((dim, 3 * patch * patch))?.t()?.contiguous()?;
+        let patch_w = patch_w
+            .reshape((dim, 3 * patch * patch))?
+            .t()?
+            .contiguous()?;
         let patch_b = take("patch_embed.proj.bias")?;
         let pos = take("pos_embed")?;
         let n_pos = pos.dims()[1] - 1;
         let pos_grid = (n_pos as f64).sqrt().round() as usize;
         if pos_grid * pos_grid != n_pos {
-            return Err(layout(format!("pos_embed has {n_pos} patch positions, not a square grid")));
+            return Err(layout(format!(
+                "pos_embed has {n_pos} patch positions, not a square grid"
+            )));
         }
         let pos: Vec<f32> = pos.flatten_all()?.to_vec1()?;
-        let ln = |take: &mut dyn FnMut(&str) -> Result<Tensor, EncoderError>, k: &str| -> Result<LayerNorm, EncoderError> {
-            Ok(LayerNorm::new(take(&format!("{k}.weight"))?, take(&format!("{k}.bias"))?, 1e-6))
+        let ln = |take: &mut dyn FnMut(&str) -> Result<Tensor, EncoderError>,
+                  k: &str|
+         -> Result<LayerNorm, EncoderError> {
+            Ok(LayerNorm::new(
+                take(&format!("{k}.weight"))?,
+                take(&format!("{k}.bias"))?,
+                1e-6,
+            ))
         };
-        let lin = |take: &mut dyn FnMut(&str) -> Result<Tensor, EncoderError>, k: &str| -> Result<Linear, EncoderError> {
-            Ok(Linear::new(take(&format!("{k}.weight"))?, Some(take(&format!("{k}.bias"))?)))
+        let lin = |take: &mut dyn FnMut(&str) -> Result<Tensor, EncoderError>,
+                   k: &str|
+         -> Result<Linear, EncoderError> {
+            Ok(Linear::new(
+                take(&format!("{k}.weight"))?,
+                Some(take(&format!("{k}.bias"))?),
+            ))
         };
         let mut blocks = Vec::new();
         for i in 0..depth {
@@ -162,7 +240,14 @@ impl VitEncoder {
         let size = (image_size as usize).div_ceil(patch) * patch;
         Ok(VitEncoder {
             name: name.to_string(),
-            cfg: VitConfig { dim, depth: blocks.len(), heads, patch, pos_grid, image_size: size as u32 },
+            cfg: VitConfig {
+                dim,
+                depth: blocks.len(),
+                heads,
+                patch,
+                pos_grid,
+                image_size: size as u32,
+            },
             patch_w,
             patch_b,
             cls,
@@ -189,7 +274,16 @@ impl VitEncoder {
         } else {
             let scale_h = (gh as f64 + 0.1) / m as f64;
             let scale_w = (gw as f64 + 0.1) / m as f64;
-            out.extend(bicubic_resize(&self.pos[d..], m, m, d, gh, gw, scale_h, scale_w));
+            out.extend(bicubic_resize(
+                &self.pos[d..],
+                m,
+                m,
+                d,
+                gh,
+                gw,
+                scale_h,
+                scale_w,
+            ));
         }
         Tensor::from_vec(out, (1, 1 + gh * gw, d), &self.device)
     }
@@ -198,7 +292,11 @@ impl VitEncoder {
     fn patches(&self, batch: &ImageBatch<'_>) -> Result<(Tensor, usize, usize), EncoderError> {
         let (w, h) = (batch.width as usize, batch.height as usize);
         if w == 0 || h == 0 {
-            return Err(EncoderError::Input { width: batch.width, height: batch.height, message: "empty image".into() });
+            return Err(EncoderError::Input {
+                width: batch.width,
+                height: batch.height,
+                message: "empty image".into(),
+            });
         }
         let (p, s) = (self.cfg.patch, self.cfg.image_size as usize);
         let g = s / p;
@@ -212,37 +310,57 @@ impl VitEncoder {
                 let (y0, fy) = (sy.floor() as usize, sy - sy.floor());
                 let y1 = (y0 + 1).min(h - 1);
                 for x in 0..s {
-                    let sx = ((x as f32 + 0.5) * w as f32 / s as f32 - 0.5).clamp(0.0, (w - 1) as f32);
+                    let sx =
+                        ((x as f32 + 0.5) * w as f32 / s as f32 - 0.5).clamp(0.0, (w - 1) as f32);
                     let (x0, fx) = (sx.floor() as usize, sx - sx.floor());
                     let x1 = (x0 + 1).min(w - 1);
                     let (gy, gx, py, px) = (y / p, x / p, y % p, x % p);
                     let base = ((i * g + gy) * g + gx) * 3 * p * p;
                     for c in 0..3 {
                         let at = |yy: usize, xx: usize| img[(yy * w + xx) * 3 + c] as f32 / 255.0;
-                        let v = (at(y0, x0) * (1.0 - fx) + at(y0, x1) * fx) * (1.0 - fy) + (at(y1, x0) * (1.0 - fx) + at(y1, x1) * fx) * fy;
+                        let v = (at(y0, x0) * (1.0 - fx) + at(y0, x1) * fx) * (1.0 - fy)
+                            + (at(y1, x0) * (1.0 - fx) + at(y1, x1) * fx) * fy;
                         out[base + c * p * p + py * p + px] = (v - MEAN[c]) / STD[c];
                     }
                 }
             }
         }
-        Ok((Tensor::from_vec(out, (b, g * g, 3 * p * p), &self.device)?, g, g))
+        Ok((
+            Tensor::from_vec(out, (b, g * g, 3 * p * p), &self.device)?,
+            g,
+            g,
+        ))
     }
 
     /// The patch tokens after the final norm, `[B, N, D]`.
-    pub fn forward(&self, batch: &ImageBatch<'_>) -> Result<(Tensor, (usize, usize)), EncoderError> {
+    pub fn forward(
+        &self,
+        batch: &ImageBatch<'_>,
+    ) -> Result<(Tensor, (usize, usize)), EncoderError> {
         let (x, gh, gw) = self.patches(batch)?;
         let b = batch.len();
         let (d, heads) = (self.cfg.dim, self.cfg.heads);
         let hd = d / heads;
-        let x = x.broadcast_matmul(&self.patch_w)?.broadcast_add(&self.patch_b)?;
+        let x = x
+            .broadcast_matmul(&self.patch_w)?
+            .broadcast_add(&self.patch_b)?;
         let cls = self.cls.broadcast_as((b, 1, d))?;
-        let mut x = Tensor::cat(&[&cls, &x], 1)?.broadcast_add(&self.position_embedding(gh, gw)?)?;
+        let mut x =
+            Tensor::cat(&[&cls, &x], 1)?.broadcast_add(&self.position_embedding(gh, gw)?)?;
         let t = 1 + gh * gw;
         let scale = (hd as f64).powf(-0.5);
         for blk in &self.blocks {
             let h = blk.norm1.forward(&x)?;
-            let qkv = blk.qkv.forward(&h)?.reshape((b, t, 3, heads, hd))?.permute((2, 0, 3, 1, 4))?;
-            let (q, k, v) = (qkv.get(0)?.contiguous()?, qkv.get(1)?.contiguous()?, qkv.get(2)?.contiguous()?);
+            let qkv = blk
+                .qkv
+                .forward(&h)?
+                .reshape((b, t, 3, heads, hd))?
+                .permute((2, 0, 3, 1, 4))?;
+            let (q, k, v) = (
+                qkv.get(0)?.contiguous()?,
+                qkv.get(1)?.contiguous()?,
+                qkv.get(2)?.contiguous()?,
+            );
             let att = (q.matmul(&k.t()?)? * scale)?;
             let att = candle_nn::ops::softmax_last_dim(&att)?;
             let y = att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))?;
@@ -265,7 +383,10 @@ impl Encoder for VitEncoder {
     }
     fn encode(&self, batch: &ImageBatch<'_>) -> Result<Features, EncoderError> {
         let (tokens, grid) = self.forward(batch)?;
-        Ok(Features { tokens: normalise_features(&tokens)?, grid })
+        Ok(Features {
+            tokens: normalise_features(&tokens)?,
+            grid,
+        })
     }
 }
 
@@ -275,11 +396,20 @@ mod tests {
     use candle_core::D;
 
     fn tiny() -> VitConfig {
-        VitConfig { dim: 64, depth: 2, heads: 1, patch: 14, pos_grid: 4, image_size: 42 }
+        VitConfig {
+            dim: 64,
+            depth: 2,
+            heads: 1,
+            patch: 14,
+            pos_grid: 4,
+            image_size: 42,
+        }
     }
 
     fn images(n: usize, w: u32, h: u32) -> Vec<u8> {
-        (0..n * (w * h * 3) as usize).map(|i| ((i * 37 + i / 97) % 251) as u8).collect()
+        (0..n * (w * h * 3) as usize)
+            .map(|i| ((i * 37 + i / 97) % 251) as u8)
+            .collect()
     }
 
     #[test]
@@ -289,24 +419,67 @@ mod tests {
         let enc = VitEncoder::from_weights("t", w, 42, &dev, None).unwrap();
         assert_eq!(enc.config().depth, 2);
         let data = images(3, 40, 30);
-        let batch = ImageBatch { width: 40, height: 30, data: &data };
+        let batch = ImageBatch {
+            width: 40,
+            height: 30,
+            data: &data,
+        };
         let f = enc.encode(&batch).unwrap();
         assert_eq!(f.tokens.dims(), &[3, 9, 64]);
         assert_eq!(f.grid, (3, 3));
         let again = enc.encode(&batch).unwrap();
-        let diff = (f.tokens.clone() - again.tokens).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let diff = (f.tokens.clone() - again.tokens)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert_eq!(diff, 0.0);
         for i in 0..3 {
             let one = &data[i * 3600..(i + 1) * 3600];
-            let single = enc.encode(&ImageBatch { width: 40, height: 30, data: one }).unwrap().tokens;
-            let d = (f.tokens.get(i).unwrap() - single.get(0).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let single = enc
+                .encode(&ImageBatch {
+                    width: 40,
+                    height: 30,
+                    data: one,
+                })
+                .unwrap()
+                .tokens;
+            let d = (f.tokens.get(i).unwrap() - single.get(0).unwrap())
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
             assert!(d < 1e-4, "image {i}: batch and single differ by {d}");
         }
         // Different images give different features; features are normalised per token.
         let t0 = f.tokens.get(0).unwrap();
         let t1 = f.tokens.get(1).unwrap();
-        assert!((t0.clone() - t1).unwrap().abs().unwrap().mean_all().unwrap().to_scalar::<f32>().unwrap() > 1e-3);
-        let mean = t0.mean(D::Minus1).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(
+            (t0.clone() - t1)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .mean_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+                > 1e-3
+        );
+        let mean = t0
+            .mean(D::Minus1)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(mean < 1e-4);
     }
 
@@ -315,7 +488,12 @@ mod tests {
         let dev = Device::Cpu;
         let mut w = random_vit_weights(&tiny(), 5, &dev).unwrap();
         w.remove("blocks.1.ls2.gamma");
-        let e = VitEncoder::from_weights("t", w, 42, &dev, None).err().unwrap();
-        assert!(e.to_string().contains("missing tensor blocks.1.ls2.gamma"), "{e}");
+        let e = VitEncoder::from_weights("t", w, 42, &dev, None)
+            .err()
+            .unwrap();
+        assert!(
+            e.to_string().contains("missing tensor blocks.1.ls2.gamma"),
+            "{e}"
+        );
     }
 }

@@ -1,0 +1,155 @@
+//! `wmnav encoder-probe`: how well an encoder's embedding geometry follows
+//! the robot's pose on held-out frames. For pairs of frames of the same scene,
+//! the Spearman correlation between embedding cosine distance and position
+//! distance (and heading difference); and goal retrieval: is the nearest
+//! embedding's pose within 0.5 m and 30 deg of the query's.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+/// Spearman rank correlation (average ranks for ties).
+pub fn spearman(a: &[f64], b: &[f64]) -> f64 {
+    fn ranks(v: &[f64]) -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
+        let mut r = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+                j += 1;
+            }
+            let avg = (i + j) as f64 / 2.0 + 1.0;
+            for k in i..=j {
+                r[idx[k]] = avg;
+            }
+            i = j + 1;
+        }
+        r
+    }
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as f64;
+    if n < 2.0 {
+        return 0.0;
+    }
+    let (ma, mb) = (ra.iter().sum::<f64>() / n, rb.iter().sum::<f64>() / n);
+    let cov: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = ra.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = rb.iter().map(|y| (y - mb).powi(2)).sum();
+    if va == 0.0 || vb == 0.0 {
+        0.0
+    } else {
+        cov / (va * vb).sqrt()
+    }
+}
+
+/// One held-out frame: its scene, trajectory, step, pose and pooled embedding.
+pub struct ProbeFrame {
+    /// Scene index.
+    pub scene: usize,
+    /// Trajectory index (global).
+    pub trajectory: usize,
+    /// Step within the trajectory.
+    pub step: usize,
+    /// Pose (x, y, yaw).
+    pub pose: [f64; 3],
+    /// l2-normalised pooled embedding.
+    pub embedding: Vec<f32>,
+}
+
+/// The probe's figures for one encoder.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProbeRow {
+    /// Encoder.
+    pub encoder: String,
+    /// Pairs used for the correlations.
+    pub pairs: usize,
+    /// Spearman(cosine distance, position distance).
+    pub spearman_position: f64,
+    /// Spearman(cosine distance, heading difference).
+    pub spearman_heading: f64,
+    /// Queries used for retrieval.
+    pub queries: usize,
+    /// Fraction whose nearest embedding (same scene, not within 3 steps of the
+    /// same trajectory) has a pose within 0.5 m and 30 deg.
+    pub retrieval_accuracy: f64,
+}
+
+/// Runs the probe on frames.
+pub fn probe(
+    encoder: &str,
+    frames: &[ProbeFrame],
+    pairs: usize,
+    queries: usize,
+    seed: u64,
+) -> ProbeRow {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cos_d =
+        |a: &[f32], b: &[f32]| 1.0 - a.iter().zip(b).map(|(x, y)| (x * y) as f64).sum::<f64>();
+    let (mut de, mut dp, mut dh) = (Vec::new(), Vec::new(), Vec::new());
+    let mut tries = 0;
+    while de.len() < pairs && tries < pairs * 20 && frames.len() > 1 {
+        tries += 1;
+        let (i, j) = (
+            rng.random_range(0..frames.len()),
+            rng.random_range(0..frames.len()),
+        );
+        let (a, b) = (&frames[i], &frames[j]);
+        if i == j || a.scene != b.scene {
+            continue;
+        }
+        de.push(cos_d(&a.embedding, &b.embedding));
+        dp.push((a.pose[0] - b.pose[0]).hypot(a.pose[1] - b.pose[1]));
+        dh.push(wmnav_sim::pose::wrap_angle(a.pose[2] - b.pose[2]).abs());
+    }
+    let mut hits = 0;
+    let mut asked = 0;
+    for _ in 0..queries.min(frames.len()) {
+        let q = &frames[rng.random_range(0..frames.len())];
+        let best = frames
+            .iter()
+            .filter(|f| {
+                f.scene == q.scene
+                    && !(f.trajectory == q.trajectory && f.step.abs_diff(q.step) <= 3)
+            })
+            .min_by(|a, b| {
+                cos_d(&a.embedding, &q.embedding).total_cmp(&cos_d(&b.embedding, &q.embedding))
+            });
+        if let Some(b) = best {
+            asked += 1;
+            let dpos = (b.pose[0] - q.pose[0]).hypot(b.pose[1] - q.pose[1]);
+            let dhead = wmnav_sim::pose::wrap_angle(b.pose[2] - q.pose[2])
+                .abs()
+                .to_degrees();
+            hits += (dpos <= 0.5 && dhead <= 30.0) as usize;
+        }
+    }
+    ProbeRow {
+        encoder: encoder.to_string(),
+        pairs: de.len(),
+        spearman_position: spearman(&de, &dp),
+        spearman_heading: spearman(&de, &dh),
+        queries: asked,
+        retrieval_accuracy: if asked == 0 {
+            0.0
+        } else {
+            hits as f64 / asked as f64
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spearman_of_known_orderings() {
+        assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[10.0, 20.0, 30.0, 40.0]) - 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[4.0, 3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+        // Monotone but not linear is still 1.
+        assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[1.0, 8.0, 27.0, 64.0]) - 1.0).abs() < 1e-12);
+        // Hand-computed with a tie: ranks (1, 2.5, 2.5, 4) against (1, 2, 3, 4): 0.9487.
+        assert!((spearman(&[1.0, 2.0, 2.0, 3.0], &[1.0, 2.0, 3.0, 4.0]) - 0.948_683).abs() < 1e-5);
+    }
+}
