@@ -1,5 +1,6 @@
 //! Benchmarks run by `wmnav bench ...`: they measure, they never assert.
 
+pub mod data_bench;
 pub mod episode_bench;
 pub mod render_bench;
 pub mod sim_bench;

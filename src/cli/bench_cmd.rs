@@ -3,9 +3,11 @@
 use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
+use wmnav::bench::data_bench::{self, DataBenchReport};
 use wmnav::bench::episode_bench::{self, EpisodeBenchConfig};
 use wmnav::bench::render_bench::{self, RenderBenchConfig};
 use wmnav::bench::sim_bench::{self, SimBenchConfig};
+use wmnav::machine::MachineInfo;
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
@@ -15,6 +17,17 @@ pub enum BenchCommand {
     Render(RenderArgs),
     /// Closed-loop steps/s and episodes/min of the oracle with 1 and 2 workers, split into render / physics / agent time.
     Episode(EpisodeArgs),
+    /// Recording frames/s and disk bytes per frame at 96x96 and 224x224.
+    Record(JsonArg),
+    /// Encoding images/s per encoder at 96x96 and 224x224.
+    Encode(JsonArg),
+}
+
+#[derive(Args, Debug)]
+pub struct JsonArg {
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -84,6 +97,25 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
                 println!("{report}");
             }
         }
+        BenchCommand::Record(a) => {
+            let report = DataBenchReport {
+                machine: MachineInfo::detect(),
+                record: data_bench::bench_record(&[96, 224])?,
+                encode: Vec::new(),
+                dinov2_weights: String::new(),
+            };
+            print_report(&report, a.json)?;
+        }
+        BenchCommand::Encode(a) => {
+            let (encode, note) = data_bench::bench_encode(&[96, 224], 16, 3)?;
+            let report = DataBenchReport {
+                machine: MachineInfo::detect(),
+                record: Vec::new(),
+                encode,
+                dinov2_weights: note,
+            };
+            print_report(&report, a.json)?;
+        }
         BenchCommand::Episode(a) => {
             let cfg = EpisodeBenchConfig {
                 suite: a.suite,
@@ -120,4 +152,16 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn print_report<T: serde::Serialize + std::fmt::Display>(
+    report: &T,
+    json: bool,
+) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(report)?);
+    } else {
+        println!("{report}");
+    }
+    Ok(())
 }

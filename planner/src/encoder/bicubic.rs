@@ -7,13 +7,10 @@
 /// with the given per-axis scale (PyTorch's `scale_factor`).
 pub fn bicubic_resize(
     src: &[f32],
-    m_h: usize,
-    m_w: usize,
+    (m_h, m_w): (usize, usize),
     dim: usize,
-    out_h: usize,
-    out_w: usize,
-    scale_h: f64,
-    scale_w: f64,
+    (out_h, out_w): (usize, usize),
+    (scale_h, scale_w): (f64, f64),
 ) -> Vec<f32> {
     const A: f64 = -0.75;
     let cubic = |x: f64| {
@@ -65,12 +62,12 @@ mod tests {
     #[test]
     fn identity_at_scale_one_and_keys_weights_between_samples() {
         let src: Vec<f32> = (0..16).map(|i| i as f32).collect();
-        assert_eq!(bicubic_resize(&src, 4, 4, 1, 4, 4, 1.0, 1.0), src);
+        assert_eq!(bicubic_resize(&src, (4, 4), 1, (4, 4), (1.0, 1.0)), src);
         // x2 upsampling of a ramp samples it at s = x / 2 - 0.25. With A = -0.75 the
         // Keys kernel does not reproduce lines exactly: at offset 0.25 its weights
         // are (-0.10547, 0.87891, 0.26172, -0.03516), which give 0.29688, not 0.25.
         let ramp: Vec<f32> = (0..8).flat_map(|_| (0..8).map(|x| x as f32)).collect();
-        let up = bicubic_resize(&ramp, 8, 8, 1, 16, 16, 2.0, 2.0);
+        let up = bicubic_resize(&ramp, (8, 8), 1, (16, 16), (2.0, 2.0));
         let row = &up[8 * 16..9 * 16];
         assert!((row[5] - 2.296875).abs() < 1e-5, "{row:?}");
         assert!((row[6] - 2.703125).abs() < 1e-5, "{row:?}");
@@ -80,7 +77,7 @@ mod tests {
     fn constant_fields_stay_constant() {
         // The cubic weights sum to one at every offset, borders included.
         let src = vec![2.5f32; 37 * 37 * 3];
-        let out = bicubic_resize(&src, 37, 37, 3, 7, 9, 7.1 / 37.0, 9.1 / 37.0);
+        let out = bicubic_resize(&src, (37, 37), 3, (7, 9), (7.1 / 37.0, 9.1 / 37.0));
         assert!(out.iter().all(|v| (v - 2.5).abs() < 1e-5));
     }
 }

@@ -276,13 +276,10 @@ impl VitEncoder {
             let scale_w = (gw as f64 + 0.1) / m as f64;
             out.extend(bicubic_resize(
                 &self.pos[d..],
-                m,
-                m,
+                (m, m),
                 d,
-                gh,
-                gw,
-                scale_h,
-                scale_w,
+                (gh, gw),
+                (scale_h, scale_w),
             ));
         }
         Tensor::from_vec(out, (1, 1 + gh * gw, d), &self.device)
