@@ -9,6 +9,7 @@
 pub mod encoder;
 pub mod se2;
 pub mod unicycle_prior;
+pub mod wm;
 
 pub use se2::{Action, Waypoint};
 pub use unicycle_prior::UnicyclePrior;

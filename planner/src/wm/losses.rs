@@ -1,0 +1,100 @@
+//! Training losses (paper eq. 1-6, appendix B.6): the prediction loss, the
+//! rollout loss, the MCR pairwise margin ranking, the cosine planning cost
+//! and the action-contrastive InfoNCE. All differentiable.
+
+use candle_core::{Result, Tensor, D};
+
+use super::Predictor;
+
+/// MCR's minimum margin (paper: 0.02) and gap scale (0.5).
+pub const MCR_MIN_MARGIN: f64 = 0.02;
+/// See [`MCR_MIN_MARGIN`].
+pub const MCR_GAP_SCALE: f64 = 0.5;
+/// Weight of the cosine term of the prediction loss (paper: 0.5).
+pub const LAMBDA_COS: f64 = 0.5;
+
+/// Cosine similarity along the last dimension.
+pub fn cosine(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let dot = (a * b)?.sum(D::Minus1)?;
+    let na = a.sqr()?.sum(D::Minus1)?.sqrt()?;
+    let nb = b.sqr()?.sum(D::Minus1)?.sqrt()?;
+    dot.div(&((na * nb)? + 1e-8)?)
+}
+
+/// Eq. 1, `||z^ - z||^2 + 0.5 (1 - cos(z^, z))`, with the squared error
+/// averaged over patches and channels (MSE) and the cosine taken per patch
+/// and averaged, so both terms are O(1) whatever the grid. Inputs `[..., N, D]`.
+pub fn pred_loss(pred: &Tensor, target: &Tensor) -> Result<Tensor> {
+    let mse = (pred - target)?.sqr()?.mean_all()?;
+    let cos = cosine(pred, target)?.mean_all()?;
+    mse + ((1.0 - cos)? * LAMBDA_COS)?
+}
+
+/// Eq. 3-4: unrolls `model` for K steps from the C-frame ground-truth seed
+/// `context [B, C, N, D]` under `past [B, C - 1, 4]` and `plan [B, K, 4]`,
+/// each step on its own previous outputs, against `targets [B, K, N, D]`.
+pub fn rollout_loss(
+    model: &dyn Predictor,
+    context: &Tensor,
+    past: &Tensor,
+    plan: &Tensor,
+    targets: &Tensor,
+) -> Result<Tensor> {
+    let pred = model.rollout(context, past, plan)?;
+    let k = plan.dim(1)?;
+    let mut total = pred_loss(&pred.narrow(1, 0, 1)?, &targets.narrow(1, 0, 1)?)?;
+    for i in 1..k {
+        total = (total + pred_loss(&pred.narrow(1, i, 1)?, &targets.narrow(1, i, 1)?)?)?;
+    }
+    total / k as f64
+}
+
+/// `pool`: the l2-normalised mean over patches, `[..., N, D] -> [..., D]`.
+pub fn pool(x: &Tensor) -> Result<Tensor> {
+    let m = x.mean(D::Minus2)?;
+    let n = m.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?;
+    m.broadcast_div(&(n + 1e-8)?)
+}
+
+/// The planning cost `1 - cos(pool(pred), pool(goal))` (paper section 3.4).
+pub fn planning_cost(pred: &Tensor, goal: &Tensor) -> Result<Tensor> {
+    let c = (pool(pred)? * pool(goal)?)?.sum(D::Minus1)?;
+    1.0 - c
+}
+
+/// Eq. 5: mean over ordered pairs (d_i > d_j) of `max(0, m_ij + c_j - c_i)`
+/// with `m_ij = max(0.02, 0.5 |d_i - d_j|)`. `costs` is `[B, M]` (a tensor,
+/// differentiable); `dists[b][m]` the trajectory distances. Zero when no pair is ordered.
+pub fn mcr_loss(costs: &Tensor, dists: &[Vec<f64>]) -> Result<Tensor> {
+    let mut terms = Vec::new();
+    for (b, d) in dists.iter().enumerate() {
+        let cb = costs.get(b)?;
+        for i in 0..d.len() {
+            for j in 0..d.len() {
+                if d[i] > d[j] {
+                    let margin = MCR_MIN_MARGIN.max(MCR_GAP_SCALE * (d[i] - d[j]));
+                    let t = ((cb.get(j)? - cb.get(i)?)? + margin)?.relu()?;
+                    terms.push(t);
+                }
+            }
+        }
+    }
+    if terms.is_empty() {
+        return Tensor::zeros((), costs.dtype(), costs.device());
+    }
+    let n = terms.len() as f64;
+    Tensor::stack(&terms, 0)?.sum_all()? / n
+}
+
+/// Eq. 7 (appendix B.6): InfoNCE with temperature `tau` over pooled,
+/// l2-normalised vectors: `goal [B, D]`, `positive [B, D]`, `negatives [B, M, D]`.
+pub fn info_nce(goal: &Tensor, positive: &Tensor, negatives: &Tensor, tau: f64) -> Result<Tensor> {
+    let pos = ((goal * positive)?.sum_keepdim(D::Minus1)? / tau)?; // [B, 1]
+    let neg = (negatives
+        .broadcast_mul(&goal.unsqueeze(1)?)?
+        .sum(D::Minus1)?
+        / tau)?; // [B, M]
+    let logits = Tensor::cat(&[&pos, &neg], 1)?;
+    let lse = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
+    lse.narrow(1, 0, 1)?.mean_all()?.neg()
+}

@@ -1,0 +1,65 @@
+//! The latent world model (paper sections 3.2-3.3): predictors over frozen
+//! patch features and the training losses. Training recipes and the `train`
+//! command come next (issue 6 is not finished; see the crate docs).
+
+pub mod adaln_vit;
+pub mod config;
+pub mod dinowm;
+pub mod losses;
+pub mod perturb;
+mod rope;
+
+use candle_core::{Result, Tensor};
+
+pub use adaln_vit::AdaLnPredictor;
+pub use config::{PredictorConfig, PredictorKind};
+pub use dinowm::DinoWmPredictor;
+
+/// A next-frame predictor over patch features.
+pub trait Predictor {
+    /// Teacher-forced step: from context features `[B, C, N, D]` and the
+    /// action after each context frame `[B, C, 4]`, the prediction of the
+    /// frame after each context frame `[B, C, N, D]` (position `c` sees
+    /// frames `0..=c` only).
+    fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor>;
+
+    /// Context length C.
+    fn context(&self) -> usize;
+
+    /// The next frame after the last context frame, `[B, N, D]`.
+    fn step(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        let c = feats.dim(1)?;
+        self.forward(feats, actions)?
+            .narrow(1, c - 1, 1)?
+            .squeeze(1)
+    }
+
+    /// The H-step rollout (paper eq. 2): each prediction is appended to the
+    /// context buffer (the oldest frame leaves) before the next step.
+    /// `context` is `[B, C, N, D]`, `past` the C - 1 actions between the
+    /// context frames `[B, C - 1, 4]`, `plan` the H actions from the last
+    /// context frame on `[B, H, 4]`. Returns the H predictions `[B, H, N, D]`.
+    fn rollout(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
+        let c = context.dim(1)?;
+        let h = plan.dim(1)?;
+        let mut frames = context.clone();
+        let mut acts = Tensor::cat(&[past, &plan.narrow(1, 0, 1)?], 1)?;
+        let mut out = Vec::with_capacity(h);
+        for k in 0..h {
+            let next = self.step(&frames, &acts)?.unsqueeze(1)?;
+            if k + 1 < h {
+                let a = plan.narrow(1, k + 1, 1)?;
+                (frames, acts) = if c == 1 {
+                    (next.clone(), a)
+                } else {
+                    (
+                        Tensor::cat(&[&frames.narrow(1, 1, c - 1)?, &next], 1)?,
+                        Tensor::cat(&[&acts.narrow(1, 1, c - 1)?, &a], 1)?,
+                    )
+                };
+            }
+            out.push(next);
+        }
+        Tensor::cat(&out, 1)
+    }
+}
