@@ -6,8 +6,11 @@ pub mod adaln_vit;
 pub mod config;
 pub mod dinowm;
 pub mod losses;
+pub mod optim;
 pub mod perturb;
+pub mod recipe;
 mod rope;
+pub mod trainer;
 
 use candle_core::{Result, Tensor};
 

@@ -1,0 +1,343 @@
+//! The training loop of every recipe: batches of windows from a source,
+//! the phase's loss, AdamW with clipping, and checkpoints that resume
+//! exactly (weights, optimiser moments, step; all sampling is seeded by the
+//! step).
+
+use std::path::Path;
+
+use candle_core::{DType, Device, Result, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{PredictorConfig, PredictorKind};
+use super::losses::{info_nce, mcr_loss, planning_cost, pool, pred_loss, rollout_loss};
+use super::optim::{AdamW, AdamWConfig};
+use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
+use super::recipe::{phase_at, schedule, Objective, Phase, Preset, Recipe};
+use super::{AdaLnPredictor, DinoWmPredictor, Predictor};
+use crate::se2::Action;
+
+/// A batch of training windows.
+pub struct WindowBatch {
+    /// Ground-truth seed `[B, C, N, D]`.
+    pub context: Tensor,
+    /// Actions between the seed frames `[B, C - 1, 4]`.
+    pub past: Tensor,
+    /// Actions from the last seed frame on `[B, K, 4]`.
+    pub plan: Tensor,
+    /// The K frames that follow `[B, K, N, D]`; the last is MCR's goal.
+    pub targets: Tensor,
+}
+
+/// Where training windows come from (the feature cache, or synthetic data in tests).
+pub trait WindowSource {
+    /// `batch` windows with horizon `k`, chosen deterministically from `seed`.
+    fn sample(&mut self, batch: usize, k: usize, seed: u64) -> Result<WindowBatch>;
+}
+
+/// What a checkpoint says about its run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerState {
+    /// Recipe.
+    pub recipe: Recipe,
+    /// Preset.
+    pub preset: Preset,
+    /// Predictor.
+    pub config: PredictorConfig,
+    /// Optimiser.
+    pub optimizer: AdamWConfig,
+    /// Steps done.
+    pub step: usize,
+    /// Seed of sampling and perturbations.
+    pub seed: u64,
+    /// Encoder whose features the model predicts.
+    pub encoder: String,
+    /// InfoNCE negatives per element (None: B - 1, as the paper).
+    pub act_negatives: Option<usize>,
+}
+
+/// One step's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct StepLog {
+    /// Global step (after it).
+    pub step: usize,
+    /// Phase index.
+    pub phase: usize,
+    /// Training loss.
+    pub loss: f64,
+    /// Rollout horizon.
+    pub k: usize,
+    /// Batch.
+    pub batch: usize,
+    /// Learning rate.
+    pub lr: f64,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// A model being trained.
+pub struct Trainer {
+    /// The run's state.
+    pub state: TrainerState,
+    varmap: VarMap,
+    model: Box<dyn Predictor>,
+    opt: AdamW,
+    phases: Vec<Phase>,
+}
+
+fn build(cfg: PredictorConfig, varmap: &VarMap, device: &Device) -> Result<Box<dyn Predictor>> {
+    let vb = VarBuilder::from_varmap(varmap, DType::F32, device);
+    Ok(match cfg.kind {
+        PredictorKind::AdaLn => Box::new(AdaLnPredictor::new(cfg, vb)?),
+        PredictorKind::DinoWm => Box::new(DinoWmPredictor::new(cfg, vb)?),
+    })
+}
+
+/// Re-draws every parameter from a seeded generator, as candle would draw it
+/// (its CPU generator cannot be seeded): linear weights and biases uniform in
+/// +-1/sqrt(fan_in), position tables N(0, 0.02), AdaLN-Zero layers left at zero.
+fn seeded_init(varmap: &VarMap, seed: u64) -> Result<()> {
+    let data = varmap.data().lock().expect("varmap lock");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1417);
+    for name in names {
+        let var = &data[name];
+        let dims = var.as_tensor().dims().to_vec();
+        let n: usize = dims.iter().product();
+        let is_ada = name.split('.').any(|p| p == "ada" || p == "final_ada");
+        if is_ada {
+            continue;
+        }
+        let values: Vec<f32> = if name.ends_with("pos") {
+            (0..n)
+                .map(|_| (crate::unicycle_prior::gaussian(&mut rng) * 0.02) as f32)
+                .collect()
+        } else {
+            let fan_in = if name.ends_with("weight") {
+                dims.get(1).copied().unwrap_or(1)
+            } else {
+                let w = name.trim_end_matches("bias").to_string() + "weight";
+                data.get(&w)
+                    .and_then(|t| t.as_tensor().dims().get(1).copied())
+                    .unwrap_or(1)
+            };
+            let bound = 1.0 / (fan_in as f64).sqrt();
+            (0..n)
+                .map(|_| rand::RngExt::random_range(&mut rng, -bound..bound) as f32)
+                .collect()
+        };
+        var.set(&Tensor::from_vec(values, dims, var.as_tensor().device())?)?;
+    }
+    Ok(())
+}
+
+fn named_vars(varmap: &VarMap) -> Vec<(String, candle_core::Var)> {
+    varmap
+        .data()
+        .lock()
+        .expect("varmap lock")
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect()
+}
+
+impl Trainer {
+    /// A fresh run; the initial weights follow `state.seed`.
+    pub fn new(state: TrainerState, device: &Device) -> Result<Self> {
+        let varmap = VarMap::new();
+        let model = build(state.config, &varmap, device)?;
+        seeded_init(&varmap, state.seed)?;
+        let opt = AdamW::new(named_vars(&varmap), state.optimizer)?;
+        let phases = schedule(state.recipe, state.preset);
+        Ok(Trainer {
+            state,
+            varmap,
+            model,
+            opt,
+            phases,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &dyn Predictor {
+        self.model.as_ref()
+    }
+
+    /// Total steps of the recipe.
+    pub fn total_steps(&self) -> usize {
+        self.phases.iter().map(|p| p.steps).sum()
+    }
+
+    /// Whether the schedule is finished.
+    pub fn done(&self) -> bool {
+        self.state.step >= self.total_steps()
+    }
+
+    /// Starts the schedule at `step` (e.g. MCR from a Base checkpoint).
+    pub fn set_step(&mut self, step: usize) {
+        self.state.step = step;
+    }
+
+    /// The loss of a phase's objective on a batch.
+    pub fn loss(&self, b: &WindowBatch, phase: &Phase, step: usize) -> Result<Tensor> {
+        let m = self.model.as_ref();
+        match phase.objective {
+            Objective::Rollout => rollout_loss(m, &b.context, &b.past, &b.plan, &b.targets),
+            Objective::L2 => {
+                let pred = m.rollout(&b.context, &b.past, &b.plan)?;
+                (pred - &b.targets)?.sqr()?.mean_all()
+            }
+            Objective::RolloutAct => {
+                let pred = m.rollout(&b.context, &b.past, &b.plan)?;
+                let k = phase.k;
+                let mut loss = pred_loss(&pred.narrow(1, 0, 1)?, &b.targets.narrow(1, 0, 1)?)?;
+                for i in 1..k {
+                    loss =
+                        (loss + pred_loss(&pred.narrow(1, i, 1)?, &b.targets.narrow(1, i, 1)?)?)?;
+                }
+                loss = (loss / k as f64)?;
+                if step < 100 {
+                    return Ok(loss);
+                }
+                let bsz = b.plan.dim(0)?;
+                let n_neg = self
+                    .state
+                    .act_negatives
+                    .unwrap_or(bsz - 1)
+                    .min(bsz - 1)
+                    .max(1);
+                let last = |p: &Tensor| p.narrow(1, k - 1, 1)?.squeeze(1);
+                let positive = pool(&last(&pred)?)?;
+                let goal = pool(&last(&b.targets)?)?;
+                let mut negs = Vec::with_capacity(n_neg);
+                for s in 1..=n_neg {
+                    // Cyclic shift of the action sequences across the batch: each scene under a foreign plan.
+                    let shifted =
+                        Tensor::cat(&[b.plan.narrow(0, s, bsz - s)?, b.plan.narrow(0, 0, s)?], 0)?;
+                    negs.push(pool(&last(&m.rollout(&b.context, &b.past, &shifted)?)?)?);
+                }
+                let negs = Tensor::stack(&negs, 1)?;
+                loss + (info_nce(&goal, &positive, &negs, 0.1)? * 0.25)?
+            }
+            Objective::Mcr => {
+                let bsz = b.plan.dim(0)?;
+                let k = b.plan.dim(1)?;
+                let plan: Vec<Vec<[f32; 4]>> = b
+                    .plan
+                    .to_vec3()?
+                    .into_iter()
+                    .map(|e| e.into_iter().map(|a| [a[0], a[1], a[2], a[3]]).collect())
+                    .collect();
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    self.state.seed ^ (step as u64).wrapping_mul(0x9e37_79b9),
+                );
+                let mut plans = vec![b.plan.clone()];
+                let mut dists = vec![vec![0.0; MCR_SIGMAS.len() + 1]; bsz];
+                for (si, &sigma) in MCR_SIGMAS.iter().enumerate() {
+                    let mut rows = Vec::with_capacity(bsz * k * 4);
+                    for (e, seq) in plan.iter().enumerate() {
+                        let gt: Vec<Action> = seq
+                            .iter()
+                            .map(|a| {
+                                Action::from_array([
+                                    a[0] as f64,
+                                    a[1] as f64,
+                                    a[2] as f64,
+                                    a[3] as f64,
+                                ])
+                            })
+                            .collect();
+                        let p = perturb(&gt, &ar1_noise(&mut rng, k, sigma, MCR_RHO));
+                        dists[e][si + 1] = trajectory_distance(&p, &gt);
+                        rows.extend(p.iter().flat_map(|a| a.to_array().map(|v| v as f32)));
+                    }
+                    plans.push(Tensor::from_vec(rows, (bsz, k, 4), b.plan.device())?);
+                }
+                let m_count = plans.len();
+                let all = Tensor::cat(&plans, 0)?;
+                let rep = |t: &Tensor| Tensor::cat(&vec![t.clone(); m_count], 0);
+                let pred = m.rollout(&rep(&b.context)?, &rep(&b.past)?, &all)?;
+                let gt_pred = pred.narrow(0, 0, bsz)?;
+                let mut anchor = pred_loss(&gt_pred.narrow(1, 0, 1)?, &b.targets.narrow(1, 0, 1)?)?;
+                for i in 1..k {
+                    anchor = (anchor
+                        + pred_loss(&gt_pred.narrow(1, i, 1)?, &b.targets.narrow(1, i, 1)?)?)?;
+                }
+                anchor = (anchor / k as f64)?;
+                let goal = b.targets.narrow(1, k - 1, 1)?.squeeze(1)?;
+                let finals = pred.narrow(1, k - 1, 1)?.squeeze(1)?;
+                let costs = planning_cost(&finals, &rep(&goal)?)?
+                    .reshape((m_count, bsz))?
+                    .t()?;
+                anchor + mcr_loss(&costs, &dists)?
+            }
+        }
+    }
+
+    /// One optimisation step on a batch drawn from `src`; None when the schedule is done.
+    pub fn train_step(&mut self, src: &mut dyn WindowSource) -> Result<Option<StepLog>> {
+        let step = self.state.step;
+        let Some((pi, phase)) = phase_at(&self.phases, step) else {
+            return Ok(None);
+        };
+        let batch = src.sample(
+            phase.batch,
+            phase.k,
+            self.state.seed ^ (step as u64).wrapping_mul(0x2545_f491_4f6c_dd1d),
+        )?;
+        let loss = self.loss(&batch, &phase, step)?;
+        let grads = loss.backward()?;
+        let grad_norm = self.opt.step(&grads, phase.lr)?;
+        self.state.step += 1;
+        Ok(Some(StepLog {
+            step: self.state.step,
+            phase: pi,
+            loss: loss.to_scalar::<f32>()? as f64,
+            k: phase.k,
+            batch: phase.batch,
+            lr: phase.lr,
+            grad_norm,
+        }))
+    }
+
+    /// The rollout loss on a batch without training (validation).
+    pub fn eval_loss(&self, b: &WindowBatch) -> Result<f64> {
+        rollout_loss(
+            self.model.as_ref(),
+            &b.context,
+            &b.past,
+            &b.plan,
+            &b.targets,
+        )?
+        .to_scalar::<f32>()
+        .map(|v| v as f64)
+    }
+
+    /// Writes `dir/weights.safetensors`, `dir/optimizer.safetensors` and `dir/trainer.json`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir)?;
+        self.varmap.save(dir.join("weights.safetensors"))?;
+        candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
+        let json = serde_json::to_string_pretty(&self.state)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        std::fs::write(dir.join("trainer.json"), json)?;
+        Ok(())
+    }
+
+    /// Reads a checkpoint written by `save`.
+    pub fn load(dir: &Path, device: &Device) -> Result<Self> {
+        let text = std::fs::read_to_string(dir.join("trainer.json"))?;
+        let state: TrainerState = serde_json::from_str(&text).map_err(|e| {
+            candle_core::Error::Msg(format!("{}: {e}", dir.join("trainer.json").display()))
+        })?;
+        let mut t = Trainer::new(state.clone(), device)?;
+        t.varmap.load(dir.join("weights.safetensors"))?;
+        let opt_state = candle_core::safetensors::load(dir.join("optimizer.safetensors"), device)?;
+        t.opt.load_state(&opt_state, state.step)?;
+        t.state = state;
+        Ok(t)
+    }
+}

@@ -1,0 +1,135 @@
+//! Training: every recipe steps and lowers nothing to NaN, checkpoints
+//! round-trip to identical outputs, and a resumed run equals an uninterrupted one.
+
+use candle_core::{Device, Result, Tensor};
+use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::wm::recipe::{Preset, Recipe, RECIPE_NAMES};
+use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
+use wmnav_planner::wm::{PredictorConfig, PredictorKind};
+
+/// Windows of a point moving along random directions, seen through a fixed random feature map.
+struct Synthetic;
+
+fn uniform(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        })
+        .collect()
+}
+
+impl WindowSource for Synthetic {
+    fn sample(&mut self, batch: usize, k: usize, seed: u64) -> Result<WindowBatch> {
+        let (c, n, d) = (3, 4, 8);
+        let basis = Tensor::from_vec(uniform(n * d, 99), (n, d), &Device::Cpu)?;
+        let steps = uniform(batch, seed);
+        let mut feats = Vec::new();
+        let mut acts = Vec::new();
+        for &st in &steps {
+            let frames = (0..c + k)
+                .map(|t| (basis.clone() * (st as f64 * t as f64 * 0.3))?.sin())
+                .collect::<Result<Vec<_>>>()?;
+            feats.push(Tensor::stack(&frames, 0)?);
+            let a: Vec<f32> = (0..c + k - 1)
+                .flat_map(|_| [0.3 * st, 0.0, 0.0, 1.0])
+                .collect();
+            acts.push(Tensor::from_vec(a, (c + k - 1, 4), &Device::Cpu)?);
+        }
+        let (f, a) = (Tensor::stack(&feats, 0)?, Tensor::stack(&acts, 0)?);
+        Ok(WindowBatch {
+            context: f.narrow(1, 0, c)?,
+            past: a.narrow(1, 0, c - 1)?,
+            plan: a.narrow(1, c - 1, k)?,
+            targets: f.narrow(1, c, k)?,
+        })
+    }
+}
+
+fn state(recipe: Recipe) -> TrainerState {
+    let kind = if recipe == Recipe::DinoWm {
+        PredictorKind::DinoWm
+    } else {
+        PredictorKind::AdaLn
+    };
+    TrainerState {
+        recipe,
+        preset: Preset::Cpu,
+        config: PredictorConfig {
+            kind,
+            feat_dim: 8,
+            grid: (2, 2),
+            context: 3,
+            dim: 16,
+            depth: 1,
+            heads: 2,
+            mlp_ratio: 2,
+            action_embed: 10,
+        },
+        optimizer: AdamWConfig::default(),
+        step: 0,
+        seed: 5,
+        encoder: "synthetic".into(),
+        act_negatives: Some(3),
+    }
+}
+
+fn outputs(t: &Trainer) -> Vec<f32> {
+    let b = Synthetic.sample(2, 2, 1234).unwrap();
+    t.model()
+        .rollout(&b.context, &b.past, &b.plan)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap()
+}
+
+#[test]
+fn every_recipe_trains_a_step() {
+    for name in RECIPE_NAMES {
+        let recipe: Recipe = name.parse().unwrap();
+        let mut t = Trainer::new(state(recipe), &Device::Cpu).unwrap();
+        // Enter each recipe's last phase (MCR, or ACT past its warm-up) as well as its first.
+        let total = t.total_steps();
+        for start in [0, total - 1] {
+            t.set_step(start);
+            let log = t.train_step(&mut Synthetic).unwrap().unwrap();
+            assert!(
+                log.loss.is_finite() && log.grad_norm.is_finite(),
+                "{name}: {log:?}"
+            );
+        }
+        assert!(t.done());
+        assert!(t.train_step(&mut Synthetic).unwrap().is_none());
+    }
+}
+
+#[test]
+fn a_resumed_run_equals_an_uninterrupted_one() {
+    let dir = std::env::temp_dir().join(format!("wmnav-train-resume-{}", std::process::id()));
+    let mut a = Trainer::new(state(Recipe::Mcr), &Device::Cpu).unwrap();
+    for _ in 0..6 {
+        a.train_step(&mut Synthetic).unwrap();
+    }
+    let mut b = Trainer::new(state(Recipe::Mcr), &Device::Cpu).unwrap();
+    for _ in 0..3 {
+        b.train_step(&mut Synthetic).unwrap();
+    }
+    b.save(&dir).unwrap();
+    // A checkpoint reloads to the same outputs.
+    let mut c = Trainer::load(&dir, &Device::Cpu).unwrap();
+    assert_eq!(outputs(&b), outputs(&c));
+    assert_eq!(c.state.step, 3);
+    for _ in 0..3 {
+        c.train_step(&mut Synthetic).unwrap();
+    }
+    assert_eq!(outputs(&a), outputs(&c));
+    // And training changed the model.
+    let fresh = Trainer::new(state(Recipe::Mcr), &Device::Cpu).unwrap();
+    assert_ne!(outputs(&fresh), outputs(&a));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
