@@ -16,6 +16,7 @@ pub mod record;
 pub mod report;
 pub mod scoring;
 pub mod suite;
+pub mod train;
 
 pub use wmnav_planner as planner;
 pub use wmnav_renderer as renderer;

@@ -7,6 +7,7 @@ mod input_error;
 mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
+mod train_cmd;
 
 use std::process::ExitCode;
 
@@ -41,6 +42,8 @@ enum Command {
     Encode(encode_cmd::EncodeArgs),
     /// Compare encoders on held-out frames: embedding vs pose distance correlations and goal retrieval.
     EncoderProbe(encode_cmd::ProbeArgs),
+    /// Train a world model on a feature cache with a recipe (tf, tf+mcr, base, mcr, act, act+mcr, dinowm).
+    Train(train_cmd::TrainArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
     Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
@@ -56,6 +59,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Render(a) => render_cmd::run(a),
         Command::Eval(a) => eval_cmd::eval(a),
         Command::Record(a) => record_cmd::run(a),
+        Command::Train(a) => train_cmd::run(a),
         Command::Encode(a) => encode_cmd::encode(a),
         Command::EncoderProbe(a) => encode_cmd::encoder_probe(a),
         Command::Merge(a) => eval_cmd::merge_cmd(a),

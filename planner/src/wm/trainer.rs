@@ -316,6 +316,11 @@ impl Trainer {
         .map(|v| v as f64)
     }
 
+    /// Replaces the weights with those of a checkpoint folder (same predictor shape).
+    pub fn copy_weights_from(&mut self, dir: &Path) -> Result<()> {
+        self.varmap.load(dir.join("weights.safetensors"))
+    }
+
     /// Writes `dir/weights.safetensors`, `dir/optimizer.safetensors` and `dir/trainer.json`.
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir)?;

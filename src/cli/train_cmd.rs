@@ -1,0 +1,86 @@
+//! `wmnav train`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use wmnav::train::{train, TrainOptions};
+use wmnav_planner::wm::recipe::{Preset, Recipe};
+
+use super::InputError;
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Recipe: tf, tf+mcr, base, mcr, act, act+mcr, dinowm.
+    #[arg(long)]
+    recipe: String,
+    /// Preset: cpu or paper.
+    #[arg(long, default_value = "cpu")]
+    preset: String,
+    /// Dataset folder with a feature cache.
+    #[arg(long)]
+    data: PathBuf,
+    /// Encoder whose cache to train on.
+    #[arg(long, default_value = "random-vit")]
+    encoder: String,
+    /// Run folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the run in --out.
+    #[arg(long)]
+    resume: bool,
+    /// Start from another run's weights (MCR from Base).
+    #[arg(long)]
+    from: Option<PathBuf>,
+    /// Predictor grid RxC; features are average-pooled to it.
+    #[arg(long, default_value = "4x4")]
+    grid: String,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Validation loss every N steps.
+    #[arg(long, default_value_t = 50)]
+    val_every: usize,
+    /// Checkpoint every N steps.
+    #[arg(long, default_value_t = 100)]
+    checkpoint_every: usize,
+    /// Stop after N steps of this invocation (resume later with --resume).
+    #[arg(long)]
+    max_steps: Option<usize>,
+}
+
+pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
+    let recipe: Recipe = a.recipe.parse().map_err(InputError)?;
+    let preset = match a.preset.as_str() {
+        "cpu" => Preset::Cpu,
+        "paper" => Preset::Paper,
+        p => return Err(InputError(format!("unknown preset {p:?}: use cpu or paper")).into()),
+    };
+    let bad = || InputError(format!("invalid --grid {:?}: write RxC, e.g. 4x4", a.grid));
+    let (r, c) = a.grid.split_once('x').ok_or_else(bad)?;
+    let grid: (usize, usize) = (r.parse().map_err(|_| bad())?, c.parse().map_err(|_| bad())?);
+    if grid.0 == 0 || grid.1 == 0 {
+        return Err(bad().into());
+    }
+    let opts = TrainOptions {
+        recipe,
+        preset,
+        data: a.data,
+        encoder: a.encoder,
+        out: a.out.clone(),
+        resume: a.resume,
+        from: a.from,
+        grid,
+        seed: a.seed,
+        val_every: a.val_every,
+        checkpoint_every: a.checkpoint_every,
+        max_steps: a.max_steps,
+        progress: true,
+    };
+    let steps = train(&opts)?;
+    println!(
+        "trained {steps} steps; run in {} (log.jsonl, checkpoint/)",
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

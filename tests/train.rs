@@ -1,0 +1,182 @@
+//! `wmnav train` as a user runs it: a run folder with its log and
+//! checkpoint, resuming, MCR from a Base run, and clear errors.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use wmnav::features::encode_dataset;
+use wmnav::record::{record, Dataset, RecordConfig, RecordKind};
+use wmnav::train::LogLine;
+use wmnav_planner::encoder::load_encoder;
+
+fn wmnav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wmnav"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("wmnav-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn dataset() -> PathBuf {
+    let d = temp("data");
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 20, 1);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &d, false).unwrap();
+    let enc = load_encoder("pixels", None, &candle_core::Device::Cpu).unwrap();
+    encode_dataset(&Dataset::open(&d).unwrap(), enc.as_ref(), 8, false).unwrap();
+    d
+}
+
+fn log(run: &std::path::Path) -> Vec<LogLine> {
+    std::fs::read_to_string(run.join("log.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn train_resume_and_mcr_from_base() {
+    let data = dataset();
+    let (base, mcr) = (temp("base"), temp("mcr"));
+    let d = data.to_str().unwrap();
+    let common = [
+        "--preset",
+        "cpu",
+        "--data",
+        d,
+        "--encoder",
+        "pixels",
+        "--grid",
+        "2x2",
+        "--val-every",
+        "2",
+    ];
+    let run = |extra: &[&str]| {
+        let args: Vec<&str> = ["train"]
+            .iter()
+            .copied()
+            .chain(common.iter().copied())
+            .chain(extra.iter().copied())
+            .collect();
+        wmnav(&args)
+    };
+    let o = run(&[
+        "--recipe",
+        "base",
+        "--out",
+        base.to_str().unwrap(),
+        "--max-steps",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let l = log(&base);
+    assert_eq!(l.iter().map(|x| x.step).collect::<Vec<_>>(), vec![1, 2, 3]);
+    assert!(l.iter().all(|x| x.loss.is_finite() && x.k == 2));
+    assert!(l[1].val_loss.is_some(), "validation loss every 2 steps");
+    assert!(
+        base.join("checkpoint/weights.safetensors").exists() && base.join("config.json").exists()
+    );
+    // Again without --resume: refused, nothing lost.
+    let o = run(&[
+        "--recipe",
+        "base",
+        "--out",
+        base.to_str().unwrap(),
+        "--max-steps",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("pass --resume"));
+    assert_eq!(log(&base).len(), 3);
+    let o = run(&[
+        "--recipe",
+        "base",
+        "--out",
+        base.to_str().unwrap(),
+        "--max-steps",
+        "2",
+        "--resume",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        log(&base).iter().map(|x| x.step).collect::<Vec<_>>(),
+        vec![1, 2, 3, 4, 5]
+    );
+    // MCR from the Base run starts at its MCR phase, K = 8.
+    let o = run(&[
+        "--recipe",
+        "mcr",
+        "--from",
+        base.to_str().unwrap(),
+        "--out",
+        mcr.to_str().unwrap(),
+        "--max-steps",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let l = log(&mcr);
+    assert_eq!((l[0].k, l[0].phase), (8, 4));
+    assert!((l[0].lr - 1e-5).abs() < 1e-12);
+}
+
+#[test]
+fn bad_input_is_named() {
+    let data = dataset();
+    let out = temp("bad");
+    let d = data.to_str().unwrap();
+    let o = wmnav(&[
+        "train",
+        "--recipe",
+        "mrc",
+        "--data",
+        d,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown recipe \"mrc\""));
+    let o = wmnav(&[
+        "train",
+        "--recipe",
+        "base",
+        "--data",
+        d,
+        "--encoder",
+        "random-vit",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("wmnav encode --encoder random-vit"));
+    let o = wmnav(&[
+        "train",
+        "--recipe",
+        "base",
+        "--data",
+        "/no/data",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = wmnav(&[
+        "train",
+        "--recipe",
+        "base",
+        "--data",
+        d,
+        "--encoder",
+        "pixels",
+        "--grid",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}
