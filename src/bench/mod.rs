@@ -5,3 +5,4 @@ pub mod episode_bench;
 pub mod render_bench;
 pub mod sim_bench;
 pub mod stats;
+pub mod train_bench;

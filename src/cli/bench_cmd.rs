@@ -21,6 +21,21 @@ pub enum BenchCommand {
     Record(JsonArg),
     /// Encoding images/s per encoder at 96x96 and 224x224.
     Encode(JsonArg),
+    /// Training samples/s per preset, recipe and phase, and peak memory.
+    Train(TrainBenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TrainBenchArgs {
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Timed steps per phase.
+    #[arg(long, default_value_t = 3)]
+    steps: usize,
+    /// Also measure the paper preset (slow on a CPU).
+    #[arg(long)]
+    paper: bool,
 }
 
 #[derive(Args, Debug)]
@@ -114,6 +129,10 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
                 encode,
                 dinov2_weights: note,
             };
+            print_report(&report, a.json)?;
+        }
+        BenchCommand::Train(a) => {
+            let report = wmnav::bench::train_bench::run(a.steps, a.paper)?;
             print_report(&report, a.json)?;
         }
         BenchCommand::Episode(a) => {
