@@ -74,6 +74,7 @@ fn state(recipe: Recipe) -> TrainerState {
         seed: 5,
         encoder: "synthetic".into(),
         act_negatives: Some(3),
+        act_permutation: false,
     }
 }
 
@@ -106,6 +107,17 @@ fn every_recipe_trains_a_step() {
         assert!(t.done());
         assert!(t.train_step(&mut Synthetic).unwrap().is_none());
     }
+}
+
+#[test]
+fn act_with_temporal_permutation_negatives_trains() {
+    let mut s = state(Recipe::Act);
+    s.act_permutation = true;
+    let mut t = Trainer::new(s, &Device::Cpu).unwrap();
+    t.set_step(150);
+    let log = t.train_step(&mut Synthetic).unwrap().unwrap();
+    // Step 150 of the cpu schedule is in its second phase (K = 4), past the 100-step warm-up.
+    assert!(log.loss.is_finite() && log.k == 4, "{log:?}");
 }
 
 #[test]

@@ -76,7 +76,11 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
     let mut estimate = 0.0;
     for preset in presets {
         for recipe in [Recipe::Tf, Recipe::Mcr, Recipe::Act, Recipe::DinoWm] {
-            let kind = if recipe == Recipe::DinoWm { PredictorKind::DinoWm } else { PredictorKind::AdaLn };
+            let kind = if recipe == Recipe::DinoWm {
+                PredictorKind::DinoWm
+            } else {
+                PredictorKind::AdaLn
+            };
             let mut cfg = preset.predictor(kind, d, (4, 4));
             cfg.context = 4;
             let phases = schedule(recipe, preset);
@@ -91,10 +95,18 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     seed: 0,
                     encoder: "synthetic".into(),
                     act_negatives: if preset == Preset::Cpu { Some(7) } else { None },
+                    act_permutation: false,
                 };
                 let mut t = Trainer::new(state, &Device::Cpu)?;
                 // ACT's InfoNCE starts after 100 steps: measure past the warm-up.
-                t.set_step(start + if recipe == Recipe::Act { 100.min(ph.steps - 1) } else { 0 });
+                t.set_step(
+                    start
+                        + if recipe == Recipe::Act {
+                            100.min(ph.steps - 1)
+                        } else {
+                            0
+                        },
+                );
                 let mut src = Noise { n, d };
                 t.train_step(&mut src)?;
                 let mut times = Vec::new();
@@ -123,17 +135,41 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
             }
         }
     }
-    Ok(TrainBenchReport { machine: MachineInfo::detect(), rows, cpu_base_mcr_estimate_s: estimate, peak_rss_mib: peak_rss_mib() })
+    Ok(TrainBenchReport {
+        machine: MachineInfo::detect(),
+        rows,
+        cpu_base_mcr_estimate_s: estimate,
+        peak_rss_mib: peak_rss_mib(),
+    })
 }
 
 impl std::fmt::Display for TrainBenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(f, "machine: {}", self.machine)?;
-        writeln!(f, "{:<7} {:<8} {:>5} {:>3} {:>6} {:>9} {:>10} {:>7}", "preset", "recipe", "phase", "K", "batch", "s/step", "samples/s", "steps")?;
+        writeln!(
+            f,
+            "{:<7} {:<8} {:>5} {:>3} {:>6} {:>9} {:>10} {:>7}",
+            "preset", "recipe", "phase", "K", "batch", "s/step", "samples/s", "steps"
+        )?;
         for r in &self.rows {
-            writeln!(f, "{:<7} {:<8} {:>5} {:>3} {:>6} {:>9.3} {:>10.1} {:>7}", r.preset, r.recipe, r.phase, r.k, r.batch, r.seconds_per_step, r.samples_per_s, r.phase_steps)?;
+            writeln!(
+                f,
+                "{:<7} {:<8} {:>5} {:>3} {:>6} {:>9.3} {:>10.1} {:>7}",
+                r.preset,
+                r.recipe,
+                r.phase,
+                r.k,
+                r.batch,
+                r.seconds_per_step,
+                r.samples_per_s,
+                r.phase_steps
+            )?;
         }
-        writeln!(f, "cpu base+mcr schedule, estimated from these step times: {:.0} s", self.cpu_base_mcr_estimate_s)?;
+        writeln!(
+            f,
+            "cpu base+mcr schedule, estimated from these step times: {:.0} s",
+            self.cpu_base_mcr_estimate_s
+        )?;
         match self.peak_rss_mib {
             Some(m) => write!(f, "peak resident memory: {m:.0} MiB"),
             None => write!(f, "peak resident memory: unknown"),

@@ -47,6 +47,9 @@ pub struct TrainArgs {
     /// Stop after N steps of this invocation (resume later with --resume).
     #[arg(long)]
     max_steps: Option<usize>,
+    /// ACT negatives: `cyclic` (other elements' plans) or `permutation` (the plan's steps reordered).
+    #[arg(long, default_value = "cyclic")]
+    act_negatives: String,
 }
 
 pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
@@ -62,6 +65,16 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
     if grid.0 == 0 || grid.1 == 0 {
         return Err(bad().into());
     }
+    let act_permutation = match a.act_negatives.as_str() {
+        "cyclic" => false,
+        "permutation" => true,
+        o => {
+            return Err(InputError(format!(
+                "unknown --act-negatives {o:?}: use cyclic or permutation"
+            ))
+            .into())
+        }
+    };
     let opts = TrainOptions {
         recipe,
         preset,
@@ -75,6 +88,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         val_every: a.val_every,
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
+        act_permutation,
         progress: true,
     };
     let steps = train(&opts)?;

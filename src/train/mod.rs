@@ -173,6 +173,8 @@ pub struct TrainOptions {
     pub checkpoint_every: usize,
     /// Stop after this many steps of this invocation (None: the whole schedule).
     pub max_steps: Option<usize>,
+    /// ACT negatives by temporal permutation instead of cyclic shift.
+    pub act_permutation: bool,
     /// Progress bar.
     pub progress: bool,
 }
@@ -262,6 +264,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             } else {
                 None
             },
+            act_permutation: opts.act_permutation,
         };
         let mut t = Trainer::new(state, &dev)?;
         if let Some(from) = &opts.from {

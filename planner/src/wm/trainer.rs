@@ -56,6 +56,10 @@ pub struct TrainerState {
     pub encoder: String,
     /// InfoNCE negatives per element (None: B - 1, as the paper).
     pub act_negatives: Option<usize>,
+    /// ACT negatives from temporal permutations of each element's own plan
+    /// (appendix B.6's order-sensitive variant) instead of cyclic shifts across the batch.
+    #[serde(default)]
+    pub act_permutation: bool,
 }
 
 /// One step's figures.
