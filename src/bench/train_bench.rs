@@ -75,7 +75,17 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
     }
     let mut estimate = 0.0;
     for preset in presets {
-        for recipe in [Recipe::Tf, Recipe::Mcr, Recipe::Act, Recipe::DinoWm] {
+        // On a CPU the paper preset's ACT (127 negative rollouts per step) would take hours: left out.
+        let recipes: &[Recipe] = match preset {
+            Preset::Cpu => &[Recipe::Tf, Recipe::Mcr, Recipe::Act, Recipe::DinoWm],
+            Preset::Paper => &[Recipe::Tf, Recipe::Mcr, Recipe::DinoWm],
+        };
+        let timed = if preset == Preset::Paper {
+            1
+        } else {
+            steps.max(1)
+        };
+        for &recipe in recipes {
             let kind = if recipe == Recipe::DinoWm {
                 PredictorKind::DinoWm
             } else {
@@ -110,7 +120,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                 let mut src = Noise { n, d };
                 t.train_step(&mut src)?;
                 let mut times = Vec::new();
-                for _ in 0..steps.max(1) {
+                for _ in 0..timed {
                     let s0 = t.state.step;
                     t.set_step(s0.min(start + ph.steps - 1));
                     let t0 = Instant::now();
