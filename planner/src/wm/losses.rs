@@ -40,8 +40,13 @@ pub fn rollout_loss(
     plan: &Tensor,
     targets: &Tensor,
 ) -> Result<Tensor> {
-    let pred = model.rollout(context, past, plan)?;
-    let k = plan.dim(1)?;
+    steps_loss(&model.rollout(context, past, plan)?, targets)
+}
+
+/// The prediction loss of each of K rolled-out steps `[B, K, N, D]` against
+/// `targets`, averaged over steps (eq. 4).
+pub fn steps_loss(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
+    let k = pred.dim(1)?;
     let mut total = pred_loss(&pred.narrow(1, 0, 1)?, &targets.narrow(1, 0, 1)?)?;
     for i in 1..k {
         total = (total + pred_loss(&pred.narrow(1, i, 1)?, &targets.narrow(1, i, 1)?)?)?;

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::config::{PredictorConfig, PredictorKind};
-use super::losses::{info_nce, mcr_loss, planning_cost, pool, pred_loss, rollout_loss};
+use super::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss, steps_loss};
 use super::optim::{AdamW, AdamWConfig};
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule, Objective, Phase, Preset, Recipe};
@@ -197,12 +197,7 @@ impl Trainer {
             Objective::RolloutAct => {
                 let pred = m.rollout(&b.context, &b.past, &b.plan)?;
                 let k = phase.k;
-                let mut loss = pred_loss(&pred.narrow(1, 0, 1)?, &b.targets.narrow(1, 0, 1)?)?;
-                for i in 1..k {
-                    loss =
-                        (loss + pred_loss(&pred.narrow(1, i, 1)?, &b.targets.narrow(1, i, 1)?)?)?;
-                }
-                loss = (loss / k as f64)?;
+                let loss = steps_loss(&pred, &b.targets)?;
                 if step < 100 {
                     return Ok(loss);
                 }
@@ -265,12 +260,7 @@ impl Trainer {
                 let rep = |t: &Tensor| Tensor::cat(&vec![t.clone(); m_count], 0);
                 let pred = m.rollout(&rep(&b.context)?, &rep(&b.past)?, &all)?;
                 let gt_pred = pred.narrow(0, 0, bsz)?;
-                let mut anchor = pred_loss(&gt_pred.narrow(1, 0, 1)?, &b.targets.narrow(1, 0, 1)?)?;
-                for i in 1..k {
-                    anchor = (anchor
-                        + pred_loss(&gt_pred.narrow(1, i, 1)?, &b.targets.narrow(1, i, 1)?)?)?;
-                }
-                anchor = (anchor / k as f64)?;
+                let anchor = steps_loss(&gt_pred, &b.targets)?;
                 let goal = b.targets.narrow(1, k - 1, 1)?.squeeze(1)?;
                 let finals = pred.narrow(1, k - 1, 1)?.squeeze(1)?;
                 let costs = planning_cost(&finals, &rep(&goal)?)?
