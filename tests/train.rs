@@ -22,8 +22,9 @@ fn temp(name: &str) -> PathBuf {
     d
 }
 
-fn dataset() -> PathBuf {
-    let d = temp("data");
+/// A small dataset with a pixels cache; each test gets its own folder (tests run in parallel).
+fn dataset(name: &str) -> PathBuf {
+    let d = temp(&format!("data-{name}"));
     let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 20, 1);
     cfg.camera.width = 32;
     cfg.camera.height = 32;
@@ -43,7 +44,7 @@ fn log(run: &std::path::Path) -> Vec<LogLine> {
 
 #[test]
 fn train_resume_and_mcr_from_base() {
-    let data = dataset();
+    let data = dataset("resume");
     let (base, mcr) = (temp("base"), temp("mcr"));
     let d = data.to_str().unwrap();
     let common = [
@@ -128,7 +129,7 @@ fn train_resume_and_mcr_from_base() {
 
 #[test]
 fn bad_input_is_named() {
-    let data = dataset();
+    let data = dataset("bad");
     let out = temp("bad");
     let d = data.to_str().unwrap();
     let o = wmnav(&[
