@@ -206,6 +206,37 @@ impl OccupancyGrid {
         label
     }
 
+    /// Cells per free region, indexed by the labels of [`OccupancyGrid::components`].
+    fn region_sizes(labels: &[u32]) -> Vec<usize> {
+        let mut sizes = Vec::new();
+        for &l in labels.iter().filter(|l| **l != u32::MAX) {
+            if sizes.len() <= l as usize {
+                sizes.resize(l as usize + 1, 0);
+            }
+            sizes[l as usize] += 1;
+        }
+        sizes
+    }
+
+    /// Indices (`row * cols + col`) of the free cells of the largest free
+    /// region, the lowest label among equals; empty when nothing is free.
+    pub fn main_region(&self) -> Vec<usize> {
+        let labels = self.components();
+        let sizes = Self::region_sizes(&labels);
+        let Some(main) = (0..sizes.len()).rev().max_by_key(|&l| sizes[l]) else {
+            return Vec::new();
+        };
+        (0..labels.len())
+            .filter(|&i| labels[i] == main as u32)
+            .collect()
+    }
+
+    /// Free cells outside the largest free region: grows when an obstacle cuts a region off.
+    pub fn cells_outside_main_region(&self) -> usize {
+        let sizes = Self::region_sizes(&self.components());
+        sizes.iter().sum::<usize>() - sizes.iter().copied().max().unwrap_or(0)
+    }
+
     /// Free 8-neighbours of a cell with their step cost in metres; a diagonal
     /// step needs both orthogonal cells free so paths never cut corners.
     pub fn neighbours(&self, (col, row): Cell) -> impl Iterator<Item = (Cell, f64)> + '_ {

@@ -261,18 +261,7 @@ pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<
 /// Free cells of the main region, and those of them next to obstacles.
 fn free_cells(scene: &Scene) -> (OccupancyGrid, Vec<usize>, Vec<usize>) {
     let grid = OccupancyGrid::build(scene, &Default::default());
-    let labels = grid.components();
-    let mut counts = std::collections::BTreeMap::new();
-    for &l in labels.iter().filter(|l| **l != u32::MAX) {
-        *counts.entry(l).or_insert(0usize) += 1;
-    }
-    let main = counts
-        .iter()
-        .max_by_key(|(l, c)| (**c, std::cmp::Reverse(**l)))
-        .map(|(l, _)| *l);
-    let free: Vec<usize> = (0..labels.len())
-        .filter(|&i| Some(labels[i]) == main)
-        .collect();
+    let free = grid.main_region();
     let cols = grid.cols();
     let near: Vec<usize> = free
         .iter()

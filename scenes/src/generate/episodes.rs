@@ -51,11 +51,10 @@ impl Default for EpisodeConfig {
 pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Episode> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe915_0de5);
     let grid = OccupancyGrid::build(scene, &OccupancyConfig::default());
-    let labels = grid.components();
-    let Some(main) = largest_label(&labels) else {
+    let free = grid.main_region();
+    if free.is_empty() {
         return Vec::new();
-    };
-    let free: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == main).collect();
+    }
     let obs = obstacles(scene);
     let fp = Footprint::HUSKY;
     let mut grown = scene.clone();
@@ -143,15 +142,4 @@ fn wrap_deg(d: f64) -> f64 {
     } else {
         w
     }
-}
-
-fn largest_label(labels: &[u32]) -> Option<u32> {
-    let mut counts = std::collections::BTreeMap::new();
-    for &l in labels.iter().filter(|l| **l != u32::MAX) {
-        *counts.entry(l).or_insert(0usize) += 1;
-    }
-    counts
-        .into_iter()
-        .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
-        .map(|(l, _)| l)
 }

@@ -550,19 +550,7 @@ fn place_furniture(
 
 /// Free cells outside the largest free region: grows when an obstacle cuts a region off.
 pub(super) fn stray_free_cells(scene: &Scene, occ: &OccupancyConfig) -> usize {
-    let grid = OccupancyGrid::build(scene, occ);
-    let labels = grid.components();
-    let mut sizes: Vec<usize> = Vec::new();
-    for &l in &labels {
-        if l != u32::MAX {
-            if sizes.len() <= l as usize {
-                sizes.resize(l as usize + 1, 0);
-            }
-            sizes[l as usize] += 1;
-        }
-    }
-    let total: usize = sizes.iter().sum();
-    total - sizes.iter().copied().max().unwrap_or(0)
+    OccupancyGrid::build(scene, occ).cells_outside_main_region()
 }
 
 fn place_posters(scene: &mut Scene, plan: &Plan, doors: &[[f64; 2]], rng: &mut ChaCha8Rng) {
