@@ -94,23 +94,37 @@ impl AdaLnPredictor {
     pub fn config(&self) -> &PredictorConfig {
         &self.cfg
     }
+}
 
-    fn attention(&self, blk: &Block, h: &Tensor, rope: &Rope, mask: &Tensor) -> Result<Tensor> {
-        let (b, t, d) = h.dims3()?;
-        let heads = self.cfg.heads;
-        let hd = d / heads;
-        let qkv = blk
-            .qkv
-            .forward(h)?
-            .reshape((b, t, 3, heads, hd))?
-            .permute((2, 0, 3, 1, 4))?;
-        let q = rope.apply(&qkv.get(0)?.contiguous()?)?;
-        let k = rope.apply(&qkv.get(1)?.contiguous()?)?;
-        let v = qkv.get(2)?.contiguous()?;
-        let att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?.broadcast_add(mask)?;
-        let att = candle_nn::ops::softmax(&att, D::Minus1)?;
-        att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))
+/// Multi-head self-attention of `h: [B, T, d]` through a fused q/k/v
+/// projection, with an additive `mask [T, T]` and optional RoPE on q and k;
+/// the output before the attention's own output projection. Differentiable
+/// (composed softmax).
+pub fn self_attention(
+    qkv: &Linear,
+    h: &Tensor,
+    heads: usize,
+    mask: &Tensor,
+    rope: Option<&Rope>,
+) -> Result<Tensor> {
+    let (b, t, d) = h.dims3()?;
+    let hd = d / heads;
+    let qkv = qkv
+        .forward(h)?
+        .reshape((b, t, 3, heads, hd))?
+        .permute((2, 0, 3, 1, 4))?;
+    let (mut q, mut k, v) = (
+        qkv.get(0)?.contiguous()?,
+        qkv.get(1)?.contiguous()?,
+        qkv.get(2)?.contiguous()?,
+    );
+    if let Some(r) = rope {
+        q = r.apply(&q)?;
+        k = r.apply(&k)?;
     }
+    let att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?.broadcast_add(mask)?;
+    let att = candle_nn::ops::softmax(&att, D::Minus1)?;
+    att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))
 }
 
 /// Splits `[B, T, k * d]` into k chunks of `[B, T, d]`.
@@ -149,7 +163,13 @@ impl Predictor for AdaLnPredictor {
                 .broadcast_add(&m[0])?;
             x = (x + blk
                 .proj
-                .forward(&self.attention(blk, &h, &rope, &mask)?)?
+                .forward(&self_attention(
+                    &blk.qkv,
+                    &h,
+                    self.cfg.heads,
+                    &mask,
+                    Some(&rope),
+                )?)?
                 .broadcast_mul(&m[2])?)?;
             let h = plain_layer_norm(&x)?
                 .broadcast_mul(&(m[4].clone() + 1.0)?)?

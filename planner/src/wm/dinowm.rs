@@ -2,10 +2,10 @@
 //! learned absolute position embeddings, each frame's action embedded to 10
 //! dimensions and concatenated onto every patch, a frame-causal mask, no AdaLN.
 
-use candle_core::{DType, Result, Tensor, D};
+use candle_core::{DType, Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 
-use super::adaln_vit::{frame_causal_mask, plain_layer_norm};
+use super::adaln_vit::{frame_causal_mask, plain_layer_norm, self_attention};
 use super::config::PredictorConfig;
 use super::Predictor;
 
@@ -67,7 +67,6 @@ impl Predictor for DinoWmPredictor {
 
     fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
         let (b, c, n, fd) = feats.dims4()?;
-        let d = self.cfg.dim;
         let a = self.act.forward(&actions.to_dtype(DType::F32)?)?; // [B, C, 10]
         let a = a
             .unsqueeze(2)?
@@ -78,26 +77,9 @@ impl Predictor for DinoWmPredictor {
             .forward(&x)?
             .broadcast_add(&self.pos.narrow(0, 0, c * n)?)?;
         let mask = frame_causal_mask(c, n, x.device())?;
-        let heads = self.cfg.heads;
-        let hd = d / heads;
         for blk in &self.blocks {
             let h = plain_layer_norm(&x)?;
-            let t = c * n;
-            let qkv = blk
-                .qkv
-                .forward(&h)?
-                .reshape((b, t, 3, heads, hd))?
-                .permute((2, 0, 3, 1, 4))?;
-            let (q, k, v) = (
-                qkv.get(0)?.contiguous()?,
-                qkv.get(1)?.contiguous()?,
-                qkv.get(2)?.contiguous()?,
-            );
-            let att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?.broadcast_add(&mask)?;
-            let y = candle_nn::ops::softmax(&att, D::Minus1)?
-                .matmul(&v)?
-                .transpose(1, 2)?
-                .reshape((b, t, d))?;
+            let y = self_attention(&blk.qkv, &h, self.cfg.heads, &mask, None)?;
             x = (x + blk.proj.forward(&y)?)?;
             x = (x.clone()
                 + blk
