@@ -657,41 +657,13 @@ impl Renderer {
             pass.set_vertex_buffer(0, scene.vertices.slice(..));
             pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
             for i in views_here.clone() {
-                let (_, x, y) = target.slot(i);
-                pass.set_viewport(
-                    x as f32,
-                    y as f32,
-                    target.tile_w as f32,
-                    target.tile_h as f32,
-                    0.0,
-                    1.0,
-                );
-                pass.set_scissor_rect(x, y, target.tile_w, target.tile_h);
-                pass.set_bind_group(
-                    0,
-                    &self.view_bind_group,
-                    &[(i as u64 * self.view_stride) as u32],
-                );
+                self.bind_view(&mut pass, target, i);
                 pass.draw_indexed(0..end, 0, 0..1);
             }
             if first_person {
                 pass.set_pipeline(&self.sky_pipeline);
                 for i in views_here {
-                    let (_, x, y) = target.slot(i);
-                    pass.set_viewport(
-                        x as f32,
-                        y as f32,
-                        target.tile_w as f32,
-                        target.tile_h as f32,
-                        0.0,
-                        1.0,
-                    );
-                    pass.set_scissor_rect(x, y, target.tile_w, target.tile_h);
-                    pass.set_bind_group(
-                        0,
-                        &self.view_bind_group,
-                        &[(i as u64 * self.view_stride) as u32],
-                    );
+                    self.bind_view(&mut pass, target, i);
                     pass.draw(0..3, 0..1);
                 }
             }
@@ -739,6 +711,25 @@ impl Renderer {
             .to_vec();
         target.readback.unmap();
         Ok(data)
+    }
+
+    /// Points the pass at view `i`: its tile's viewport and scissor, and its uniform.
+    fn bind_view(&self, pass: &mut wgpu::RenderPass<'_>, target: &Target, i: u32) {
+        let (_, x, y) = target.slot(i);
+        pass.set_viewport(
+            x as f32,
+            y as f32,
+            target.tile_w as f32,
+            target.tile_h as f32,
+            0.0,
+            1.0,
+        );
+        pass.set_scissor_rect(x, y, target.tile_w, target.tile_h);
+        pass.set_bind_group(
+            0,
+            &self.view_bind_group,
+            &[(i as u64 * self.view_stride) as u32],
+        );
     }
 
     /// Settings.
