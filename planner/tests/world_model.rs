@@ -1,5 +1,6 @@
 //! The world model on synthetic tensors: every parameter gets a gradient,
-//! rollouts equal repeated single steps, the frame-causal mask holds, the
+//! rollouts equal repeated single steps (DINO-WM) or one pass over the
+//! whole sequence (the AdaLN KV cache), batched rollouts equal per-sample ones, the frame-causal mask holds, the
 //! MCR loss matches hand-computed values, AR(1) noise has its correlation,
 //! and a tiny model overfits a tiny dataset.
 
@@ -187,25 +188,94 @@ fn trained_a_little(kind: PredictorKind) -> (VarMap, Box<dyn Predictor>) {
 }
 
 #[test]
-fn a_rollout_equals_repeated_single_steps() {
+fn a_dinowm_rollout_equals_repeated_single_steps() {
+    let (_map, m) = trained_a_little(PredictorKind::DinoWm);
+    let (context, past, plan) = (
+        randn(&[2, 3, 4, 8], 11),
+        randn(&[2, 2, 4], 12),
+        randn(&[2, 5, 4], 13),
+    );
+    let rolled = m.rollout(&context, &past, &plan).unwrap();
+    let mut frames: Vec<Tensor> = (0..3).map(|i| context.narrow(1, i, 1).unwrap()).collect();
+    let mut acts: Vec<Tensor> = (0..2).map(|i| past.narrow(1, i, 1).unwrap()).collect();
+    for h in 0..5 {
+        acts.push(plan.narrow(1, h, 1).unwrap());
+        let f = Tensor::cat(&frames[frames.len() - 3..], 1).unwrap();
+        let a = Tensor::cat(&acts[acts.len() - 3..], 1).unwrap();
+        let next = m.step(&f, &a).unwrap().unsqueeze(1).unwrap();
+        let diff = max_abs(&(next.clone() - rolled.narrow(1, h, 1).unwrap()).unwrap());
+        assert!(diff < 1e-5, "step {h}: {diff}");
+        frames.push(next);
+    }
+}
+
+fn trained_adaln() -> (VarMap, AdaLnPredictor) {
+    let (map, _) = trained_a_little(PredictorKind::AdaLn);
+    let vb = VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu);
+    (
+        map.clone(),
+        AdaLnPredictor::new(tiny(PredictorKind::AdaLn), vb).unwrap(),
+    )
+}
+
+#[test]
+fn the_cached_adaln_rollout_equals_one_pass_over_the_whole_sequence() {
+    // The KV cache must be exact: feeding the rollout's own predictions back
+    // as one long sequence (C-frame windowed mask, no cache) reproduces it.
+    let (_map, m) = trained_adaln();
+    let (context, past, plan) = (
+        randn(&[2, 3, 4, 8], 11),
+        randn(&[2, 2, 4], 12),
+        randn(&[2, 5, 4], 13),
+    );
+    let rolled = m.rollout(&context, &past, &plan).unwrap();
+    let first = m
+        .step(
+            &context,
+            &Tensor::cat(&[&past, &plan.narrow(1, 0, 1).unwrap()], 1).unwrap(),
+        )
+        .unwrap();
+    let d0 = max_abs(&(first - rolled.narrow(1, 0, 1).unwrap().squeeze(1).unwrap()).unwrap());
+    assert!(d0 < 1e-5, "first step differs from step(): {d0}");
+    let frames = Tensor::cat(&[&context, &rolled.narrow(1, 0, 4).unwrap()], 1).unwrap();
+    let acts = Tensor::cat(&[&past, &plan], 1).unwrap();
+    let whole = m.advance(&mut m.empty_cache(), &frames, &acts).unwrap();
+    let diff = max_abs(&(whole.narrow(1, 2, 5).unwrap() - &rolled).unwrap());
+    assert!(
+        diff < 1e-4,
+        "cached rollout differs from the one-pass computation by {diff}"
+    );
+    // The window bounds what a frame sees: with depth 2 and C = 3, frame 6
+    // reaches back to frame 2 only, so changing frame 0 moves frame 2's output, not frame 6's.
+    let changed = Tensor::cat(
+        &[randn(&[2, 1, 4, 8], 14), frames.narrow(1, 1, 6).unwrap()],
+        1,
+    )
+    .unwrap();
+    let other = m.advance(&mut m.empty_cache(), &changed, &acts).unwrap();
+    let near = max_abs(&(other.narrow(1, 2, 1).unwrap() - whole.narrow(1, 2, 1).unwrap()).unwrap());
+    let far = max_abs(&(other.narrow(1, 6, 1).unwrap() - whole.narrow(1, 6, 1).unwrap()).unwrap());
+    assert!(near > 1e-4, "frame 2 ignored frame 0 ({near})");
+    assert!(far < 1e-6, "frame 6 saw frame 0 through the window ({far})");
+}
+
+#[test]
+fn a_shared_context_rollout_equals_the_rollout_of_each_sample() {
     for kind in [PredictorKind::AdaLn, PredictorKind::DinoWm] {
         let (_map, m) = trained_a_little(kind);
         let (context, past, plan) = (
-            randn(&[2, 3, 4, 8], 11),
-            randn(&[2, 2, 4], 12),
-            randn(&[2, 5, 4], 13),
+            randn(&[1, 3, 4, 8], 31),
+            randn(&[1, 2, 4], 32),
+            randn(&[5, 6, 4], 33),
         );
-        let rolled = m.rollout(&context, &past, &plan).unwrap();
-        let mut frames: Vec<Tensor> = (0..3).map(|i| context.narrow(1, i, 1).unwrap()).collect();
-        let mut acts: Vec<Tensor> = (0..2).map(|i| past.narrow(1, i, 1).unwrap()).collect();
-        for h in 0..5 {
-            acts.push(plan.narrow(1, h, 1).unwrap());
-            let f = Tensor::cat(&frames[frames.len() - 3..], 1).unwrap();
-            let a = Tensor::cat(&acts[acts.len() - 3..], 1).unwrap();
-            let next = m.step(&f, &a).unwrap().unsqueeze(1).unwrap();
-            let diff = max_abs(&(next.clone() - rolled.narrow(1, h, 1).unwrap()).unwrap());
-            assert!(diff < 1e-5, "{kind:?} step {h}: {diff}");
-            frames.push(next);
+        let batched = m.rollout_shared(&context, &past, &plan).unwrap();
+        assert_eq!(batched.dims(), &[5, 6, 4, 8]);
+        for i in 0..5 {
+            let one = m
+                .rollout(&context, &past, &plan.narrow(0, i, 1).unwrap())
+                .unwrap();
+            let diff = max_abs(&(one - batched.narrow(0, i, 1).unwrap()).unwrap());
+            assert!(diff < 1e-5, "{kind:?} sample {i}: {diff}");
         }
     }
 }

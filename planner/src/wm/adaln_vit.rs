@@ -107,6 +107,17 @@ pub fn self_attention(
     mask: &Tensor,
     rope: Option<&Rope>,
 ) -> Result<Tensor> {
+    let (q, k, v) = split_qkv(qkv, h, heads, rope)?;
+    attend(&q, &k, &v, Some(mask))
+}
+
+/// q, k, v `[B, heads, T, hd]` of `h: [B, T, d]`, q and k rotated by `rope`.
+fn split_qkv(
+    qkv: &Linear,
+    h: &Tensor,
+    heads: usize,
+    rope: Option<&Rope>,
+) -> Result<(Tensor, Tensor, Tensor)> {
     let (b, t, d) = h.dims3()?;
     let hd = d / heads;
     let qkv = qkv
@@ -122,9 +133,93 @@ pub fn self_attention(
         q = r.apply(&q)?;
         k = r.apply(&k)?;
     }
-    let att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?.broadcast_add(mask)?;
+    Ok((q, k, v))
+}
+
+/// Scaled dot-product attention of `q [B, H, Tq, hd]` over `k, v [B, H, Tk, hd]`
+/// with an optional additive mask `[Tq, Tk]`; `[B, Tq, H * hd]`.
+fn attend(q: &Tensor, k: &Tensor, v: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
+    let (b, heads, tq, hd) = q.dims4()?;
+    let mut att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?;
+    if let Some(m) = mask {
+        att = att.broadcast_add(m)?;
+    }
     let att = candle_nn::ops::softmax(&att, D::Minus1)?;
-    att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))
+    att.matmul(v)?.transpose(1, 2)?.reshape((b, tq, heads * hd))
+}
+
+/// Additive mask `[Fq * n, Fk * n]` for query frames `q0..q0 + fq` over key
+/// frames `k0..k0 + fk` (absolute indices): a query sees a key when the key's
+/// frame is not later and at most `window - 1` frames earlier. None when
+/// every pair is allowed.
+fn window_mask(
+    (q0, fq): (usize, usize),
+    (k0, fk): (usize, usize),
+    n: usize,
+    window: usize,
+    device: &Device,
+) -> Result<Option<Tensor>> {
+    let sees = |qf: usize, kf: usize| kf <= qf && qf - kf < window;
+    let all = (q0..q0 + fq).all(|qf| (k0..k0 + fk).all(|kf| sees(qf, kf)));
+    if all {
+        return Ok(None);
+    }
+    let (tq, tk) = (fq * n, fk * n);
+    let v: Vec<f32> = (0..tq * tk)
+        .map(|i| {
+            if sees(q0 + (i / tk) / n, k0 + (i % tk) / n) {
+                0.0
+            } else {
+                f32::NEG_INFINITY
+            }
+        })
+        .collect();
+    Tensor::from_vec(v, (tq, tk), device).map(Some)
+}
+
+/// Keys and values of the most recent frames at every block, so a rollout
+/// step computes only its new frame (the context's frames are not
+/// recomputed). Exact: with the frame-causal, C-frame-window mask a frame's
+/// keys and values never change once computed, and RoPE is applied at
+/// absolute frame indices, whose differences are what attention sees.
+#[derive(Clone, Debug)]
+pub struct KvCache {
+    /// Per block, keys and values `[B, heads, frames * N, hd]` (None before the first frame).
+    layers: Vec<Option<(Tensor, Tensor)>>,
+    /// Absolute index of the next frame.
+    next_frame: usize,
+    /// Frames held (at most C - 1).
+    frames: usize,
+}
+
+impl KvCache {
+    /// Frames seen so far.
+    pub fn next_frame(&self) -> usize {
+        self.next_frame
+    }
+
+    /// The same cache repeated `b` times along the batch (a cache of batch 1
+    /// shared by every CEM candidate).
+    pub fn repeat_batch(&self, b: usize) -> Result<KvCache> {
+        let rep = |t: &Tensor| -> Result<Tensor> {
+            let mut dims = t.dims().to_vec();
+            dims[0] = b;
+            t.broadcast_as(dims)?.contiguous()
+        };
+        Ok(KvCache {
+            layers: self
+                .layers
+                .iter()
+                .map(|l| {
+                    l.as_ref()
+                        .map(|(k, v)| Ok::<_, candle_core::Error>((rep(k)?, rep(v)?)))
+                        .transpose()
+                })
+                .collect::<Result<_>>()?,
+            next_frame: self.next_frame,
+            frames: self.frames,
+        })
+    }
 }
 
 /// Splits `[B, T, k * d]` into k chunks of `[B, T, d]`.
@@ -133,44 +228,68 @@ fn chunks(x: &Tensor, k: usize) -> Result<Vec<Tensor>> {
     (0..k).map(|i| x.narrow(D::Minus1, i * d, d)).collect()
 }
 
-impl Predictor for AdaLnPredictor {
-    fn context(&self) -> usize {
-        self.cfg.context
+impl AdaLnPredictor {
+    /// An empty cache for [`advance`](Self::advance).
+    pub fn empty_cache(&self) -> KvCache {
+        KvCache {
+            layers: vec![None; self.cfg.depth],
+            next_frame: 0,
+            frames: 0,
+        }
     }
 
-    fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
-        let (b, c, n, fd) = feats.dims4()?;
+    /// Feeds `F` new frames `feats [B, F, N, D]`, each with the action taken
+    /// after it `actions [B, F, 4]`, after the frames already in `cache`;
+    /// returns the prediction of the frame after each new frame `[B, F, N, D]`
+    /// and keeps the last C - 1 frames' keys and values in the cache. A
+    /// frame attends to itself and the C - 1 frames before it.
+    pub fn advance(&self, cache: &mut KvCache, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        let (b, f, n, fd) = feats.dims4()?;
         let d = self.cfg.dim;
+        let heads = self.cfg.heads;
+        let window = self.cfg.context;
         let (rows, cols) = self.cfg.grid;
-        let x = self.inp.forward(&feats.reshape((b, c * n, fd))?)?;
+        let x = self.inp.forward(&feats.reshape((b, f * n, fd))?)?;
         // One condition per frame, broadcast to that frame's tokens.
         let cond = self
             .act2
             .forward(&self.act1.forward(&actions.to_dtype(DType::F32)?)?.silu()?)?
             .silu()?;
         let per_token = |m: &Tensor, width: usize| -> Result<Tensor> {
+            if f == 1 {
+                return m.broadcast_as((b, n, width));
+            }
             m.unsqueeze(2)?
-                .broadcast_as((b, c, n, width))?
-                .reshape((b, c * n, width))
+                .broadcast_as((b, f, n, width))?
+                .reshape((b, f * n, width))
         };
-        let rope = Rope::new(c, rows, cols, d / self.cfg.heads, &self.device)?;
-        let mask = frame_causal_mask(c, n, &self.device)?;
+        let q0 = cache.next_frame;
+        let k0 = q0 - cache.frames;
+        let rope = Rope::from_frame(q0, f, rows, cols, d / heads, &self.device)?;
+        let mask = window_mask((q0, f), (k0, cache.frames + f), n, window, &self.device)?;
+        let keep = (cache.frames + f).min(window.saturating_sub(1));
         let mut x = x;
-        for blk in &self.blocks {
+        for (blk, layer) in self.blocks.iter().zip(cache.layers.iter_mut()) {
             let m = chunks(&per_token(&blk.ada.forward(&cond)?, 6 * d)?, 6)?;
             let h = plain_layer_norm(&x)?
                 .broadcast_mul(&(m[1].clone() + 1.0)?)?
                 .broadcast_add(&m[0])?;
-            x = (x + blk
-                .proj
-                .forward(&self_attention(
-                    &blk.qkv,
-                    &h,
-                    self.cfg.heads,
-                    &mask,
-                    Some(&rope),
-                )?)?
-                .broadcast_mul(&m[2])?)?;
+            let (q, k, v) = split_qkv(&blk.qkv, &h, heads, Some(&rope))?;
+            let (k, v) = match layer.take() {
+                Some((pk, pv)) => (Tensor::cat(&[&pk, &k], 2)?, Tensor::cat(&[&pv, &v], 2)?),
+                None => (k, v),
+            };
+            let y = attend(&q, &k, &v, mask.as_ref())?;
+            let t = k.dim(2)?;
+            *layer = (keep > 0)
+                .then(|| -> Result<(Tensor, Tensor)> {
+                    Ok((
+                        k.narrow(2, t - keep * n, keep * n)?,
+                        v.narrow(2, t - keep * n, keep * n)?,
+                    ))
+                })
+                .transpose()?;
+            x = (x + blk.proj.forward(&y)?.broadcast_mul(&m[2])?)?;
             let h = plain_layer_norm(&x)?
                 .broadcast_mul(&(m[4].clone() + 1.0)?)?
                 .broadcast_add(&m[3])?;
@@ -179,10 +298,64 @@ impl Predictor for AdaLnPredictor {
                 .forward(&blk.fc1.forward(&h)?.gelu_erf()?)?
                 .broadcast_mul(&m[5])?)?;
         }
+        cache.next_frame += f;
+        cache.frames = keep;
         let m = chunks(&per_token(&self.final_ada.forward(&cond)?, 2 * d)?, 2)?;
         let h = plain_layer_norm(&x)?
             .broadcast_mul(&(m[1].clone() + 1.0)?)?
             .broadcast_add(&m[0])?;
-        self.out.forward(&h)?.reshape((b, c, n, fd))
+        self.out.forward(&h)?.reshape((b, f, n, fd))
+    }
+}
+
+impl Predictor for AdaLnPredictor {
+    fn context(&self) -> usize {
+        self.cfg.context
+    }
+
+    fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        self.advance(&mut self.empty_cache(), feats, actions)
+    }
+
+    /// Eq. 2 with a KV cache: the context once, then one new frame per step.
+    fn rollout(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
+        let c = context.dim(1)?;
+        let mut cache = self.empty_cache();
+        let acts = Tensor::cat(&[past, &plan.narrow(1, 0, 1)?], 1)?;
+        let first = self
+            .advance(&mut cache, context, &acts)?
+            .narrow(1, c - 1, 1)?;
+        self.continue_rollout(cache, first, plan)
+    }
+
+    /// The context's first C - 1 frames are computed once for every candidate.
+    fn rollout_shared(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
+        let c = context.dim(1)?;
+        let b = plan.dim(0)?;
+        let mut shared = self.empty_cache();
+        if c > 1 {
+            self.advance(&mut shared, &context.narrow(1, 0, c - 1)?, past)?;
+        }
+        let mut cache = shared.repeat_batch(b)?;
+        let last = context.narrow(1, c - 1, 1)?;
+        let mut dims = last.dims().to_vec();
+        dims[0] = b;
+        let last = last.broadcast_as(dims)?.contiguous()?;
+        let first = self.advance(&mut cache, &last, &plan.narrow(1, 0, 1)?)?;
+        self.continue_rollout(cache, first, plan)
+    }
+}
+
+impl AdaLnPredictor {
+    /// Steps 2..H of a rollout whose first prediction `first [B, 1, N, D]` is done.
+    fn continue_rollout(&self, mut cache: KvCache, first: Tensor, plan: &Tensor) -> Result<Tensor> {
+        let h = plan.dim(1)?;
+        let mut out = Vec::with_capacity(h);
+        out.push(first);
+        for k in 1..h {
+            let next = self.advance(&mut cache, &out[k - 1], &plan.narrow(1, k, 1)?)?;
+            out.push(next);
+        }
+        Tensor::cat(&out, 1)
     }
 }

@@ -1,6 +1,5 @@
 //! The latent world model (paper sections 3.2-3.3): predictors over frozen
-//! patch features and the training losses. Training recipes and the `train`
-//! command come next (issue 6 is not finished; see the crate docs).
+//! patch features, the training losses, recipes and the trainer.
 
 pub mod adaln_vit;
 pub mod config;
@@ -14,7 +13,7 @@ pub mod trainer;
 
 use candle_core::{Result, Tensor};
 
-pub use adaln_vit::AdaLnPredictor;
+pub use adaln_vit::{AdaLnPredictor, KvCache};
 pub use config::{PredictorConfig, PredictorKind};
 pub use dinowm::DinoWmPredictor;
 
@@ -64,5 +63,19 @@ pub trait Predictor {
             out.push(next);
         }
         Tensor::cat(&out, 1)
+    }
+
+    /// The rollout of `B` plans `[B, H, 4]` from one shared context
+    /// (`context [1, C, N, D]`, `past [1, C - 1, 4]`), as CEM evaluates its
+    /// candidates: equal to `rollout` on the context repeated B times, but a
+    /// predictor may compute the shared part once.
+    fn rollout_shared(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
+        let b = plan.dim(0)?;
+        let rep = |t: &Tensor| -> Result<Tensor> {
+            let mut dims = t.dims().to_vec();
+            dims[0] = b;
+            t.broadcast_as(dims)?.contiguous()
+        };
+        self.rollout(&rep(context)?, &rep(past)?, plan)
     }
 }

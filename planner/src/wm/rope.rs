@@ -39,6 +39,20 @@ impl Rope {
         hd: usize,
         device: &Device,
     ) -> Result<Self> {
+        Self::from_frame(0, frames, rows, cols, hd, device)
+    }
+
+    /// Tables for frames `first..first + frames`: the rotation depends on the
+    /// absolute frame index, so keys cached at one step meet later queries at
+    /// the right relative offset (what the KV cache relies on).
+    pub fn from_frame(
+        first: usize,
+        frames: usize,
+        rows: usize,
+        cols: usize,
+        hd: usize,
+        device: &Device,
+    ) -> Result<Self> {
         let third = (hd / 3) & !1;
         let parts = [hd - 2 * third, third, third];
         let n = frames * rows * cols;
@@ -47,7 +61,7 @@ impl Rope {
             Vec::with_capacity(n),
             Vec::with_capacity(n),
         ];
-        for f in 0..frames {
+        for f in first..first + frames {
             for r in 0..rows {
                 for c in 0..cols {
                     axes[0].push(f as f32);
