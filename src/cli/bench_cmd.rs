@@ -23,6 +23,21 @@ pub enum BenchCommand {
     Encode(JsonArg),
     /// Training samples/s per preset, recipe and phase, and peak memory.
     Train(TrainBenchArgs),
+    /// Latency of one CEM replanning step at the paper's budget per preset and grid, FLOPs and GFLOP/s.
+    Plan(PlanBenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PlanBenchArgs {
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Timed plans per configuration (after one warm-up).
+    #[arg(long, default_value_t = 5)]
+    plans: usize,
+    /// Also measure the paper preset (dim 384, depth 6, 12 heads).
+    #[arg(long)]
+    paper: bool,
 }
 
 #[derive(Args, Debug)]
@@ -133,6 +148,13 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
         }
         BenchCommand::Train(a) => {
             let report = wmnav::bench::train_bench::run(a.steps, a.paper)?;
+            print_report(&report, a.json)?;
+        }
+        BenchCommand::Plan(a) => {
+            if a.plans == 0 {
+                return Err(super::InputError("--plans must be at least 1".into()).into());
+            }
+            let report = wmnav::bench::plan_bench::run(a.plans, a.paper)?;
             print_report(&report, a.json)?;
         }
         BenchCommand::Episode(a) => {

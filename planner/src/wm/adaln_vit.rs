@@ -30,6 +30,8 @@ pub struct AdaLnPredictor {
     final_ada: Linear,
     out: Linear,
     device: Device,
+    /// Inference kernels (fused layer norm, softmax and RoPE; no backward pass).
+    fused: bool,
 }
 
 /// Layer norm without affine parameters, by composition (differentiable).
@@ -87,7 +89,16 @@ impl AdaLnPredictor {
             blocks,
             device: vb.device().clone(),
             cfg,
+            fused: false,
         })
+    }
+
+    /// Uses candle's fused layer norm, softmax and RoPE kernels: the same
+    /// numbers to float rounding, faster, but they cut gradients, so only
+    /// for inference (the planner loads models this way; training never does).
+    pub fn with_fused_kernels(mut self, fused: bool) -> Self {
+        self.fused = fused;
+        self
     }
 
     /// The configuration.
@@ -118,10 +129,19 @@ fn split_qkv(
     heads: usize,
     rope: Option<&Rope>,
 ) -> Result<(Tensor, Tensor, Tensor)> {
+    split_qkv_with(qkv, h, heads, rope, false)
+}
+
+fn split_qkv_with(
+    qkv: &Linear,
+    h: &Tensor,
+    heads: usize,
+    rope: Option<&Rope>,
+    fused: bool,
+) -> Result<(Tensor, Tensor, Tensor)> {
     let (b, t, d) = h.dims3()?;
     let hd = d / heads;
-    let qkv = qkv
-        .forward(h)?
+    let qkv = lin(qkv, h)?
         .reshape((b, t, 3, heads, hd))?
         .permute((2, 0, 3, 1, 4))?;
     let (mut q, mut k, v) = (
@@ -130,8 +150,8 @@ fn split_qkv(
         qkv.get(2)?.contiguous()?,
     );
     if let Some(r) = rope {
-        q = r.apply(&q)?;
-        k = r.apply(&k)?;
+        q = r.apply_with(&q, fused)?;
+        k = r.apply_with(&k, fused)?;
     }
     Ok((q, k, v))
 }
@@ -139,12 +159,26 @@ fn split_qkv(
 /// Scaled dot-product attention of `q [B, H, Tq, hd]` over `k, v [B, H, Tk, hd]`
 /// with an optional additive mask `[Tq, Tk]`; `[B, Tq, H * hd]`.
 fn attend(q: &Tensor, k: &Tensor, v: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
+    attend_with(q, k, v, mask, false)
+}
+
+fn attend_with(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+    fused: bool,
+) -> Result<Tensor> {
     let (b, heads, tq, hd) = q.dims4()?;
     let mut att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?;
     if let Some(m) = mask {
         att = att.broadcast_add(m)?;
     }
-    let att = candle_nn::ops::softmax(&att, D::Minus1)?;
+    let att = if fused {
+        candle_nn::ops::softmax_last_dim(&att)?
+    } else {
+        candle_nn::ops::softmax(&att, D::Minus1)?
+    };
     att.matmul(v)?.transpose(1, 2)?.reshape((b, tq, heads * hd))
 }
 
@@ -222,11 +256,22 @@ impl KvCache {
     }
 }
 
-/// Splits `[B, T, k * d]` into k chunks of `[B, T, d]`.
-fn chunks(x: &Tensor, k: usize) -> Result<Vec<Tensor>> {
-    let d = x.dim(D::Minus1)? / k;
-    (0..k).map(|i| x.narrow(D::Minus1, i * d, d)).collect()
+/// A linear layer on `[..., in]` as one 2-D matmul: candle's `Linear` on a
+/// 3-D input runs one small matmul per leading index (128 CEM candidates
+/// meant 128 calls of a 4 x 128 product), which dominated planning time.
+pub fn lin(l: &Linear, x: &Tensor) -> Result<Tensor> {
+    let dims = x.dims();
+    if dims.len() <= 2 {
+        return l.forward(x);
+    }
+    let last = dims[dims.len() - 1];
+    let rows = x.elem_count() / last;
+    let y = l.forward(&x.reshape((rows, last))?)?;
+    let mut out = dims.to_vec();
+    *out.last_mut().expect("non-empty") = y.dim(1)?;
+    y.reshape(out)
 }
+
 
 impl AdaLnPredictor {
     /// An empty cache for [`advance`](Self::advance).
@@ -249,37 +294,46 @@ impl AdaLnPredictor {
         let heads = self.cfg.heads;
         let window = self.cfg.context;
         let (rows, cols) = self.cfg.grid;
-        let x = self.inp.forward(&feats.reshape((b, f * n, fd))?)?;
-        // One condition per frame, broadcast to that frame's tokens.
-        let cond = self
-            .act2
-            .forward(&self.act1.forward(&actions.to_dtype(DType::F32)?)?.silu()?)?
-            .silu()?;
-        let per_token = |m: &Tensor, width: usize| -> Result<Tensor> {
-            if f == 1 {
-                return m.broadcast_as((b, n, width));
-            }
-            m.unsqueeze(2)?
-                .broadcast_as((b, f, n, width))?
-                .reshape((b, f * n, width))
+        // Tokens as [B * F, N, d]: one row of modulation [B * F, 1, d] per
+        // frame broadcasts over its N tokens (a fast path of candle's binary ops).
+        let x = lin(&self.inp, &feats.reshape((b * f, n, fd))?)?;
+        let cond = lin(
+            &self.act2,
+            &lin(&self.act1, &actions.to_dtype(DType::F32)?.reshape((b * f, 4))?)?.silu()?,
+        )?
+        .silu()?;
+        let per_frame = |m: &Tensor, k: usize| -> Result<Vec<Tensor>> {
+            (0..k)
+                .map(|i| m.narrow(1, i * d, d)?.contiguous()?.reshape((b * f, 1, d)))
+                .collect()
         };
         let q0 = cache.next_frame;
         let k0 = q0 - cache.frames;
         let rope = Rope::from_frame(q0, f, rows, cols, d / heads, &self.device)?;
         let mask = window_mask((q0, f), (k0, cache.frames + f), n, window, &self.device)?;
         let keep = (cache.frames + f).min(window.saturating_sub(1));
+        let ln = |x: &Tensor| -> Result<Tensor> {
+            if self.fused {
+                let ones = Tensor::ones(d, DType::F32, &self.device)?;
+                let zeros = Tensor::zeros(d, DType::F32, &self.device)?;
+                candle_nn::ops::layer_norm(x, &ones, &zeros, 1e-6)
+            } else {
+                plain_layer_norm(x)
+            }
+        };
         let mut x = x;
         for (blk, layer) in self.blocks.iter().zip(cache.layers.iter_mut()) {
-            let m = chunks(&per_token(&blk.ada.forward(&cond)?, 6 * d)?, 6)?;
-            let h = plain_layer_norm(&x)?
+            let m = per_frame(&lin(&blk.ada, &cond)?, 6)?;
+            let h = ln(&x)?
                 .broadcast_mul(&(m[1].clone() + 1.0)?)?
                 .broadcast_add(&m[0])?;
-            let (q, k, v) = split_qkv(&blk.qkv, &h, heads, Some(&rope))?;
+            let h = h.reshape((b, f * n, d))?;
+            let (q, k, v) = split_qkv_with(&blk.qkv, &h, heads, Some(&rope), self.fused)?;
             let (k, v) = match layer.take() {
                 Some((pk, pv)) => (Tensor::cat(&[&pk, &k], 2)?, Tensor::cat(&[&pv, &v], 2)?),
                 None => (k, v),
             };
-            let y = attend(&q, &k, &v, mask.as_ref())?;
+            let y = attend_with(&q, &k, &v, mask.as_ref(), self.fused)?.reshape((b * f, n, d))?;
             let t = k.dim(2)?;
             *layer = (keep > 0)
                 .then(|| -> Result<(Tensor, Tensor)> {
@@ -289,22 +343,19 @@ impl AdaLnPredictor {
                     ))
                 })
                 .transpose()?;
-            x = (x + blk.proj.forward(&y)?.broadcast_mul(&m[2])?)?;
-            let h = plain_layer_norm(&x)?
+            x = (x + lin(&blk.proj, &y)?.broadcast_mul(&m[2])?)?;
+            let h = ln(&x)?
                 .broadcast_mul(&(m[4].clone() + 1.0)?)?
                 .broadcast_add(&m[3])?;
-            x = (x + blk
-                .fc2
-                .forward(&blk.fc1.forward(&h)?.gelu_erf()?)?
-                .broadcast_mul(&m[5])?)?;
+            x = (x + lin(&blk.fc2, &lin(&blk.fc1, &h)?.gelu_erf()?)?.broadcast_mul(&m[5])?)?;
         }
         cache.next_frame += f;
         cache.frames = keep;
-        let m = chunks(&per_token(&self.final_ada.forward(&cond)?, 2 * d)?, 2)?;
-        let h = plain_layer_norm(&x)?
+        let m = per_frame(&lin(&self.final_ada, &cond)?, 2)?;
+        let h = ln(&x)?
             .broadcast_mul(&(m[1].clone() + 1.0)?)?
             .broadcast_add(&m[0])?;
-        self.out.forward(&h)?.reshape((b, f, n, fd))
+        lin(&self.out, &h)?.reshape((b, f, n, fd))
     }
 }
 

@@ -3,9 +3,9 @@
 //! dimensions and concatenated onto every patch, a frame-causal mask, no AdaLN.
 
 use candle_core::{DType, Result, Tensor};
-use candle_nn::{linear, Linear, Module, VarBuilder};
+use candle_nn::{linear, Linear, VarBuilder};
 
-use super::adaln_vit::{frame_causal_mask, plain_layer_norm, self_attention};
+use super::adaln_vit::{frame_causal_mask, lin, plain_layer_norm, self_attention};
 use super::config::PredictorConfig;
 use super::Predictor;
 
@@ -67,27 +67,24 @@ impl Predictor for DinoWmPredictor {
 
     fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
         let (b, c, n, fd) = feats.dims4()?;
-        let a = self.act.forward(&actions.to_dtype(DType::F32)?)?; // [B, C, 10]
+        let a = lin(&self.act, &actions.to_dtype(DType::F32)?)?; // [B, C, 10]
         let a = a
             .unsqueeze(2)?
             .broadcast_as((b, c, n, self.cfg.action_embed))?;
         let x = Tensor::cat(&[feats, &a], 3)?.reshape((b, c * n, fd + self.cfg.action_embed))?;
-        let mut x = self
-            .inp
-            .forward(&x)?
+        let mut x = lin(&self.inp, &x)?
             .broadcast_add(&self.pos.narrow(0, 0, c * n)?)?;
         let mask = frame_causal_mask(c, n, x.device())?;
         for blk in &self.blocks {
             let h = plain_layer_norm(&x)?;
             let y = self_attention(&blk.qkv, &h, self.cfg.heads, &mask, None)?;
-            x = (x + blk.proj.forward(&y)?)?;
+            x = (x + lin(&blk.proj, &y)?)?;
             x = (x.clone()
-                + blk
-                    .fc2
-                    .forward(&blk.fc1.forward(&plain_layer_norm(&x)?)?.gelu_erf()?)?)?;
+                + lin(
+                    &blk.fc2,
+                    &lin(&blk.fc1, &plain_layer_norm(&x)?)?.gelu_erf()?,
+                )?)?;
         }
-        self.out
-            .forward(&plain_layer_norm(&x)?)?
-            .reshape((b, c, n, fd))
+        lin(&self.out, &plain_layer_norm(&x)?)?.reshape((b, c, n, fd))
     }
 }

@@ -77,6 +77,28 @@ impl Rope {
     }
 
     /// Applies the rotation to `x: [B, H, T, hd]` (T must match the layout).
+    /// `fused` uses candle's one-kernel `rope` (no backward pass: inference
+    /// only); otherwise the differentiable composition.
+    pub fn apply_with(&self, x: &Tensor, fused: bool) -> Result<Tensor> {
+        if !fused {
+            return self.apply(x);
+        }
+        let mut out = Vec::with_capacity(3);
+        let mut off = 0;
+        for (i, &p) in self.parts.iter().enumerate() {
+            let part = x.narrow(3, off, p)?.contiguous()?;
+            let (cos, sin) = &self.tables[i];
+            out.push(if p >= 2 {
+                candle_nn::rotary_emb::rope(&part, cos, sin)?
+            } else {
+                part
+            });
+            off += p;
+        }
+        Tensor::cat(&out, 3)
+    }
+
+    /// The differentiable rotation of `x: [B, H, T, hd]`.
     pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
         let mut out = Vec::with_capacity(3);
         let mut off = 0;

@@ -11,12 +11,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{PredictorConfig, PredictorKind};
+use super::config::PredictorConfig;
 use super::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss, steps_loss};
 use super::optim::{AdamW, AdamWConfig};
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule, Objective, Phase, Preset, Recipe};
-use super::{AdaLnPredictor, DinoWmPredictor, Predictor};
+use super::Predictor;
 use crate::se2::Action;
 
 /// A batch of training windows.
@@ -92,11 +92,7 @@ pub struct Trainer {
 }
 
 fn build(cfg: PredictorConfig, varmap: &VarMap, device: &Device) -> Result<Box<dyn Predictor>> {
-    let vb = VarBuilder::from_varmap(varmap, DType::F32, device);
-    Ok(match cfg.kind {
-        PredictorKind::AdaLn => Box::new(AdaLnPredictor::new(cfg, vb)?),
-        PredictorKind::DinoWm => Box::new(DinoWmPredictor::new(cfg, vb)?),
-    })
+    crate::latent_planner::build(cfg, VarBuilder::from_varmap(varmap, DType::F32, device))
 }
 
 /// Re-draws every parameter from a seeded generator, as candle would draw it

@@ -1,0 +1,302 @@
+//! The Cross-Entropy Method over unicycle action sequences (paper section
+//! 3.4, appendix B.5).
+//!
+//! The search distribution is a Gaussian over the per-step linear and angular
+//! speeds `(v_t, omega_t)`, t < H. Each iteration draws `samples` sequences
+//! as mean + std x AR(1) noise (the unicycle prior's correlation `rho`),
+//! clamps them to the speed limits, converts them to 4-D SE(2) actions,
+//! scores all of them in one call of the cost, and refits mean and std to
+//! the `elites` cheapest. The first iteration's mean and std are the prior's
+//! (or, with warm start, the previous plan shifted by one step). The plan
+//! returned is the cheapest sequence of the final iteration (section 3.4:
+//! "the best action from the final iteration is executed").
+
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::se2::Action;
+use crate::unicycle_prior::{gaussian, UnicyclePrior};
+
+/// CEM settings; the defaults are the paper's (appendix B.5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CemConfig {
+    /// Planning horizon H in steps (paper: 6).
+    pub horizon: usize,
+    /// Candidate sequences per iteration (paper: 128).
+    pub samples: usize,
+    /// Elites the Gaussian is refit to (paper: 4).
+    pub elites: usize,
+    /// Iterations (paper: 6).
+    pub iterations: usize,
+    /// Start from the previous plan shifted by one step (the receding horizon).
+    pub warm_start: bool,
+    /// Lower bound on the refit standard deviations (m/s and rad/s), so the
+    /// search never collapses onto one sequence.
+    pub min_std: f64,
+    /// The sampling prior: initial mean and std, AR(1) rho, speed limits, step time.
+    pub prior: UnicyclePrior,
+}
+
+impl Default for CemConfig {
+    fn default() -> Self {
+        CemConfig {
+            horizon: 6,
+            samples: 128,
+            elites: 4,
+            iterations: 6,
+            warm_start: true,
+            min_std: 0.02,
+            prior: UnicyclePrior::default(),
+        }
+    }
+}
+
+/// Why a CEM configuration cannot run.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CemConfigError {
+    /// A count is zero or elites exceed samples.
+    #[error("CEM needs horizon, samples, elites and iterations >= 1 and elites <= samples (got horizon {horizon}, samples {samples}, elites {elites}, iterations {iterations})")]
+    Counts {
+        /// Horizon.
+        horizon: usize,
+        /// Samples.
+        samples: usize,
+        /// Elites.
+        elites: usize,
+        /// Iterations.
+        iterations: usize,
+    },
+}
+
+impl CemConfig {
+    /// Checks the counts.
+    pub fn validate(&self) -> Result<(), CemConfigError> {
+        if self.horizon == 0
+            || self.samples == 0
+            || self.elites == 0
+            || self.iterations == 0
+            || self.elites > self.samples
+        {
+            return Err(CemConfigError::Counts {
+                horizon: self.horizon,
+                samples: self.samples,
+                elites: self.elites,
+                iterations: self.iterations,
+            });
+        }
+        Ok(())
+    }
+
+    /// Cost evaluations per plan (samples x iterations).
+    pub fn evaluations(&self) -> usize {
+        self.samples * self.iterations
+    }
+}
+
+/// A plan and how the search went.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CemPlan {
+    /// The cheapest sequence of the final iteration, as actions.
+    pub actions: Vec<Action>,
+    /// The same as (v, omega) per step.
+    pub velocities: Vec<(f64, f64)>,
+    /// Its cost.
+    pub cost: f64,
+    /// Per iteration, the mean cost of the elites (falls as CEM converges).
+    pub elite_costs: Vec<f64>,
+}
+
+/// A CEM planner with its warm-start memory.
+#[derive(Clone, Debug)]
+pub struct Cem {
+    config: CemConfig,
+    previous: Option<Vec<(f64, f64)>>,
+}
+
+impl Cem {
+    /// A planner; see [`CemConfig::validate`].
+    pub fn new(config: CemConfig) -> Result<Self, CemConfigError> {
+        config.validate()?;
+        Ok(Cem {
+            config,
+            previous: None,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &CemConfig {
+        &self.config
+    }
+
+    /// Forgets the previous plan (a new episode).
+    pub fn reset(&mut self) {
+        self.previous = None;
+    }
+
+    /// Plans. `cost` scores a batch of action sequences (all candidates of
+    /// one iteration at once) and returns one cost per sequence, lower is better.
+    pub fn plan<E>(
+        &mut self,
+        rng: &mut ChaCha8Rng,
+        mut cost: impl FnMut(&[Vec<Action>]) -> Result<Vec<f64>, E>,
+    ) -> Result<CemPlan, E> {
+        let c = self.config;
+        let p = c.prior;
+        let h = c.horizon;
+        let mut mean: Vec<(f64, f64)> = match (&self.previous, c.warm_start) {
+            (Some(prev), true) => {
+                let last = *prev.last().expect("plans are non-empty");
+                prev.iter().skip(1).copied().chain([last]).take(h).collect()
+            }
+            _ => vec![(p.v_mean, 0.0); h],
+        };
+        let mut std = vec![(p.v_std, p.omega_std); h];
+        let innov = (1.0 - p.rho * p.rho).max(0.0).sqrt();
+        let mut elite_costs = Vec::with_capacity(c.iterations);
+        let mut best: (f64, Vec<(f64, f64)>) = (f64::INFINITY, mean.clone());
+        for _ in 0..c.iterations {
+            let seqs: Vec<Vec<(f64, f64)>> = (0..c.samples)
+                .map(|_| {
+                    let (mut ev, mut ew) = (gaussian(rng), gaussian(rng));
+                    (0..h)
+                        .map(|t| {
+                            if t > 0 {
+                                ev = p.rho * ev + innov * gaussian(rng);
+                                ew = p.rho * ew + innov * gaussian(rng);
+                            }
+                            let v = (mean[t].0 + std[t].0 * ev).clamp(0.0, p.v_max);
+                            let w = (mean[t].1 + std[t].1 * ew).clamp(-p.omega_max, p.omega_max);
+                            (v, w)
+                        })
+                        .collect()
+                })
+                .collect();
+            let actions: Vec<Vec<Action>> = seqs.iter().map(|s| to_actions(s, p.dt)).collect();
+            let costs = cost(&actions)?;
+            assert_eq!(costs.len(), seqs.len(), "one cost per candidate");
+            let mut order: Vec<usize> = (0..seqs.len()).collect();
+            order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+            let elites = &order[..c.elites];
+            elite_costs.push(elites.iter().map(|&i| costs[i]).sum::<f64>() / c.elites as f64);
+            best = (costs[order[0]], seqs[order[0]].clone());
+            for t in 0..h {
+                let n = c.elites as f64;
+                let mv = elites.iter().map(|&i| seqs[i][t].0).sum::<f64>() / n;
+                let mw = elites.iter().map(|&i| seqs[i][t].1).sum::<f64>() / n;
+                let sv = (elites.iter().map(|&i| (seqs[i][t].0 - mv).powi(2)).sum::<f64>() / n).sqrt();
+                let sw = (elites.iter().map(|&i| (seqs[i][t].1 - mw).powi(2)).sum::<f64>() / n).sqrt();
+                mean[t] = (mv, mw);
+                std[t] = (sv.max(c.min_std), sw.max(c.min_std));
+            }
+        }
+        self.previous = Some(mean);
+        Ok(CemPlan {
+            actions: to_actions(&best.1, p.dt),
+            velocities: best.1,
+            cost: best.0,
+            elite_costs,
+        })
+    }
+}
+
+fn to_actions(seq: &[(f64, f64)], dt: f64) -> Vec<Action> {
+    seq.iter()
+        .map(|&(v, w)| Action::from_unicycle(v, w, dt))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::se2::dead_reckon;
+
+    fn quadratic(target: (f64, f64)) -> impl FnMut(&[Vec<Action>]) -> Result<Vec<f64>, ()> {
+        move |plans| {
+            Ok(plans
+                .iter()
+                .map(|p| {
+                    let w = *dead_reckon(p).last().unwrap();
+                    (w.x - target.0).powi(2) + (w.y - target.1).powi(2)
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn cem_finds_the_minimum_of_a_quadratic_in_few_iterations() {
+        // A reachable end point 2.0 m ahead and 0.8 m left after 6 steps of 0.5 s.
+        let mut cem = Cem::new(CemConfig::default()).unwrap();
+        let plan = cem
+            .plan(&mut UnicyclePrior::rng(5), quadratic((2.0, 0.8)))
+            .unwrap();
+        assert!(plan.cost < 0.01, "cost {} after 6 iterations", plan.cost);
+        assert!(
+            plan.elite_costs.last().unwrap() < &(plan.elite_costs[0] * 0.2),
+            "elite costs did not fall: {:?}",
+            plan.elite_costs
+        );
+        // One iteration is not enough: the search, not the first draw, finds it.
+        let mut one = Cem::new(CemConfig {
+            iterations: 1,
+            ..CemConfig::default()
+        })
+        .unwrap();
+        let first = one
+            .plan(&mut UnicyclePrior::rng(5), quadratic((2.0, 0.8)))
+            .unwrap();
+        assert!(first.cost > plan.cost * 3.0, "{} vs {}", first.cost, plan.cost);
+    }
+
+    #[test]
+    fn cem_is_deterministic_per_seed_and_warm_starts() {
+        let cfg = CemConfig::default();
+        let a = Cem::new(cfg)
+            .unwrap()
+            .plan(&mut UnicyclePrior::rng(9), quadratic((1.5, -0.5)))
+            .unwrap();
+        let b = Cem::new(cfg)
+            .unwrap()
+            .plan(&mut UnicyclePrior::rng(9), quadratic((1.5, -0.5)))
+            .unwrap();
+        assert_eq!(a, b);
+        // With warm start, the next search is centred on the final mean shifted by one step.
+        let mut cem = Cem::new(cfg).unwrap();
+        let mut rng = UnicyclePrior::rng(10);
+        cem.plan(&mut rng, quadratic((2.0, 0.8))).unwrap();
+        let prev = cem.previous.clone().unwrap();
+        let mut first: Option<Vec<Vec<Action>>> = None;
+        cem.plan(&mut rng, |plans: &[Vec<Action>]| -> Result<Vec<f64>, ()> {
+            first.get_or_insert_with(|| plans.to_vec());
+            quadratic((2.0, 0.8))(plans)
+        })
+        .unwrap();
+        let first = first.unwrap();
+        for t in 0..5 {
+            let mean_w = first
+                .iter()
+                .map(|p| p[t].to_unicycle(cfg.prior.dt).1)
+                .sum::<f64>()
+                / first.len() as f64;
+            assert!(
+                (mean_w - prev[t + 1].1).abs() < 0.1,
+                "step {t}: first-iteration mean omega {mean_w}, previous plan {}",
+                prev[t + 1].1
+            );
+        }
+    }
+
+    #[test]
+    fn bad_counts_are_refused() {
+        assert!(Cem::new(CemConfig {
+            elites: 200,
+            ..CemConfig::default()
+        })
+        .is_err());
+        assert!(Cem::new(CemConfig {
+            horizon: 0,
+            ..CemConfig::default()
+        })
+        .is_err());
+    }
+}
