@@ -184,8 +184,18 @@ impl Cem {
                 let n = c.elites as f64;
                 let mv = elites.iter().map(|&i| seqs[i][t].0).sum::<f64>() / n;
                 let mw = elites.iter().map(|&i| seqs[i][t].1).sum::<f64>() / n;
-                let sv = (elites.iter().map(|&i| (seqs[i][t].0 - mv).powi(2)).sum::<f64>() / n).sqrt();
-                let sw = (elites.iter().map(|&i| (seqs[i][t].1 - mw).powi(2)).sum::<f64>() / n).sqrt();
+                let sv = (elites
+                    .iter()
+                    .map(|&i| (seqs[i][t].0 - mv).powi(2))
+                    .sum::<f64>()
+                    / n)
+                    .sqrt();
+                let sw = (elites
+                    .iter()
+                    .map(|&i| (seqs[i][t].1 - mw).powi(2))
+                    .sum::<f64>()
+                    / n)
+                    .sqrt();
                 mean[t] = (mv, mw);
                 std[t] = (sv.max(c.min_std), sw.max(c.min_std));
             }
@@ -245,7 +255,12 @@ mod tests {
         let first = one
             .plan(&mut UnicyclePrior::rng(5), quadratic((2.0, 0.8)))
             .unwrap();
-        assert!(first.cost > plan.cost * 3.0, "{} vs {}", first.cost, plan.cost);
+        assert!(
+            first.cost > plan.cost * 3.0,
+            "{} vs {}",
+            first.cost,
+            plan.cost
+        );
     }
 
     #[test]

@@ -67,11 +67,10 @@ impl WorldModel {
             file: file.clone(),
             message: e.to_string(),
         })?;
-        let state: TrainerState =
-            serde_json::from_str(&text).map_err(|e| ModelError::Config {
-                file: file.clone(),
-                message: format!("not a wmnav trainer state: {e}"),
-            })?;
+        let state: TrainerState = serde_json::from_str(&text).map_err(|e| ModelError::Config {
+            file: file.clone(),
+            message: format!("not a wmnav trainer state: {e}"),
+        })?;
         let wfile = dir.join("weights.safetensors");
         let werr = |e: candle_core::Error| ModelError::Weights {
             file: wfile.clone(),

@@ -10,6 +10,7 @@
 pub mod cem;
 pub mod encoder;
 pub mod latent_planner;
+pub mod metrics;
 pub mod se2;
 pub mod unicycle_prior;
 pub mod wm;

@@ -41,8 +41,13 @@ fn pose(x: f32, y: f32, th: f32) -> Tensor {
 fn context() -> (Tensor, Tensor) {
     let frames: Vec<Tensor> = (0..4).map(|_| pose(0.0, 0.0, 0.0)).collect();
     let ctx = Tensor::stack(&frames, 1).unwrap(); // [1, 4, 1, 4]
-    let idle: Vec<f32> = (0..3).flat_map(|_| Action::IDLE.to_array().map(|v| v as f32)).collect();
-    (ctx, Tensor::from_vec(idle, (1, 3, 4), &Device::Cpu).unwrap())
+    let idle: Vec<f32> = (0..3)
+        .flat_map(|_| Action::IDLE.to_array().map(|v| v as f32))
+        .collect();
+    (
+        ctx,
+        Tensor::from_vec(idle, (1, 3, 4), &Device::Cpu).unwrap(),
+    )
 }
 
 #[test]
@@ -55,8 +60,14 @@ fn cem_on_a_pose_model_heads_for_the_goal() {
             .plan(&PoseModel, &mut UnicyclePrior::rng(3), &ctx, &past, &goal)
             .unwrap();
         let first = plan.actions[0];
-        assert!(first.dx > 0.05, "goal ({gx}, {gy}): first action does not move forward: {first:?}");
-        assert!(first.dtheta() * turn > 0.0, "goal ({gx}, {gy}): first action turns away: {first:?}");
+        assert!(
+            first.dx > 0.05,
+            "goal ({gx}, {gy}): first action does not move forward: {first:?}"
+        );
+        assert!(
+            first.dtheta() * turn > 0.0,
+            "goal ({gx}, {gy}): first action turns away: {first:?}"
+        );
         let end = *dead_reckon(&plan.actions).last().unwrap();
         let miss = ((end.x - gx as f64).powi(2) + (end.y - gy as f64).powi(2)).sqrt();
         assert!(miss < 0.3, "goal ({gx}, {gy}): the plan ends {miss} m away");

@@ -8,10 +8,14 @@
 mod oracle;
 mod random;
 mod registry;
+mod wm;
 
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
 pub use registry::{make_agent, AgentSpec, UnknownAgent, AGENT_NAMES};
+pub use wm::{
+    context_tensors, encode_pooled, load_model, LoadedModel, WmAgent, WmAgentError, WmConfig,
+};
 
 use wmnav_planner::Action;
 use wmnav_renderer::RgbImage;

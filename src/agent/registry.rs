@@ -2,16 +2,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Agent, OracleAgent, OracleConfig, RandomAgent, RandomConfig};
+use super::{Agent, OracleAgent, OracleConfig, RandomAgent, RandomConfig, WmAgent, WmConfig};
 
 /// The built-in agent names.
-pub const AGENT_NAMES: [&str; 2] = ["oracle", "random"];
+pub const AGENT_NAMES: [&str; 3] = ["oracle", "random", "wm"];
 
 /// An agent name and its settings (a TOML table whose keys depend on the agent).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AgentSpec {
-    /// `oracle` or `random` (the world-model agent `wm` comes with the planner).
+    /// `oracle`, `random` or `wm` (the world model; needs `model` in its settings).
     pub name: String,
     /// Agent settings; unknown keys are errors.
     #[serde(default)]
@@ -34,6 +34,12 @@ pub enum UnknownAgent {
     /// No such agent.
     #[error("unknown agent {0:?}: use one of {names}", names = AGENT_NAMES.join(", "))]
     Name(String),
+    /// The world-model agent without a model.
+    #[error("the wm agent needs a model: pass --model RUN (a `wmnav train` run folder, or models/default) or set `model` in the suite's [agent.settings]")]
+    NoModel,
+    /// The world-model agent's model cannot be loaded.
+    #[error("agent \"wm\": {0}")]
+    Model(#[from] Box<super::WmAgentError>),
     /// Bad settings.
     #[error("agent {agent:?}: invalid settings: {message}")]
     Settings {
@@ -58,6 +64,14 @@ pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
     match spec.name.as_str() {
         "oracle" => Ok(Box::new(OracleAgent::new(settings::<OracleConfig>(spec)?))),
         "random" => Ok(Box::new(RandomAgent::new(settings::<RandomConfig>(spec)?))),
+        "wm" => {
+            if !spec.settings.contains_key("model") {
+                return Err(UnknownAgent::NoModel);
+            }
+            Ok(Box::new(
+                WmAgent::new(settings::<WmConfig>(spec)?).map_err(Box::new)?,
+            ))
+        }
         other => Err(UnknownAgent::Name(other.to_string())),
     }
 }

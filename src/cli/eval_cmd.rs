@@ -27,6 +27,9 @@ pub struct EvalArgs {
     /// Agent to run instead of the suite's (its default settings).
     #[arg(long)]
     agent: Option<String>,
+    /// World model for `--agent wm`: a `wmnav train` run folder or models/default.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Run only shard I of N (1-based), e.g. 2/4; shards are independent and deterministic.
     #[arg(long, default_value = "1/1")]
     shard: Shard,
@@ -65,6 +68,9 @@ pub struct RegressArgs {
     /// Agent to run instead of the suite's.
     #[arg(long)]
     agent: Option<String>,
+    /// World model for `--agent wm`.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Parallel workers.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
@@ -84,6 +90,9 @@ pub struct EpisodeArgs {
     /// Agent.
     #[arg(long, default_value = "oracle")]
     agent: String,
+    /// World model for `--agent wm`: a `wmnav train` run folder or models/default.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Executor.
     #[arg(long, value_enum, default_value = "guarded")]
     executor: ExecutorArg,
@@ -101,11 +110,21 @@ pub enum ExecutorArg {
     Guarded,
 }
 
-fn agent_spec(suite: &Suite, name: Option<&str>) -> AgentSpec {
-    match name {
+fn agent_spec(suite: &Suite, name: Option<&str>, model: Option<&std::path::Path>) -> AgentSpec {
+    let spec = match name {
         Some(n) if n != suite.file.agent.name => AgentSpec::named(n),
         _ => suite.file.agent.clone(),
+    };
+    with_model(spec, model)
+}
+
+/// `--model` sets the `model` setting of the agent.
+pub fn with_model(mut spec: AgentSpec, model: Option<&std::path::Path>) -> AgentSpec {
+    if let Some(m) = model {
+        spec.settings
+            .insert("model".into(), toml::Value::String(m.display().to_string()));
     }
+    spec
 }
 
 fn print_summary(report: &Report, out: &std::path::Path) {
@@ -128,7 +147,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     if a.jobs == 0 {
         return Err(InputError("--jobs must be at least 1".into()).into());
     }
-    let agent = agent_spec(&suite, a.agent.as_deref());
+    let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
     let opts = EvalOptions {
         agent,
         shard: a.shard,
@@ -178,7 +197,7 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(format!("regress-{}", suite.file.name)));
-    let agent = agent_spec(&suite, a.agent.as_deref());
+    let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
     let opts = EvalOptions {
         agent,
         shard: Shard::ALL,
@@ -229,7 +248,8 @@ pub fn episode(a: EpisodeArgs) -> anyhow::Result<ExitCode> {
             ids.join(", ")
         ))
     })?;
-    let mut agent = make_agent(&AgentSpec::named(&a.agent))?;
+    let mut agent = make_agent(&with_model(AgentSpec::named(&a.agent), a.model.as_deref()))
+        .map_err(|e| InputError(e.to_string()))?;
     let mut renderer = Renderer::new(RendererConfig::default())?;
     eprintln!("adapter: {}", renderer.adapter());
     renderer.upload_scene(&scene);

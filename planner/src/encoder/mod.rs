@@ -84,7 +84,7 @@ pub enum EncoderError {
 }
 
 /// A frozen image encoder.
-pub trait Encoder: Send {
+pub trait Encoder: Send + Sync {
     /// Its name, as stored with feature caches.
     fn name(&self) -> String;
     /// Feature dimension D.

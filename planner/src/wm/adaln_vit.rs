@@ -272,7 +272,6 @@ pub fn lin(l: &Linear, x: &Tensor) -> Result<Tensor> {
     y.reshape(out)
 }
 
-
 impl AdaLnPredictor {
     /// An empty cache for [`advance`](Self::advance).
     pub fn empty_cache(&self) -> KvCache {
@@ -299,7 +298,11 @@ impl AdaLnPredictor {
         let x = lin(&self.inp, &feats.reshape((b * f, n, fd))?)?;
         let cond = lin(
             &self.act2,
-            &lin(&self.act1, &actions.to_dtype(DType::F32)?.reshape((b * f, 4))?)?.silu()?,
+            &lin(
+                &self.act1,
+                &actions.to_dtype(DType::F32)?.reshape((b * f, 4))?,
+            )?
+            .silu()?,
         )?
         .silu()?;
         let per_frame = |m: &Tensor, k: usize| -> Result<Vec<Tensor>> {

@@ -72,8 +72,7 @@ impl Predictor for DinoWmPredictor {
             .unsqueeze(2)?
             .broadcast_as((b, c, n, self.cfg.action_embed))?;
         let x = Tensor::cat(&[feats, &a], 3)?.reshape((b, c * n, fd + self.cfg.action_embed))?;
-        let mut x = lin(&self.inp, &x)?
-            .broadcast_add(&self.pos.narrow(0, 0, c * n)?)?;
+        let mut x = lin(&self.inp, &x)?.broadcast_add(&self.pos.narrow(0, 0, c * n)?)?;
         let mask = frame_causal_mask(c, n, x.device())?;
         for blk in &self.blocks {
             let h = plain_layer_norm(&x)?;

@@ -18,7 +18,7 @@ pub use config::{PredictorConfig, PredictorKind};
 pub use dinowm::DinoWmPredictor;
 
 /// A next-frame predictor over patch features.
-pub trait Predictor {
+pub trait Predictor: Send + Sync {
     /// Teacher-forced step: from context features `[B, C, N, D]` and the
     /// action after each context frame `[B, C, 4]`, the prediction of the
     /// frame after each context frame `[B, C, N, D]` (position `c` sees

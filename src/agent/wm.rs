@@ -1,0 +1,284 @@
+//! The world-model agent (paper section 3.4): encodes each frame with the
+//! model's frozen encoder, keeps the last C frames and the actions it issued
+//! as context, plans with CEM over latent rollouts against the goal image's
+//! features every step (receding horizon), and hands the first action of the
+//! plan to the executor. It may STOP when the plan's cost falls below
+//! `stop_cost`.
+//!
+//! Before C frames have been seen, the context repeats the first frame with
+//! idle actions between the copies (the robot stood still before the
+//! episode). The actions in the context are the ones the agent commanded;
+//! it is not told what the executor did with them.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+use candle_core::{Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch};
+use wmnav_planner::{Action, CemConfig, CemPlan, LatentPlanner, UnicyclePrior, WorldModel};
+use wmnav_renderer::RgbImage;
+
+use super::{Agent, Decision, EpisodeStart, Observation};
+use crate::train::pool_grid;
+
+/// Settings of the `wm` agent.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WmConfig {
+    /// A `wmnav train` run folder, or a folder with trainer.json and weights.safetensors.
+    pub model: PathBuf,
+    /// CEM settings (defaults: the paper's).
+    #[serde(default)]
+    pub cem: CemConfig,
+    /// STOP when the best plan's cost is below this (None: never stop; the
+    /// episode still ends when the robot reaches the goal region).
+    #[serde(default)]
+    pub stop_cost: Option<f64>,
+    /// DINOv2 weights file, for models trained on `dinov2-vits14` features.
+    #[serde(default)]
+    pub encoder_weights: Option<PathBuf>,
+}
+
+/// A model and its encoder, loaded once per process and shared by every
+/// episode and worker that names the same folder.
+pub struct LoadedModel {
+    /// The world model.
+    pub model: WorldModel,
+    /// Its frozen encoder.
+    pub encoder: Box<dyn Encoder>,
+}
+
+/// Why the agent cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum WmAgentError {
+    /// Model folder problems.
+    #[error(transparent)]
+    Model(#[from] Box<wmnav_planner::ModelError>),
+    /// Encoder problems.
+    #[error("{model}: its encoder {encoder:?} cannot be built: {source}")]
+    Encoder {
+        /// The model folder.
+        model: String,
+        /// The encoder name.
+        encoder: String,
+        /// Why.
+        source: Box<wmnav_planner::encoder::EncoderError>,
+    },
+    /// The encoder's width does not match the model's.
+    #[error(
+        "{model}: the model predicts {want}-d features but its encoder {encoder:?} gives {got}-d"
+    )]
+    Width {
+        /// The model folder.
+        model: String,
+        /// The encoder.
+        encoder: String,
+        /// Model width.
+        want: usize,
+        /// Encoder width.
+        got: usize,
+    },
+}
+
+type Cache = Mutex<HashMap<(PathBuf, Option<PathBuf>), Arc<LoadedModel>>>;
+
+/// Loads (or returns the already loaded) model of `dir` with its encoder.
+pub fn load_model(dir: &Path, weights: Option<&Path>) -> Result<Arc<LoadedModel>, WmAgentError> {
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let key = (
+        dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf()),
+        weights.map(Path::to_path_buf),
+    );
+    let cache = CACHE.get_or_init(Default::default);
+    if let Some(m) = cache.lock().expect("model cache").get(&key) {
+        return Ok(m.clone());
+    }
+    let device = Device::Cpu;
+    let model = WorldModel::load(dir, &device).map_err(Box::new)?;
+    let name = model.state.encoder.clone();
+    let encoder =
+        load_encoder(&name, weights, &device).map_err(|source| WmAgentError::Encoder {
+            model: dir.display().to_string(),
+            encoder: name.clone(),
+            source: Box::new(source),
+        })?;
+    if encoder.dim() != model.config().feat_dim {
+        return Err(WmAgentError::Width {
+            model: dir.display().to_string(),
+            encoder: name,
+            want: model.config().feat_dim,
+            got: encoder.dim(),
+        });
+    }
+    let loaded = Arc::new(LoadedModel { model, encoder });
+    cache
+        .lock()
+        .expect("model cache")
+        .insert(key, loaded.clone());
+    Ok(loaded)
+}
+
+/// Encodes images with the model's encoder and pools them to its grid:
+/// `[N, D]` per image.
+pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Result<Vec<Tensor>> {
+    let Some(first) = images.first() else {
+        return Ok(Vec::new());
+    };
+    let data: Vec<u8> = images.iter().flat_map(|i| i.data.iter().copied()).collect();
+    let batch = ImageBatch {
+        width: first.width,
+        height: first.height,
+        data: &data,
+    };
+    let f = m
+        .encoder
+        .encode(&batch)
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    let (b, n, d) = f.tokens.dims3()?;
+    let grid = m.model.config().grid;
+    let values = f.tokens.flatten_all()?.to_vec1::<f32>()?;
+    (0..b)
+        .map(|i| {
+            let pooled = pool_grid(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
+            Tensor::from_vec(pooled, (grid.0 * grid.1, d), &Device::Cpu)
+        })
+        .collect()
+}
+
+/// The context tensors `[1, C, N, D]` and `[1, C - 1, 4]` from the frames
+/// seen so far (oldest first) and the actions between them; fewer than C
+/// frames are padded by repeating the first with idle actions.
+pub fn context_tensors(
+    frames: &[Tensor],
+    actions: &[Action],
+    c: usize,
+) -> candle_core::Result<(Tensor, Tensor)> {
+    assert!(!frames.is_empty() && actions.len() + 1 == frames.len());
+    let mut fs: Vec<Tensor> = Vec::with_capacity(c);
+    let mut acts: Vec<Action> = Vec::with_capacity(c - 1);
+    let pad = c.saturating_sub(frames.len());
+    for _ in 0..pad {
+        fs.push(frames[0].clone());
+        acts.push(Action::IDLE);
+    }
+    let start = frames.len().saturating_sub(c);
+    fs.extend(frames[start..].iter().cloned());
+    acts.extend(actions[start..].iter().copied());
+    let ctx = Tensor::stack(&fs, 0)?.unsqueeze(0)?;
+    let v: Vec<f32> = acts
+        .iter()
+        .flat_map(|a| a.to_array().map(|x| x as f32))
+        .collect();
+    let past = Tensor::from_vec(v, (1, c - 1, 4), &Device::Cpu)?;
+    Ok((ctx, past))
+}
+
+/// The world-model agent.
+pub struct WmAgent {
+    config: WmConfig,
+    loaded: Arc<LoadedModel>,
+    planner: LatentPlanner,
+    rng: ChaCha8Rng,
+    frames: Vec<Tensor>,
+    actions: Vec<Action>,
+    goal: Option<Tensor>,
+    last_plan: Option<CemPlan>,
+    error_reported: bool,
+}
+
+impl WmAgent {
+    /// Loads the model (once per process) and builds the planner.
+    pub fn new(config: WmConfig) -> Result<Self, WmAgentError> {
+        let loaded = load_model(&config.model, config.encoder_weights.as_deref())?;
+        let planner = LatentPlanner::new(config.cem)
+            .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?;
+        Ok(WmAgent {
+            config,
+            loaded,
+            planner,
+            rng: UnicyclePrior::rng(0),
+            frames: Vec::new(),
+            actions: Vec::new(),
+            goal: None,
+            last_plan: None,
+            error_reported: false,
+        })
+    }
+
+    /// The plan of the last step (for pictures and diagnostics).
+    pub fn last_plan(&self) -> Option<&CemPlan> {
+        self.last_plan.as_ref()
+    }
+
+    fn decide(&mut self, obs: &Observation<'_>) -> candle_core::Result<Decision> {
+        let c = self.loaded.model.config().context;
+        if self.goal.is_none() {
+            let mut both = encode_pooled(&self.loaded, &[obs.goal, obs.frame])?;
+            self.frames.push(both.pop().expect("two images"));
+            self.goal = both.pop();
+        } else {
+            let f = encode_pooled(&self.loaded, &[obs.frame])?;
+            self.frames.extend(f);
+        }
+        // Keep what the context needs.
+        if self.frames.len() > c {
+            let drop = self.frames.len() - c;
+            self.frames.drain(..drop);
+            self.actions.drain(..drop);
+        }
+        let (ctx, past) = context_tensors(&self.frames, &self.actions, c)?;
+        let goal = self.goal.as_ref().expect("goal encoded");
+        let plan = self.planner.plan(
+            self.loaded.model.predictor.as_ref(),
+            &mut self.rng,
+            &ctx,
+            &past,
+            goal,
+        )?;
+        let stop = self.config.stop_cost.is_some_and(|s| plan.cost < s);
+        self.actions.push(plan.actions[0]);
+        let actions = plan.actions.clone();
+        self.last_plan = Some(plan);
+        Ok(if stop {
+            Decision::Stop
+        } else {
+            Decision::Plan(actions)
+        })
+    }
+}
+
+impl Agent for WmAgent {
+    fn name(&self) -> String {
+        format!(
+            "wm({})",
+            self.config.model.file_name().map_or_else(
+                || self.config.model.display().to_string(),
+                |n| n.to_string_lossy().into_owned()
+            )
+        )
+    }
+    fn reset(&mut self, start: &EpisodeStart<'_>) {
+        self.rng = UnicyclePrior::rng(start.seed);
+        self.planner.reset();
+        self.frames.clear();
+        self.actions.clear();
+        self.goal = None;
+        self.last_plan = None;
+    }
+    fn act(&mut self, obs: &Observation<'_>) -> Decision {
+        match self.decide(obs) {
+            Ok(d) => d,
+            Err(e) => {
+                // Tensor errors here would be a bug, not bad input; end the episode visibly.
+                if !self.error_reported {
+                    eprintln!("wm agent: planning failed, stopping the episode: {e}");
+                    self.error_reported = true;
+                }
+                Decision::Stop
+            }
+        }
+    }
+}
