@@ -11,6 +11,7 @@ pub mod executor;
 pub mod features;
 pub mod input_error;
 pub mod machine;
+pub mod offline;
 pub mod probe;
 pub mod record;
 pub mod report;

@@ -45,6 +45,22 @@ pub struct EvalArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// World model (default: the one shipped in the repository).
+    #[arg(long, default_value = "models/default")]
+    model: PathBuf,
+    /// Suite to run (default: four short episodes of the office).
+    #[arg(long, default_value = "scenes/suites/demo.toml")]
+    suite: PathBuf,
+    /// Parallel workers.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Output folder (report.md, success chart, a map, frame strip per episode).
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
 pub struct MergeArgs {
     /// Shard folders written by `wmnav eval --shard`.
     #[arg(required = true)]
@@ -154,6 +170,42 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         jobs: a.jobs,
         out: a.out.clone(),
         pictures: !a.no_pictures,
+        progress: true,
+    };
+    evaluate(&suite, &opts)?;
+    let report: Report =
+        serde_json::from_str(&std::fs::read_to_string(a.out.join("report.json"))?)?;
+    print_summary(&report, &a.out);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `wmnav demo`: the world-model agent with the shipped model on the demo suite.
+pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    if !a.model.join("trainer.json").exists() && !a.model.join("checkpoint").exists() {
+        return Err(InputError(format!(
+            "{}: no world model there; run wmnav from the repository root (the default model is models/default) or pass --model RUN",
+            a.model.display()
+        ))
+        .into());
+    }
+    let suite = Suite::load(&a.suite)?;
+    if a.jobs == 0 {
+        return Err(InputError("--jobs must be at least 1".into()).into());
+    }
+    let agent = with_model(AgentSpec::named("wm"), Some(&a.model));
+    println!(
+        "demo: world model {} on {} episodes of suite {} ({} workers)",
+        a.model.display(),
+        suite.runs.len(),
+        suite.file.name,
+        a.jobs
+    );
+    let opts = EvalOptions {
+        agent,
+        shard: Shard::ALL,
+        jobs: a.jobs,
+        out: a.out.clone(),
+        pictures: true,
         progress: true,
     };
     evaluate(&suite, &opts)?;

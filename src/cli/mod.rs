@@ -4,6 +4,7 @@ mod bench_cmd;
 mod encode_cmd;
 mod eval_cmd;
 mod input_error;
+mod offline_cmd;
 mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
@@ -28,6 +29,8 @@ enum Command {
     /// Generate, check and inspect scene files.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
+    /// Run the shipped world model on short episodes of a library scene and write a report with pictures.
+    Demo(eval_cmd::DemoArgs),
     /// Run a suite's episodes headless and score them (results.jsonl, report.md, pictures).
     Eval(eval_cmd::EvalArgs),
     /// Merge the folders of independent shards into one run.
@@ -44,6 +47,8 @@ enum Command {
     EncoderProbe(encode_cmd::ProbeArgs),
     /// Train a world model on a feature cache with a recipe (tf, tf+mcr, base, mcr, act, act+mcr, dinowm).
     Train(train_cmd::TrainArgs),
+    /// Plan on recorded test windows and compare with the recorded trajectory: AOE, MAOE, ADE, MADE, cost monotonicity.
+    OfflineEval(offline_cmd::OfflineArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
     Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
@@ -58,6 +63,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(c) => bench_cmd::run(c),
         Command::Render(a) => render_cmd::run(a),
         Command::Eval(a) => eval_cmd::eval(a),
+        Command::Demo(a) => eval_cmd::demo(a),
         Command::Record(a) => record_cmd::run(a),
         Command::Train(a) => train_cmd::run(a),
         Command::Encode(a) => encode_cmd::encode(a),
@@ -65,5 +71,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Merge(a) => eval_cmd::merge_cmd(a),
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),
+        Command::OfflineEval(a) => offline_cmd::run(a),
     }
 }

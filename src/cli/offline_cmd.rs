@@ -1,0 +1,59 @@
+//! `wmnav offline-eval`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use wmnav::offline::{offline_eval, OfflineOptions};
+use wmnav::record::Split;
+use wmnav_planner::CemConfig;
+
+use super::InputError;
+
+#[derive(Args, Debug)]
+pub struct OfflineArgs {
+    /// World model folder (a `wmnav train` run or models/default); repeat to compare models.
+    #[arg(long = "model", required = true)]
+    models: Vec<PathBuf>,
+    /// Dataset folder with the models' feature caches.
+    #[arg(long)]
+    data: PathBuf,
+    /// Split to evaluate on.
+    #[arg(long, value_enum, default_value = "test")]
+    split: Split,
+    /// Windows to evaluate (a seeded sample of the split's windows).
+    #[arg(long, default_value_t = 64)]
+    windows: usize,
+    /// Step between window starts within a trajectory.
+    #[arg(long, default_value_t = 8)]
+    stride: usize,
+    /// Seed of the window sample, CEM and the perturbations.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Draw N windows (start and goal frames, recorded and planned trajectories) and the cost landscapes.
+    #[arg(long, default_value_t = 0)]
+    plot: usize,
+    /// Output folder (offline.json, offline.md, plots/).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
+    if a.windows == 0 {
+        return Err(InputError("--windows must be at least 1".into()).into());
+    }
+    let report = offline_eval(&OfflineOptions {
+        data: a.data,
+        split: a.split,
+        models: a.models,
+        windows: a.windows,
+        stride: a.stride,
+        seed: a.seed,
+        cem: CemConfig::default(),
+        plot: a.plot,
+        out: a.out.clone(),
+    })?;
+    print!("{}", wmnav::offline::markdown(&report));
+    println!("written: {}", a.out.join("offline.md").display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,306 @@
+//! The world model in the loop: the `wm` agent with a tiny trained-shape
+//! model and with the shipped default, `wmnav demo` end to end, `wmnav
+//! offline-eval` on a tiny dataset, and the errors a user meets.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use wmnav::agent::{Agent, Decision, EpisodeStart, Observation, WmAgent, WmConfig};
+use wmnav::features::encode_dataset;
+use wmnav::record::{record, Dataset, RecordConfig, RecordKind};
+use wmnav::renderer::{Renderer, RendererConfig, ViewPose};
+use wmnav_planner::encoder::load_encoder;
+use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::wm::recipe::{Preset, Recipe};
+use wmnav_planner::wm::trainer::{Trainer, TrainerState};
+use wmnav_planner::wm::{PredictorConfig, PredictorKind};
+use wmnav_planner::CemConfig;
+
+fn wmnav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wmnav"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .output()
+        .expect("wmnav runs")
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("wmnav-plan-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+/// A tiny AdaLN model (width 16, one block) of the pixels encoder's features, saved as a run.
+fn tiny_model(name: &str) -> PathBuf {
+    let dir = temp(name);
+    let state = TrainerState {
+        recipe: Recipe::Base,
+        preset: Preset::Cpu,
+        config: PredictorConfig {
+            kind: PredictorKind::AdaLn,
+            feat_dim: 3,
+            grid: (2, 2),
+            context: 4,
+            dim: 16,
+            depth: 1,
+            heads: 1,
+            mlp_ratio: 2,
+            action_embed: 10,
+        },
+        optimizer: AdamWConfig::default(),
+        step: 0,
+        seed: 7,
+        encoder: "pixels".into(),
+        act_negatives: None,
+        act_permutation: false,
+    };
+    Trainer::new(state, &candle_core::Device::Cpu)
+        .unwrap()
+        .save(&dir.join("checkpoint"))
+        .unwrap();
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn demo_runs_end_to_end_with_a_tiny_model() {
+    let model = tiny_model("demo-model");
+    let out = temp("demo-out");
+    let o = wmnav(&[
+        "demo",
+        "--model",
+        model.to_str().unwrap(),
+        "--suite",
+        "tests/data/demo_suite.toml",
+        "--jobs",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["overall"]["episodes"], 1, "{report}");
+    assert!(
+        report["agent"].as_str().unwrap().starts_with("wm"),
+        "{}",
+        report["agent"]
+    );
+    let results = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(results.lines().next().unwrap()).unwrap();
+    assert!(r["steps"].as_u64().unwrap() >= 1, "{r}");
+    assert!(out.join("report.md").exists());
+    let pictures: Vec<_> = walk(&out)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    assert!(
+        pictures.len() >= 2,
+        "expected a map and a frame strip, found {pictures:?}"
+    );
+}
+
+fn walk(d: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(d).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[test]
+fn the_shipped_default_model_plans_on_a_rendered_frame() {
+    let dir = repo("models/default");
+    assert!(
+        dir.join("trainer.json").exists() && dir.join("weights.safetensors").exists(),
+        "models/default must ship trainer.json and weights.safetensors"
+    );
+    let mut agent = WmAgent::new(WmConfig {
+        model: dir,
+        cem: CemConfig::default(),
+        stop_cost: None,
+        encoder_weights: None,
+    })
+    .unwrap();
+    let scene = wmnav::scenes::load_scene(
+        &repo("scenes/library/office.toml"),
+        &wmnav::scenes::ValidateConfig::default(),
+    )
+    .unwrap();
+    let ep = &scene.episodes[0];
+    let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
+    renderer.upload_scene(&scene);
+    let cam = wmnav::renderer::CameraConfig::default();
+    let frame = renderer
+        .render_view(ViewPose::from_scene(&ep.start), &cam)
+        .unwrap();
+    let goal = renderer.render_goal(ep, &cam).unwrap();
+    agent.reset(&EpisodeStart {
+        episode: ep,
+        scene: None,
+        seed: 3,
+        step_dt: 0.5,
+    });
+    let d = agent.act(&Observation {
+        step: 0,
+        frame: &frame,
+        goal: &goal,
+        state: None,
+    });
+    let Decision::Plan(plan) = d else {
+        panic!("expected a plan, got {d:?}")
+    };
+    assert_eq!(plan.len(), 6);
+    let cost = agent.last_plan().unwrap().cost;
+    assert!(
+        cost.is_finite() && (0.0..=2.0).contains(&cost),
+        "cost {cost}"
+    );
+    for a in &plan {
+        let (v, w) = a.to_unicycle(0.5);
+        assert!(
+            (0.0..=1.0 + 1e-6).contains(&v) && w.abs() <= 1.5 + 1e-6,
+            "{a:?}"
+        );
+    }
+}
+
+#[test]
+fn offline_eval_writes_metrics_and_plots() {
+    let data = temp("offline-data");
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 20, 1);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &data, false).unwrap();
+    let enc = load_encoder("pixels", None, &candle_core::Device::Cpu).unwrap();
+    encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    let (a, b) = (tiny_model("offline-a"), tiny_model("offline-b"));
+    let out = temp("offline-out");
+    let o = wmnav(&[
+        "offline-eval",
+        "--model",
+        a.to_str().unwrap(),
+        "--model",
+        b.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--windows",
+        "4",
+        "--plot",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap();
+    let models = r["models"].as_array().unwrap();
+    assert_eq!(models.len(), 2);
+    for m in models {
+        let e = &m["errors"];
+        assert_eq!(e["samples"], 4);
+        let ade = e["ade"].as_f64().unwrap();
+        let made = e["made"].as_f64().unwrap();
+        assert!(ade > 0.0 && made >= ade, "{e}");
+        let rho = m["cost_monotonicity"].as_f64().unwrap();
+        assert!((-1.0..=1.0).contains(&rho), "{m}");
+    }
+    // The same seed gives the same figures (both models share weights and seed).
+    assert_eq!(models[0]["errors"], models[1]["errors"]);
+    let plots: Vec<String> = std::fs::read_dir(out.join("plots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        plots
+            .iter()
+            .filter(|p| p.starts_with("trajectories-"))
+            .count(),
+        2,
+        "{plots:?}"
+    );
+    assert_eq!(
+        plots
+            .iter()
+            .filter(|p| p.starts_with("cost-landscape-"))
+            .count(),
+        2,
+        "{plots:?}"
+    );
+    let svg = std::fs::read_to_string(out.join("plots/trajectories-00.svg")).unwrap();
+    assert!(
+        svg.contains("data:image/png;base64,") && svg.contains("<polyline"),
+        "no frames or lines"
+    );
+}
+
+#[test]
+fn wrong_models_and_missing_flags_are_clear_errors() {
+    let o = wmnav(&[
+        "eval",
+        "--suite",
+        "tests/data/demo_suite.toml",
+        "--out",
+        temp("nomodel").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--model"), "{}", stderr(&o));
+    let o = wmnav(&[
+        "demo",
+        "--model",
+        "/nonexistent/run",
+        "--out",
+        temp("demo-missing").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("/nonexistent/run"), "{}", stderr(&o));
+    let o = wmnav(&[
+        "episode",
+        "--scene",
+        "scenes/library/office.toml",
+        "--episode",
+        "short-00",
+        "--agent",
+        "wm",
+        "--model",
+        "/nonexistent/run",
+        "--out",
+        temp("episode-missing").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no world model"), "{}", stderr(&o));
+    // A model whose encoder is not what the data was encoded with.
+    let data = temp("offline-nocache");
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 1, 12, 1);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &data, false).unwrap();
+    let m = tiny_model("offline-nocache-model");
+    let o = wmnav(&[
+        "offline-eval",
+        "--model",
+        m.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        temp("offline-nocache-out").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("wmnav encode --encoder pixels"),
+        "{}",
+        stderr(&o)
+    );
+}
