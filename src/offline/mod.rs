@@ -98,6 +98,9 @@ pub struct OfflineReport {
     pub models: Vec<ModelOffline>,
 }
 
+/// A trajectory's features pooled to a grid: values `[frames][N * D]`, N, D.
+type PooledTrajectory = (Vec<f32>, usize, usize);
+
 /// A window: trajectory index and its current (last context) frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 struct WindowRef {
@@ -186,8 +189,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     all.shuffle(&mut ChaCha8Rng::seed_from_u64(opts.seed ^ 0x0ff1));
     all.truncate(opts.windows.max(1));
     // Features per (encoder, grid), pooled once.
-    let mut feats: HashMap<(String, (usize, usize)), Vec<(Vec<f32>, usize, usize)>> =
-        HashMap::new();
+    let mut feats: HashMap<(String, (usize, usize)), Vec<PooledTrajectory>> = HashMap::new();
     for m in &models {
         let key = (m.state.encoder.clone(), m.config().grid);
         if feats.contains_key(&key) {
