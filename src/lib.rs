@@ -17,6 +17,7 @@ pub mod record;
 pub mod report;
 pub mod scoring;
 pub mod suite;
+pub mod table;
 pub mod train;
 
 pub use wmnav_planner as planner;

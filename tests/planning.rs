@@ -57,6 +57,7 @@ fn tiny_model(name: &str) -> PathBuf {
         encoder: "pixels".into(),
         act_negatives: None,
         act_permutation: false,
+        schedule_scale: 1.0,
     };
     Trainer::new(state, &candle_core::Device::Cpu)
         .unwrap()

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::se2::Action;
-use crate::unicycle_prior::{gaussian, UnicyclePrior};
+use crate::unicycle_prior::UnicyclePrior;
 
 /// CEM settings; the defaults are the paper's (appendix B.5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -152,25 +152,11 @@ impl Cem {
             _ => vec![(p.v_mean, 0.0); h],
         };
         let mut std = vec![(p.v_std, p.omega_std); h];
-        let innov = (1.0 - p.rho * p.rho).max(0.0).sqrt();
         let mut elite_costs = Vec::with_capacity(c.iterations);
         let mut best: (f64, Vec<(f64, f64)>) = (f64::INFINITY, mean.clone());
         for _ in 0..c.iterations {
             let seqs: Vec<Vec<(f64, f64)>> = (0..c.samples)
-                .map(|_| {
-                    let (mut ev, mut ew) = (gaussian(rng), gaussian(rng));
-                    (0..h)
-                        .map(|t| {
-                            if t > 0 {
-                                ev = p.rho * ev + innov * gaussian(rng);
-                                ew = p.rho * ew + innov * gaussian(rng);
-                            }
-                            let v = (mean[t].0 + std[t].0 * ev).clamp(0.0, p.v_max);
-                            let w = (mean[t].1 + std[t].1 * ew).clamp(-p.omega_max, p.omega_max);
-                            (v, w)
-                        })
-                        .collect()
-                })
+                .map(|_| p.sample_around(rng, &mean, &std))
                 .collect();
             let actions: Vec<Vec<Action>> = seqs.iter().map(|s| to_actions(s, p.dt)).collect();
             let costs = cost(&actions)?;

@@ -45,16 +45,30 @@ impl Default for UnicyclePrior {
 impl UnicyclePrior {
     /// Samples `horizon` (v, omega) pairs.
     pub fn sample_velocities(&self, rng: &mut ChaCha8Rng, horizon: usize) -> Vec<(f64, f64)> {
+        let mean = vec![(self.v_mean, 0.0); horizon];
+        let std = vec![(self.v_std, self.omega_std); horizon];
+        self.sample_around(rng, &mean, &std)
+    }
+
+    /// Speed sequences `mean[t] + std[t] * e_t` with unit AR(1) noise e of
+    /// this prior's rho, clamped to the limits (CEM's sampler; the prior
+    /// itself is the constant mean and std).
+    pub fn sample_around(
+        &self,
+        rng: &mut ChaCha8Rng,
+        mean: &[(f64, f64)],
+        std: &[(f64, f64)],
+    ) -> Vec<(f64, f64)> {
         let innov = (1.0 - self.rho * self.rho).max(0.0).sqrt();
         let (mut ev, mut ew) = (gaussian(rng), gaussian(rng));
-        (0..horizon)
+        (0..mean.len())
             .map(|t| {
                 if t > 0 {
                     ev = self.rho * ev + innov * gaussian(rng);
                     ew = self.rho * ew + innov * gaussian(rng);
                 }
-                let v = (self.v_mean + self.v_std * ev).clamp(0.0, self.v_max);
-                let w = (self.omega_std * ew).clamp(-self.omega_max, self.omega_max);
+                let v = (mean[t].0 + std[t].0 * ev).clamp(0.0, self.v_max);
+                let w = (mean[t].1 + std[t].1 * ew).clamp(-self.omega_max, self.omega_max);
                 (v, w)
             })
             .collect()

@@ -75,6 +75,7 @@ fn state(recipe: Recipe) -> TrainerState {
         encoder: "synthetic".into(),
         act_negatives: Some(3),
         act_permutation: false,
+        schedule_scale: 1.0,
     }
 }
 

@@ -411,3 +411,22 @@ fn a_tiny_model_overfits_a_tiny_dataset() {
     let last = loss(model.as_ref()).to_scalar::<f32>().unwrap();
     assert!(last * 10.0 < first, "loss {first} -> {last}");
 }
+
+#[test]
+fn the_fused_inference_kernels_give_the_same_rollout() {
+    let (map, slow) = trained_adaln();
+    let vb = VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu);
+    let fused = AdaLnPredictor::new(tiny(PredictorKind::AdaLn), vb)
+        .unwrap()
+        .with_fused_kernels(true);
+    let (context, past, plan) = (
+        randn(&[3, 3, 4, 8], 41),
+        randn(&[3, 2, 4], 42),
+        randn(&[3, 6, 4], 43),
+    );
+    let a = slow.rollout(&context, &past, &plan).unwrap();
+    let b = fused.rollout(&context, &past, &plan).unwrap();
+    let diff = max_abs(&(a.clone() - b).unwrap());
+    assert!(diff < 1e-4, "fused kernels differ by {diff}");
+    assert!(max_abs(&a) > 1e-2, "a degenerate rollout proves nothing");
+}

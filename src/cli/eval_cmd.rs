@@ -164,18 +164,25 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         return Err(InputError("--jobs must be at least 1".into()).into());
     }
     let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
-    let opts = EvalOptions {
-        agent,
-        shard: a.shard,
-        jobs: a.jobs,
-        out: a.out.clone(),
-        pictures: !a.no_pictures,
-        progress: true,
-    };
-    evaluate(&suite, &opts)?;
+    evaluate_and_summarise(
+        &suite,
+        EvalOptions {
+            agent,
+            shard: a.shard,
+            jobs: a.jobs,
+            out: a.out.clone(),
+            pictures: !a.no_pictures,
+            progress: true,
+        },
+    )
+}
+
+/// Runs a suite, then prints the summary of its report.
+fn evaluate_and_summarise(suite: &Suite, opts: EvalOptions) -> anyhow::Result<ExitCode> {
+    evaluate(suite, &opts)?;
     let report: Report =
-        serde_json::from_str(&std::fs::read_to_string(a.out.join("report.json"))?)?;
-    print_summary(&report, &a.out);
+        serde_json::from_str(&std::fs::read_to_string(opts.out.join("report.json"))?)?;
+    print_summary(&report, &opts.out);
     Ok(ExitCode::SUCCESS)
 }
 
@@ -200,19 +207,17 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
         suite.file.name,
         a.jobs
     );
-    let opts = EvalOptions {
-        agent,
-        shard: Shard::ALL,
-        jobs: a.jobs,
-        out: a.out.clone(),
-        pictures: true,
-        progress: true,
-    };
-    evaluate(&suite, &opts)?;
-    let report: Report =
-        serde_json::from_str(&std::fs::read_to_string(a.out.join("report.json"))?)?;
-    print_summary(&report, &a.out);
-    Ok(ExitCode::SUCCESS)
+    evaluate_and_summarise(
+        &suite,
+        EvalOptions {
+            agent,
+            shard: Shard::ALL,
+            jobs: a.jobs,
+            out: a.out.clone(),
+            pictures: true,
+            progress: true,
+        },
+    )
 }
 
 pub fn merge_cmd(a: MergeArgs) -> anyhow::Result<ExitCode> {

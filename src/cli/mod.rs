@@ -8,6 +8,7 @@ mod offline_cmd;
 mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
+mod table_cmd;
 mod train_cmd;
 
 use std::process::ExitCode;
@@ -49,6 +50,8 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Plan on recorded test windows and compare with the recorded trajectory: AOE, MAOE, ADE, MADE, cost monotonicity.
     OfflineEval(offline_cmd::OfflineArgs),
+    /// The paper's Table 1 on the testbed: offline metrics and closed-loop success for every recipe, random and oracle.
+    Table1(table_cmd::TableArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
     Render(render_cmd::RenderArgs),
     /// Measure throughput (figures go in docs/benchmarks.md).
@@ -72,5 +75,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),
         Command::OfflineEval(a) => offline_cmd::run(a),
+        Command::Table1(a) => table_cmd::run(a),
     }
 }

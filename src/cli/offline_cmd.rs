@@ -36,6 +36,9 @@ pub struct OfflineArgs {
     /// Output folder (offline.json, offline.md, plots/).
     #[arg(long)]
     out: PathBuf,
+    /// Add a row of plans drawn from CEM's unicycle prior (no model), the lower bound.
+    #[arg(long)]
+    random: bool,
 }
 
 pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
@@ -52,6 +55,7 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
         cem: CemConfig::default(),
         plot: a.plot,
         out: a.out.clone(),
+        random_row: a.random,
     })?;
     print!("{}", wmnav::offline::markdown(&report));
     println!("written: {}", a.out.join("offline.md").display());

@@ -33,7 +33,7 @@ pub struct TrainArgs {
     #[arg(long)]
     from: Option<PathBuf>,
     /// Predictor grid RxC; features are average-pooled to it.
-    #[arg(long, default_value = "4x4")]
+    #[arg(long, default_value = "2x2")]
     grid: String,
     /// Seed.
     #[arg(long, default_value_t = 0)]
@@ -50,6 +50,9 @@ pub struct TrainArgs {
     /// ACT negatives: `cyclic` (other elements' plans) or `permutation` (the plan's steps reordered).
     #[arg(long, default_value = "cyclic")]
     act_negatives: String,
+    /// Multiply every phase's steps (e.g. 5 for a longer run than the preset's).
+    #[arg(long, default_value_t = 1.0)]
+    schedule_scale: f64,
 }
 
 pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
@@ -64,6 +67,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
     let grid: (usize, usize) = (r.parse().map_err(|_| bad())?, c.parse().map_err(|_| bad())?);
     if grid.0 == 0 || grid.1 == 0 {
         return Err(bad().into());
+    }
+    if !(a.schedule_scale > 0.0 && a.schedule_scale.is_finite()) {
+        return Err(InputError(format!(
+            "--schedule-scale {}: must be a positive number",
+            a.schedule_scale
+        ))
+        .into());
     }
     let act_permutation = match a.act_negatives.as_str() {
         "cyclic" => false,
@@ -89,6 +99,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
         act_permutation,
+        schedule_scale: a.schedule_scale,
         progress: true,
     };
     let steps = train(&opts)?;

@@ -56,6 +56,8 @@ pub struct OfflineOptions {
     pub plot: usize,
     /// Output folder.
     pub out: PathBuf,
+    /// Add a `random` row: plans drawn from CEM's unicycle prior (no model).
+    pub random_row: bool,
 }
 
 /// One model's figures.
@@ -71,10 +73,11 @@ pub struct ModelOffline {
     pub encoder: String,
     /// AOE / MAOE (degrees), ADE / MADE (m), averaged over windows.
     pub errors: MeanErrors,
-    /// Mean over windows of Spearman(deviation, cost) over the perturbed sequences.
-    pub cost_monotonicity: f64,
+    /// Mean over windows of Spearman(deviation, cost) over the perturbed
+    /// sequences (None for the random row, which has no cost).
+    pub cost_monotonicity: Option<f64>,
     /// Fraction of windows where the recorded sequence gets the lowest cost of all perturbed ones.
-    pub recorded_cheapest: f64,
+    pub recorded_cheapest: Option<f64>,
     /// Median seconds per CEM plan.
     pub seconds_per_plan: f64,
 }
@@ -311,9 +314,32 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
             recipe: m.state.recipe.to_string(),
             encoder: m.state.encoder.clone(),
             errors: mean_errors(&errs),
-            cost_monotonicity: rhos.iter().sum::<f64>() / rhos.len() as f64,
-            recorded_cheapest: cheapest as f64 / all.len() as f64,
+            cost_monotonicity: Some(rhos.iter().sum::<f64>() / rhos.len() as f64),
+            recorded_cheapest: Some(cheapest as f64 / all.len() as f64),
             seconds_per_plan: crate::bench::stats::median(times),
+        });
+    }
+    if opts.random_row {
+        let prior = opts.cem.prior;
+        let errs: Vec<_> = all
+            .iter()
+            .enumerate()
+            .map(|(wi, w)| {
+                let mut rng =
+                    ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
+                let pred = dead_reckon(&prior.sample(&mut rng, k));
+                trajectory_errors(&pred, &truth_waypoints(&trajs[w.traj], w.current, k))
+            })
+            .collect();
+        rows.push(ModelOffline {
+            model: "-".into(),
+            name: "random".into(),
+            recipe: "-".into(),
+            encoder: "-".into(),
+            errors: mean_errors(&errs),
+            cost_monotonicity: None,
+            recorded_cheapest: None,
+            seconds_per_plan: 0.0,
         });
     }
     let report = OfflineReport {
@@ -331,7 +357,12 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     )?;
     std::fs::write(opts.out.join("offline.md"), markdown(&report))?;
     if plotted > 0 {
-        let names: Vec<String> = report.models.iter().map(|m| m.name.clone()).collect();
+        let names: Vec<String> = report
+            .models
+            .iter()
+            .take(models.len())
+            .map(|m| m.name.clone())
+            .collect();
         let dir = opts.out.join("plots");
         std::fs::create_dir_all(&dir)?;
         for (i, w) in plot_windows.iter().enumerate() {
@@ -343,7 +374,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         for (m, l) in report.models.iter().zip(&landscapes) {
             std::fs::write(
                 dir.join(format!("cost-landscape-{}.svg", m.name)),
-                plots::landscape_svg(&m.name, l, m.cost_monotonicity),
+                plots::landscape_svg(&m.name, l, m.cost_monotonicity.unwrap_or(f64::NAN)),
             )?;
         }
     }
@@ -374,15 +405,17 @@ pub fn markdown(r: &OfflineReport) -> String {
     );
     for m in &r.models {
         s += &format!(
-            "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.0} % | {:.2} |\n",
+            "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {} | {} | {:.2} |\n",
             m.name,
             m.recipe,
             m.errors.aoe,
             m.errors.maoe,
             m.errors.ade,
             m.errors.made,
-            m.cost_monotonicity,
-            100.0 * m.recorded_cheapest,
+            m.cost_monotonicity
+                .map_or("-".into(), |v| format!("{v:.3}")),
+            m.recorded_cheapest
+                .map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
             m.seconds_per_plan
         );
     }

@@ -11,7 +11,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::wm::optim::AdamWConfig;
-use wmnav_planner::wm::recipe::{schedule, Objective, Preset, Recipe};
+use wmnav_planner::wm::recipe::{schedule_scaled, Objective, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::PredictorKind;
 
@@ -175,6 +175,8 @@ pub struct TrainOptions {
     pub max_steps: Option<usize>,
     /// ACT negatives by temporal permutation instead of cyclic shift.
     pub act_permutation: bool,
+    /// Every phase's steps times this (1: the preset's schedule).
+    pub schedule_scale: f64,
     /// Progress bar.
     pub progress: bool,
 }
@@ -265,6 +267,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 None
             },
             act_permutation: opts.act_permutation,
+            schedule_scale: opts.schedule_scale,
         };
         let mut t = Trainer::new(state, &dev)?;
         if let Some(from) = &opts.from {
@@ -280,7 +283,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             }
             t.copy_weights_from(&checkpoint_dir(from))?;
             // Continue the schedule at its MCR phase (the paper's MCR resumes from Base).
-            let phases = schedule(opts.recipe, opts.preset);
+            let phases = schedule_scaled(opts.recipe, opts.preset, opts.schedule_scale);
             let skip: usize = match phases.last() {
                 Some(p) if p.objective == Objective::Mcr => {
                     phases[..phases.len() - 1].iter().map(|p| p.steps).sum()

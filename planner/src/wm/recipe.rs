@@ -202,6 +202,18 @@ pub fn schedule(recipe: Recipe, preset: Preset) -> Vec<Phase> {
     }
 }
 
+/// The phases of a recipe with every phase's steps multiplied by `scale`
+/// (longer or shorter schedules than the preset's; at least one step each).
+pub fn schedule_scaled(recipe: Recipe, preset: Preset, scale: f64) -> Vec<Phase> {
+    schedule(recipe, preset)
+        .into_iter()
+        .map(|p| Phase {
+            steps: ((p.steps as f64 * scale).round() as usize).max(1),
+            ..p
+        })
+        .collect()
+}
+
 /// The phase of a global step.
 pub fn phase_at(phases: &[Phase], step: usize) -> Option<(usize, Phase)> {
     let mut start = 0;

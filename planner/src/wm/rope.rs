@@ -1,7 +1,7 @@
 //! Rotary position encoding over time and the 2D patch grid, built from
 //! differentiable ops (candle's `rope_slow`) so gradients flow in training.
 
-use candle_core::{DType, Device, Result, Tensor};
+use candle_core::{Device, Result, Tensor};
 
 /// cos/sin tables for one axis: `[T, d / 2]` for positions `pos` and a rotary width `d`.
 fn tables(pos: &[f32], d: usize, device: &Device) -> Result<(Tensor, Tensor)> {
@@ -78,20 +78,17 @@ impl Rope {
 
     /// Applies the rotation to `x: [B, H, T, hd]` (T must match the layout).
     /// `fused` uses candle's one-kernel `rope` (no backward pass: inference
-    /// only); otherwise the differentiable composition.
+    /// only); otherwise the differentiable composition (`rope_slow`).
     pub fn apply_with(&self, x: &Tensor, fused: bool) -> Result<Tensor> {
-        if !fused {
-            return self.apply(x);
-        }
         let mut out = Vec::with_capacity(3);
         let mut off = 0;
         for (i, &p) in self.parts.iter().enumerate() {
             let part = x.narrow(3, off, p)?.contiguous()?;
             let (cos, sin) = &self.tables[i];
-            out.push(if p >= 2 {
-                candle_nn::rotary_emb::rope(&part, cos, sin)?
-            } else {
-                part
+            out.push(match (p >= 2, fused) {
+                (false, _) => part,
+                (true, true) => candle_nn::rotary_emb::rope(&part, cos, sin)?,
+                (true, false) => candle_nn::rotary_emb::rope_slow(&part, cos, sin)?,
             });
             off += p;
         }
@@ -100,22 +97,6 @@ impl Rope {
 
     /// The differentiable rotation of `x: [B, H, T, hd]`.
     pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
-        let mut out = Vec::with_capacity(3);
-        let mut off = 0;
-        for (i, &p) in self.parts.iter().enumerate() {
-            let part = x.narrow(3, off, p)?.contiguous()?;
-            let (cos, sin) = &self.tables[i];
-            out.push(if p >= 2 {
-                candle_nn::rotary_emb::rope_slow(
-                    &part,
-                    &cos.to_dtype(DType::F32)?,
-                    &sin.to_dtype(DType::F32)?,
-                )?
-            } else {
-                part
-            });
-            off += p;
-        }
-        Tensor::cat(&out, 3)
+        self.apply_with(x, false)
     }
 }

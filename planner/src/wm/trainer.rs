@@ -15,7 +15,7 @@ use super::config::PredictorConfig;
 use super::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss, steps_loss};
 use super::optim::{AdamW, AdamWConfig};
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
-use super::recipe::{phase_at, schedule, Objective, Phase, Preset, Recipe};
+use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
 use super::Predictor;
 use crate::se2::Action;
 
@@ -60,6 +60,13 @@ pub struct TrainerState {
     /// (appendix B.6's order-sensitive variant) instead of cyclic shifts across the batch.
     #[serde(default)]
     pub act_permutation: bool,
+    /// Every phase's steps times this (1: the preset's schedule).
+    #[serde(default = "one")]
+    pub schedule_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// One step's figures.
@@ -151,7 +158,7 @@ impl Trainer {
         let model = build(state.config, &varmap, device)?;
         seeded_init(&varmap, state.seed)?;
         let opt = AdamW::new(named_vars(&varmap), state.optimizer)?;
-        let phases = schedule(state.recipe, state.preset);
+        let phases = schedule_scaled(state.recipe, state.preset, state.schedule_scale);
         Ok(Trainer {
             state,
             varmap,

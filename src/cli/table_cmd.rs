@@ -1,0 +1,79 @@
+//! `wmnav table1`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use wmnav::offline::OfflineOptions;
+use wmnav::record::Split;
+use wmnav::suite::Shard;
+use wmnav::table::{build_table, markdown, TableOptions};
+use wmnav_planner::CemConfig;
+
+use super::InputError;
+
+#[derive(Args, Debug)]
+pub struct TableArgs {
+    /// Folder with one run per recipe: tf, tf+mcr, base, mcr, act, act+mcr, dinowm.
+    #[arg(long, default_value = "runs")]
+    runs: PathBuf,
+    /// Dataset with the runs' feature cache (offline columns on its test split).
+    #[arg(long, default_value = "data/default")]
+    data: PathBuf,
+    /// Suite of the closed-loop columns.
+    #[arg(long, default_value = "scenes/suites/default.toml")]
+    suite: PathBuf,
+    /// Run only this shard of the suite in the closed loop, e.g. 1/3.
+    #[arg(long, default_value = "1/1")]
+    shard: Shard,
+    /// Offline windows.
+    #[arg(long, default_value_t = 64)]
+    windows: usize,
+    /// Step between offline window starts.
+    #[arg(long, default_value_t = 8)]
+    stride: usize,
+    /// Seed of the offline windows, CEM and perturbations.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Offline windows to draw (Figure 3 and cost landscapes).
+    #[arg(long, default_value_t = 3)]
+    plot: usize,
+    /// Closed-loop workers.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Leave out recipes without a run instead of failing.
+    #[arg(long)]
+    allow_missing: bool,
+    /// Output folder (table1.md, table1.json, offline/, closed-loop/); closed-loop runs resume.
+    #[arg(long, default_value = "out/table1")]
+    out: PathBuf,
+}
+
+pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
+    if a.jobs == 0 || a.windows == 0 {
+        return Err(InputError("--jobs and --windows must be at least 1".into()).into());
+    }
+    let table = build_table(&TableOptions {
+        runs: a.runs,
+        offline: OfflineOptions {
+            data: a.data,
+            split: Split::Test,
+            models: Vec::new(),
+            windows: a.windows,
+            stride: a.stride,
+            seed: a.seed,
+            cem: CemConfig::default(),
+            plot: a.plot,
+            out: PathBuf::new(),
+            random_row: true,
+        },
+        suite: a.suite,
+        shard: a.shard,
+        jobs: a.jobs,
+        allow_missing: a.allow_missing,
+        out: a.out.clone(),
+    })?;
+    print!("{}", markdown(&table));
+    println!("written: {}", a.out.join("table1.md").display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,238 @@
+//! `wmnav table1`: the layout of the paper's Table 1 on the testbed. Rows:
+//! the seven recipes TF, TF+MCR, Base, MCR, ACT, ACT+MCR and DINO-WM (one
+//! trained run each, `RUNS/<recipe>`), plus the random and oracle agents.
+//! Columns: the offline metrics AOE, MAOE, ADE, MADE on the test split
+//! (`offline-eval`, with its cost-monotonicity diagnostic) and the
+//! closed-loop success rate, SPL and collision rate on a suite.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use wmnav_planner::wm::recipe::RECIPE_NAMES;
+
+use crate::agent::AgentSpec;
+use crate::eval::{evaluate, EvalOptions};
+use crate::input_error::InputError;
+use crate::machine::MachineInfo;
+use crate::offline::{offline_eval, ModelOffline, OfflineOptions};
+use crate::report::Report;
+use crate::suite::{Shard, Suite};
+
+/// The recipes in the paper's row order.
+pub const TABLE_RECIPES: [&str; 7] = ["tf", "tf+mcr", "base", "mcr", "act", "act+mcr", "dinowm"];
+
+/// How to build the table.
+#[derive(Clone, Debug)]
+pub struct TableOptions {
+    /// Folder holding one run per recipe (`RUNS/tf`, `RUNS/mcr`, ...).
+    pub runs: PathBuf,
+    /// Offline evaluation settings (models and out are filled in here).
+    pub offline: OfflineOptions,
+    /// Closed-loop suite.
+    pub suite: PathBuf,
+    /// Which part of the suite (the closed loop of seven models is long on a CPU).
+    pub shard: Shard,
+    /// Workers of the closed loop.
+    pub jobs: usize,
+    /// Leave out recipes whose run is missing instead of failing.
+    pub allow_missing: bool,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+/// Closed-loop figures of one row.
+#[derive(Clone, Debug, Serialize)]
+pub struct ClosedLoop {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Success rate.
+    pub success_rate: f64,
+    /// Mean SPL.
+    pub spl: f64,
+    /// Fraction of episodes with a collision.
+    pub collision_rate: f64,
+}
+
+/// One row.
+#[derive(Clone, Debug, Serialize)]
+pub struct TableRow {
+    /// Row label.
+    pub name: String,
+    /// Offline figures (None for the oracle: it is the reference).
+    pub offline: Option<ModelOffline>,
+    /// Closed-loop figures.
+    pub closed_loop: ClosedLoop,
+}
+
+/// The table.
+#[derive(Clone, Debug, Serialize)]
+pub struct Table {
+    /// Where it was measured.
+    pub machine: MachineInfo,
+    /// Data and split of the offline columns.
+    pub data: String,
+    /// Split.
+    pub split: String,
+    /// Offline windows.
+    pub windows: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Suite and shard of the closed-loop columns.
+    pub suite: String,
+    /// Shard.
+    pub shard: String,
+    /// Recipes left out (no run).
+    pub missing: Vec<String>,
+    /// Rows in the paper's order.
+    pub rows: Vec<TableRow>,
+}
+
+fn closed_loop(
+    suite: &Suite,
+    agent: AgentSpec,
+    opts: &TableOptions,
+    name: &str,
+) -> anyhow::Result<ClosedLoop> {
+    let out = opts.out.join("closed-loop").join(name.replace('+', "-"));
+    eprintln!("closed loop: {name} -> {}", out.display());
+    evaluate(
+        suite,
+        &EvalOptions {
+            agent,
+            shard: opts.shard,
+            jobs: opts.jobs,
+            out: out.clone(),
+            pictures: false,
+            progress: true,
+        },
+    )?;
+    let r: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;
+    Ok(ClosedLoop {
+        episodes: r.overall.episodes,
+        success_rate: r.overall.success_rate,
+        spl: r.overall.mean_spl,
+        collision_rate: r.overall.collision_rate,
+    })
+}
+
+/// Runs every part (the closed-loop folders resume) and writes `table1.md` and `table1.json`.
+pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
+    debug_assert!(TABLE_RECIPES.iter().all(|r| RECIPE_NAMES.contains(r)));
+    let mut present: Vec<(&str, PathBuf)> = Vec::new();
+    let mut missing = Vec::new();
+    for r in TABLE_RECIPES {
+        let dir = opts.runs.join(r);
+        if is_run(&dir) {
+            present.push((r, dir));
+        } else {
+            missing.push(r.to_string());
+        }
+    }
+    if !missing.is_empty() && !opts.allow_missing {
+        return Err(InputError(format!(
+            "{}: no run for {}; train each with `wmnav train --recipe R --data DATA --out {}/R` \
+             (mcr, tf+mcr and act+mcr with --from the run they extend), or pass --allow-missing",
+            opts.runs.display(),
+            missing.join(", "),
+            opts.runs.display()
+        ))
+        .into());
+    }
+    if present.is_empty() {
+        return Err(InputError(format!(
+            "{}: no trained run of any recipe",
+            opts.runs.display()
+        ))
+        .into());
+    }
+    let suite = Suite::load(&opts.suite)?;
+    std::fs::create_dir_all(&opts.out)?;
+    let offline = offline_eval(&OfflineOptions {
+        models: present.iter().map(|(_, d)| d.clone()).collect(),
+        out: opts.out.join("offline"),
+        random_row: true,
+        ..opts.offline.clone()
+    })?;
+    let mut rows = Vec::new();
+    for (i, (name, dir)) in present.iter().enumerate() {
+        let mut spec = AgentSpec::named("wm");
+        spec.settings.insert(
+            "model".into(),
+            toml::Value::String(dir.display().to_string()),
+        );
+        rows.push(TableRow {
+            name: name.to_string(),
+            offline: Some(offline.models[i].clone()),
+            closed_loop: closed_loop(&suite, spec, opts, name)?,
+        });
+    }
+    rows.push(TableRow {
+        name: "random".into(),
+        offline: offline.models.last().cloned(),
+        closed_loop: closed_loop(&suite, AgentSpec::named("random"), opts, "random")?,
+    });
+    rows.push(TableRow {
+        name: "oracle".into(),
+        offline: None,
+        closed_loop: closed_loop(&suite, AgentSpec::named("oracle"), opts, "oracle")?,
+    });
+    let table = Table {
+        machine: MachineInfo::detect(),
+        data: offline.data.clone(),
+        split: offline.split.clone(),
+        windows: offline.windows,
+        seed: offline.seed,
+        suite: suite.file.name.clone(),
+        shard: format!("{}/{}", opts.shard.index, opts.shard.count),
+        missing,
+        rows,
+    };
+    std::fs::write(
+        opts.out.join("table1.json"),
+        serde_json::to_string_pretty(&table)?,
+    )?;
+    std::fs::write(opts.out.join("table1.md"), markdown(&table))?;
+    Ok(table)
+}
+
+/// The table as Markdown.
+pub fn markdown(t: &Table) -> String {
+    let mut s = format!(
+        "Offline: data `{}`, split `{}`, {} windows, K = 6, seed {}. Closed loop: suite `{}`, shard {}. {}.\n\n\
+         | row | AOE (deg) | MAOE (deg) | ADE (m) | MADE (m) | cost monotonicity | SR | SPL | collisions | episodes |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+        t.data, t.split, t.windows, t.seed, t.suite, t.shard, t.machine
+    );
+    for r in &t.rows {
+        let off = match &r.offline {
+            Some(o) => format!(
+                "{:.1} | {:.1} | {:.3} | {:.3} | {}",
+                o.errors.aoe,
+                o.errors.maoe,
+                o.errors.ade,
+                o.errors.made,
+                o.cost_monotonicity
+                    .map_or("-".into(), |v| format!("{v:.3}"))
+            ),
+            None => "0 (reference) | 0 | 0 | 0 | -".into(),
+        };
+        let c = &r.closed_loop;
+        s += &format!(
+            "| {} | {off} | {:.1} % | {:.3} | {:.1} % | {} |\n",
+            r.name,
+            100.0 * c.success_rate,
+            c.spl,
+            100.0 * c.collision_rate,
+            c.episodes
+        );
+    }
+    if !t.missing.is_empty() {
+        s += &format!("\nNot trained (left out): {}.\n", t.missing.join(", "));
+    }
+    s
+}
+
+/// Whether `p` holds a run (for callers listing runs).
+pub fn is_run(p: &Path) -> bool {
+    p.join("checkpoint").join("trainer.json").exists() || p.join("trainer.json").exists()
+}
