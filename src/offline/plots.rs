@@ -54,9 +54,13 @@ fn png_data_uri((w, h, rgb): &(u32, u32, Vec<u8>)) -> anyhow::Result<String> {
 /// Figure 3 for one window: start frame, goal frame, and the trajectories
 /// (robot frame: forward is up, left is left; start at the origin).
 pub fn trajectories_svg(w: &PlotWindow, names: &[String]) -> anyhow::Result<String> {
-    let side = 192.0;
-    let plot = 260.0;
-    let (width, height) = (2.0 * side + plot + 60.0, plot + 90.0);
+    let side: f64 = 192.0;
+    let plot: f64 = 260.0;
+    let legend_rows = (names.len() + 1).div_ceil(4) as f64;
+    let (width, height) = (
+        2.0 * side + plot + 60.0,
+        (plot + 60.0).max(side + 60.0 + 18.0 * legend_rows + 20.0),
+    );
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -144,19 +148,21 @@ pub fn trajectories_svg(w: &PlotWindow, names: &[String]) -> anyhow::Result<Stri
         r#"<text x="{ox}" y="{}">robot frame, forward up, +-{extent:.1} m</text>"#,
         oy + plot + 16.0
     );
-    let mut ly = oy + plot + 34.0;
+    // Legend under the frames: the recorded path, then one entry per model, four to a row.
+    let (lx, mut ly) = (10.0, 30.0 + side + 40.0);
     let _ = writeln!(
         s,
-        r#"<line x1="{ox}" y1="{ly}" x2="{}" y2="{ly}" stroke="black" stroke-width="3"/><text x="{}" y="{}">recorded</text>"#,
-        ox + 20.0,
-        ox + 26.0,
+        r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="black" stroke-width="3"/><text x="{}" y="{}">recorded</text>"#,
+        lx + 20.0,
+        lx + 26.0,
         ly + 4.0
     );
     for (i, n) in names.iter().enumerate() {
-        let x = ox + 100.0 + (i % 3) as f64 * 90.0;
-        if i > 0 && i % 3 == 0 {
-            ly += 16.0;
+        let slot = i + 1;
+        if slot % 4 == 0 {
+            ly += 18.0;
         }
+        let x = lx + (slot % 4) as f64 * 96.0;
         let _ = writeln!(
             s,
             r#"<line x1="{x}" y1="{ly}" x2="{}" y2="{ly}" stroke="{}" stroke-width="2"/><text x="{}" y="{}">{}</text>"#,
