@@ -1,9 +1,9 @@
 //! A one-line description of the machine, written beside every benchmark figure.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What a benchmark ran on.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct MachineInfo {
     /// CPU model from /proc/cpuinfo, or "unknown".
     pub cpu: String,

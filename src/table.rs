@@ -147,12 +147,22 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
     }
     let suite = Suite::load(&opts.suite)?;
     std::fs::create_dir_all(&opts.out)?;
-    let offline = offline_eval(&OfflineOptions {
+    let offline_opts = OfflineOptions {
         models: present.iter().map(|(_, d)| d.clone()).collect(),
         out: opts.out.join("offline"),
         random_row: true,
         ..opts.offline.clone()
-    })?;
+    };
+    let offline = match previous_offline(&offline_opts) {
+        Some(r) => {
+            eprintln!(
+                "offline: reusing {} (same models, data, windows and seed)",
+                offline_opts.out.join("offline.json").display()
+            );
+            r
+        }
+        None => offline_eval(&offline_opts)?,
+    };
     let mut rows = Vec::new();
     for (i, (name, dir)) in present.iter().enumerate() {
         let mut spec = AgentSpec::named("wm");
@@ -193,6 +203,26 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
     )?;
     std::fs::write(opts.out.join("table1.md"), markdown(&table))?;
     Ok(table)
+}
+
+/// An earlier offline evaluation in `opts.out` made with the same models,
+/// data, split, windows and seed (the offline part resumes as the closed loop does).
+fn previous_offline(opts: &OfflineOptions) -> Option<crate::offline::OfflineReport> {
+    let text = std::fs::read_to_string(opts.out.join("offline.json")).ok()?;
+    let r: crate::offline::OfflineReport = serde_json::from_str(&text).ok()?;
+    let models: Vec<String> = opts
+        .models
+        .iter()
+        .map(|m| m.display().to_string())
+        .collect();
+    let same = r.data == opts.data.display().to_string()
+        && r.split == opts.split.as_str()
+        && r.windows == opts.windows
+        && r.seed == opts.seed
+        && r.horizon == opts.cem.horizon
+        && r.models.len() == models.len() + 1
+        && r.models.iter().zip(&models).all(|(m, p)| &m.model == p);
+    same.then_some(r)
 }
 
 /// The table as Markdown.

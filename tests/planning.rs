@@ -305,3 +305,78 @@ fn wrong_models_and_missing_flags_are_clear_errors() {
         stderr(&o)
     );
 }
+
+#[test]
+fn table1_builds_rows_for_the_runs_present_and_resumes() {
+    let data = temp("table-data");
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 20, 1);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &data, false).unwrap();
+    let enc = load_encoder("pixels", None, &candle_core::Device::Cpu).unwrap();
+    encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    let runs = temp("table-runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    std::fs::rename(tiny_model("table-mcr"), runs.join("mcr")).unwrap();
+    let out = temp("table-out");
+    let args = |extra: &[&str]| -> Vec<String> {
+        [
+            "table1",
+            "--runs",
+            runs.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--suite",
+            "tests/data/demo_suite.toml",
+            "--windows",
+            "3",
+            "--jobs",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(extra.iter().map(|s| s.to_string()))
+        .collect()
+    };
+    // Without --allow-missing the six missing recipes are named.
+    let a = args(&[]);
+    let o = wmnav(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("tf, tf+mcr, base, act, act+mcr, dinowm"),
+        "{}",
+        stderr(&o)
+    );
+    let a = args(&["--allow-missing"]);
+    let o = wmnav(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
+    let names: Vec<&str> = t["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["mcr", "random", "oracle"]);
+    assert_eq!(t["missing"].as_array().unwrap().len(), 6);
+    let oracle = &t["rows"][2]["closed_loop"];
+    assert_eq!(oracle["episodes"], 1);
+    assert_eq!(
+        oracle["success_rate"], 1.0,
+        "the oracle reaches the goal: {oracle}"
+    );
+    assert!(t["rows"][2]["offline"].is_null());
+    assert!(t["rows"][0]["offline"]["errors"]["ade"].as_f64().unwrap() > 0.0);
+    let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    assert!(md.contains("| mcr |") && md.contains("| oracle |"), "{md}");
+    // A second run reuses the offline part and the closed-loop folders.
+    let o = wmnav(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("reusing"), "{}", stderr(&o));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
+    assert_eq!(t["rows"], again["rows"]);
+}

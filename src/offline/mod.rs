@@ -18,7 +18,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use wmnav_planner::latent_planner::plan_costs;
 use wmnav_planner::metrics::{mean_errors, spearman, trajectory_errors, MeanErrors};
 use wmnav_planner::se2::{dead_reckon, relative_action};
@@ -61,7 +61,7 @@ pub struct OfflineOptions {
 }
 
 /// One model's figures.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ModelOffline {
     /// Model folder.
     pub model: String,
@@ -83,7 +83,7 @@ pub struct ModelOffline {
 }
 
 /// The whole evaluation.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct OfflineReport {
     /// Where.
     pub machine: MachineInfo,
