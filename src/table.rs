@@ -47,8 +47,12 @@ pub struct ClosedLoop {
     pub episodes: usize,
     /// Success rate.
     pub success_rate: f64,
+    /// Its 95 % Wilson interval.
+    pub success_ci: (f64, f64),
     /// Mean SPL.
     pub spl: f64,
+    /// Mean SoftSPL (progress towards the goal, also for failures).
+    pub soft_spl: f64,
     /// Fraction of episodes with a collision.
     pub collision_rate: f64,
 }
@@ -110,7 +114,9 @@ fn closed_loop(
     Ok(ClosedLoop {
         episodes: r.overall.episodes,
         success_rate: r.overall.success_rate,
+        success_ci: (r.overall.success_ci_low, r.overall.success_ci_high),
         spl: r.overall.mean_spl,
+        soft_spl: r.overall.mean_soft_spl,
         collision_rate: r.overall.collision_rate,
     })
 }
@@ -229,8 +235,8 @@ fn previous_offline(opts: &OfflineOptions) -> Option<crate::offline::OfflineRepo
 pub fn markdown(t: &Table) -> String {
     let mut s = format!(
         "Offline: data `{}`, split `{}`, {} windows, K = 6, seed {}. Closed loop: suite `{}`, shard {}. {}.\n\n\
-         | row | AOE (deg) | MAOE (deg) | ADE (m) | MADE (m) | cost monotonicity | SR | SPL | collisions | episodes |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         | row | AOE (deg) | MAOE (deg) | ADE (m) | MADE (m) | cost monotonicity | SR [95 % CI] | SPL | SoftSPL | collisions | episodes |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
         t.data, t.split, t.windows, t.seed, t.suite, t.shard, t.machine
     );
     for r in &t.rows {
@@ -248,10 +254,13 @@ pub fn markdown(t: &Table) -> String {
         };
         let c = &r.closed_loop;
         s += &format!(
-            "| {} | {off} | {:.1} % | {:.3} | {:.1} % | {} |\n",
+            "| {} | {off} | {:.0} % [{:.0}, {:.0}] | {:.3} | {:.3} | {:.1} % | {} |\n",
             r.name,
             100.0 * c.success_rate,
+            100.0 * c.success_ci.0,
+            100.0 * c.success_ci.1,
             c.spl,
+            c.soft_spl,
             100.0 * c.collision_rate,
             c.episodes
         );
