@@ -179,11 +179,24 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
 
 /// Runs a suite, then prints the summary of its report.
 fn evaluate_and_summarise(suite: &Suite, opts: EvalOptions) -> anyhow::Result<ExitCode> {
+    if opts.agent.name == "wm" && opts.jobs > 1 {
+        single_threaded_tensors();
+    }
     evaluate(suite, &opts)?;
     let report: Report =
         serde_json::from_str(&std::fs::read_to_string(opts.out.join("report.json"))?)?;
     print_summary(&report, &opts.out);
     Ok(ExitCode::SUCCESS)
+}
+
+/// Several workers planning at once: one candle thread each plans more
+/// steps per second than workers sharing a multi-threaded pool (about 1.5x
+/// on 2 cores, docs/benchmarks.md). Leaves an explicit RAYON_NUM_THREADS alone.
+pub fn single_threaded_tensors() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // Before any tensor work: candle sizes its pool on first use.
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
 }
 
 /// `wmnav demo`: the world-model agent with the shipped model on the demo suite.
@@ -263,6 +276,9 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
         pictures: true,
         progress: true,
     };
+    if opts.agent.name == "wm" && opts.jobs > 1 {
+        single_threaded_tensors();
+    }
     evaluate(&suite, &opts)?;
     let report: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;
     let Some(baseline) = baseline else {

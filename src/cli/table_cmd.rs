@@ -53,6 +53,9 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
     if a.jobs == 0 || a.windows == 0 {
         return Err(InputError("--jobs and --windows must be at least 1".into()).into());
     }
+    if a.jobs > 1 {
+        super::eval_cmd::single_threaded_tensors();
+    }
     let table = build_table(&TableOptions {
         runs: a.runs,
         offline: OfflineOptions {
