@@ -5,9 +5,10 @@
 //! (`offline-eval`, with its cost-monotonicity diagnostic) and the
 //! closed-loop success rate, SPL and collision rate on a suite.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
+use wmnav_planner::latent_planner::model_dir;
 use wmnav_planner::wm::recipe::RECIPE_NAMES;
 
 use crate::agent::AgentSpec;
@@ -17,9 +18,6 @@ use crate::machine::MachineInfo;
 use crate::offline::{offline_eval, ModelOffline, OfflineOptions};
 use crate::report::Report;
 use crate::suite::{Shard, Suite};
-
-/// The recipes in the paper's row order.
-pub const TABLE_RECIPES: [&str; 7] = ["tf", "tf+mcr", "base", "mcr", "act", "act+mcr", "dinowm"];
 
 /// How to build the table.
 #[derive(Clone, Debug)]
@@ -123,12 +121,12 @@ fn closed_loop(
 
 /// Runs every part (the closed-loop folders resume) and writes `table1.md` and `table1.json`.
 pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
-    debug_assert!(TABLE_RECIPES.iter().all(|r| RECIPE_NAMES.contains(r)));
     let mut present: Vec<(&str, PathBuf)> = Vec::new();
     let mut missing = Vec::new();
-    for r in TABLE_RECIPES {
+    // RECIPE_NAMES is in the paper's row order.
+    for r in RECIPE_NAMES {
         let dir = opts.runs.join(r);
-        if is_run(&dir) {
+        if model_dir(&dir).is_some() {
             present.push((r, dir));
         } else {
             missing.push(r.to_string());
@@ -269,9 +267,4 @@ pub fn markdown(t: &Table) -> String {
         s += &format!("\nNot trained (left out): {}.\n", t.missing.join(", "));
     }
     s
-}
-
-/// Whether `p` holds a run (for callers listing runs).
-pub fn is_run(p: &Path) -> bool {
-    p.join("checkpoint").join("trainer.json").exists() || p.join("trainer.json").exists()
 }

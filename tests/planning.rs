@@ -16,7 +16,7 @@ use wmnav_planner::wm::trainer::{Trainer, TrainerState};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
 use wmnav_planner::CemConfig;
 
-fn wmnav(args: &[&str]) -> Output {
+fn wmnav<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_wmnav"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .args(args)
@@ -64,6 +64,21 @@ fn tiny_model(name: &str) -> PathBuf {
         .save(&dir.join("checkpoint"))
         .unwrap();
     dir
+}
+
+/// Three generated scenes at 32 x 32 pixels, `per_scene` trajectories of
+/// `steps` steps, with a pixels feature cache when `encode`.
+fn tiny_dataset(name: &str, per_scene: usize, steps: usize, encode: bool) -> PathBuf {
+    let data = temp(name);
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, per_scene, steps, 1);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &data, false).unwrap();
+    if encode {
+        let enc = load_encoder("pixels", None, &candle_core::Device::Cpu).unwrap();
+        encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    }
+    data
 }
 
 fn stderr(o: &Output) -> String {
@@ -180,13 +195,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
 
 #[test]
 fn offline_eval_writes_metrics_and_plots() {
-    let data = temp("offline-data");
-    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 20, 1);
-    cfg.camera.width = 32;
-    cfg.camera.height = 32;
-    record(&cfg, &data, false).unwrap();
-    let enc = load_encoder("pixels", None, &candle_core::Device::Cpu).unwrap();
-    encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    let data = tiny_dataset("offline-data", 2, 20, true);
     let (a, b) = (tiny_model("offline-a"), tiny_model("offline-b"));
     let out = temp("offline-out");
     let o = wmnav(&[
@@ -283,11 +292,7 @@ fn wrong_models_and_missing_flags_are_clear_errors() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("no world model"), "{}", stderr(&o));
     // A model whose encoder is not what the data was encoded with.
-    let data = temp("offline-nocache");
-    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 1, 12, 1);
-    cfg.camera.width = 32;
-    cfg.camera.height = 32;
-    record(&cfg, &data, false).unwrap();
+    let data = tiny_dataset("offline-nocache", 1, 12, false);
     let m = tiny_model("offline-nocache-model");
     let o = wmnav(&[
         "offline-eval",
@@ -308,13 +313,7 @@ fn wrong_models_and_missing_flags_are_clear_errors() {
 
 #[test]
 fn table1_builds_rows_for_the_runs_present_and_resumes() {
-    let data = temp("table-data");
-    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 20, 1);
-    cfg.camera.width = 32;
-    cfg.camera.height = 32;
-    record(&cfg, &data, false).unwrap();
-    let enc = load_encoder("pixels", None, &candle_core::Device::Cpu).unwrap();
-    encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    let data = tiny_dataset("table-data", 2, 20, true);
     let runs = temp("table-runs");
     std::fs::create_dir_all(&runs).unwrap();
     std::fs::rename(tiny_model("table-mcr"), runs.join("mcr")).unwrap();
@@ -342,7 +341,7 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
     };
     // Without --allow-missing the six missing recipes are named.
     let a = args(&[]);
-    let o = wmnav(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = wmnav(&a);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
         stderr(&o).contains("tf, tf+mcr, base, act, act+mcr, dinowm"),
@@ -350,7 +349,7 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
         stderr(&o)
     );
     let a = args(&["--allow-missing"]);
-    let o = wmnav(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = wmnav(&a);
     assert!(o.status.success(), "{}", stderr(&o));
     let t: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
@@ -373,7 +372,7 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
     assert!(md.contains("| mcr |") && md.contains("| oracle |"), "{md}");
     // A second run reuses the offline part and the closed-loop folders.
-    let o = wmnav(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = wmnav(&a);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("reusing"), "{}", stderr(&o));
     let again: serde_json::Value =

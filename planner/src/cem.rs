@@ -167,21 +167,8 @@ impl Cem {
             elite_costs.push(elites.iter().map(|&i| costs[i]).sum::<f64>() / c.elites as f64);
             best = (costs[order[0]], seqs[order[0]].clone());
             for t in 0..h {
-                let n = c.elites as f64;
-                let mv = elites.iter().map(|&i| seqs[i][t].0).sum::<f64>() / n;
-                let mw = elites.iter().map(|&i| seqs[i][t].1).sum::<f64>() / n;
-                let sv = (elites
-                    .iter()
-                    .map(|&i| (seqs[i][t].0 - mv).powi(2))
-                    .sum::<f64>()
-                    / n)
-                    .sqrt();
-                let sw = (elites
-                    .iter()
-                    .map(|&i| (seqs[i][t].1 - mw).powi(2))
-                    .sum::<f64>()
-                    / n)
-                    .sqrt();
+                let (mv, sv) = mean_std(elites.iter().map(|&i| seqs[i][t].0));
+                let (mw, sw) = mean_std(elites.iter().map(|&i| seqs[i][t].1));
                 mean[t] = (mv, mw);
                 std[t] = (sv.max(c.min_std), sw.max(c.min_std));
             }
@@ -194,6 +181,13 @@ impl Cem {
             elite_costs,
         })
     }
+}
+
+/// Mean and (population) standard deviation.
+fn mean_std(xs: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = xs.clone().count() as f64;
+    let m = xs.clone().sum::<f64>() / n;
+    (m, (xs.map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt())
 }
 
 fn to_actions(seq: &[(f64, f64)], dt: f64) -> Vec<Action> {

@@ -55,13 +55,7 @@ impl WorldModel {
     /// Reads `dir/trainer.json` and `dir/weights.safetensors`, or the same
     /// under `dir/checkpoint/` (a `wmnav train` run folder).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
-        let dir = if dir.join("trainer.json").exists() {
-            dir.to_path_buf()
-        } else if dir.join("checkpoint").join("trainer.json").exists() {
-            dir.join("checkpoint")
-        } else {
-            return Err(ModelError::Missing(dir.to_path_buf()));
-        };
+        let dir = model_dir(dir).ok_or_else(|| ModelError::Missing(dir.to_path_buf()))?;
         let file = dir.join("trainer.json");
         let text = std::fs::read_to_string(&file).map_err(|e| ModelError::Config {
             file: file.clone(),
@@ -90,6 +84,19 @@ impl WorldModel {
     pub fn config(&self) -> &PredictorConfig {
         &self.state.config
     }
+}
+
+/// Where a model's `trainer.json` lives: `dir` itself or, for a `wmnav
+/// train` run folder, `dir/checkpoint`; None when neither holds one.
+pub fn model_dir(dir: &Path) -> Option<PathBuf> {
+    [dir.to_path_buf(), dir.join("checkpoint")]
+        .into_iter()
+        .find(|d| d.join("trainer.json").exists())
+}
+
+/// A model's short name: its folder's name (None for paths like `..`).
+pub fn model_name(dir: &Path) -> Option<String> {
+    dir.file_name().map(|n| n.to_string_lossy().into_owned())
 }
 
 /// A predictor of `cfg`'s kind from `vb`.

@@ -18,6 +18,7 @@ use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch};
+use wmnav_planner::latent_planner::model_name;
 use wmnav_planner::{Action, CemConfig, CemPlan, LatentPlanner, UnicyclePrior, WorldModel};
 use wmnav_renderer::RgbImage;
 
@@ -254,10 +255,11 @@ impl Agent for WmAgent {
     fn name(&self) -> String {
         format!(
             "wm({})",
-            self.config.model.file_name().map_or_else(
-                || self.config.model.display().to_string(),
-                |n| n.to_string_lossy().into_owned()
-            )
+            model_name(&self.config.model).unwrap_or_else(|| self
+                .config
+                .model
+                .display()
+                .to_string())
         )
     }
     fn reset(&mut self, start: &EpisodeStart<'_>) {

@@ -179,9 +179,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
 
 /// Runs a suite, then prints the summary of its report.
 fn evaluate_and_summarise(suite: &Suite, opts: EvalOptions) -> anyhow::Result<ExitCode> {
-    if opts.agent.name == "wm" && opts.jobs > 1 {
-        single_threaded_tensors();
-    }
+    threads_for(&opts);
     evaluate(suite, &opts)?;
     let report: Report =
         serde_json::from_str(&std::fs::read_to_string(opts.out.join("report.json"))?)?;
@@ -199,9 +197,16 @@ pub fn single_threaded_tensors() {
     }
 }
 
+/// One candle thread per worker when several workers run the world model.
+fn threads_for(opts: &EvalOptions) {
+    if opts.agent.name == "wm" && opts.jobs > 1 {
+        single_threaded_tensors();
+    }
+}
+
 /// `wmnav demo`: the world-model agent with the shipped model on the demo suite.
 pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
-    if !a.model.join("trainer.json").exists() && !a.model.join("checkpoint").exists() {
+    if wmnav_planner::latent_planner::model_dir(&a.model).is_none() {
         return Err(InputError(format!(
             "{}: no world model there; run wmnav from the repository root (the default model is models/default) or pass --model RUN",
             a.model.display()
@@ -276,9 +281,7 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
         pictures: true,
         progress: true,
     };
-    if opts.agent.name == "wm" && opts.jobs > 1 {
-        single_threaded_tensors();
-    }
+    threads_for(&opts);
     evaluate(&suite, &opts)?;
     let report: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;
     let Some(baseline) = baseline else {

@@ -10,6 +10,20 @@ use wmnav_planner::CemConfig;
 
 use super::InputError;
 
+/// Which recorded windows the offline metrics use (shared with `table1`).
+#[derive(Args, Debug)]
+pub struct WindowArgs {
+    /// Windows to evaluate (a seeded sample of the split's windows).
+    #[arg(long, default_value_t = 64)]
+    pub windows: usize,
+    /// Step between window starts within a trajectory.
+    #[arg(long, default_value_t = 8)]
+    pub stride: usize,
+    /// Seed of the window sample, CEM and the perturbations.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
 #[derive(Args, Debug)]
 pub struct OfflineArgs {
     /// World model folder (a `wmnav train` run or models/default); repeat to compare models.
@@ -21,15 +35,8 @@ pub struct OfflineArgs {
     /// Split to evaluate on.
     #[arg(long, value_enum, default_value = "test")]
     split: Split,
-    /// Windows to evaluate (a seeded sample of the split's windows).
-    #[arg(long, default_value_t = 64)]
-    windows: usize,
-    /// Step between window starts within a trajectory.
-    #[arg(long, default_value_t = 8)]
-    stride: usize,
-    /// Seed of the window sample, CEM and the perturbations.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    sample: WindowArgs,
     /// Draw N windows (start and goal frames, recorded and planned trajectories) and the cost landscapes.
     #[arg(long, default_value_t = 0)]
     plot: usize,
@@ -42,16 +49,16 @@ pub struct OfflineArgs {
 }
 
 pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
-    if a.windows == 0 {
+    if a.sample.windows == 0 {
         return Err(InputError("--windows must be at least 1".into()).into());
     }
     let report = offline_eval(&OfflineOptions {
         data: a.data,
         split: a.split,
         models: a.models,
-        windows: a.windows,
-        stride: a.stride,
-        seed: a.seed,
+        windows: a.sample.windows,
+        stride: a.sample.stride,
+        seed: a.sample.seed,
         cem: CemConfig::default(),
         plot: a.plot,
         out: a.out.clone(),

@@ -26,15 +26,8 @@ pub struct TableArgs {
     /// Run only this shard of the suite in the closed loop, e.g. 1/3.
     #[arg(long, default_value = "1/1")]
     shard: Shard,
-    /// Offline windows.
-    #[arg(long, default_value_t = 64)]
-    windows: usize,
-    /// Step between offline window starts.
-    #[arg(long, default_value_t = 8)]
-    stride: usize,
-    /// Seed of the offline windows, CEM and perturbations.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    sample: super::offline_cmd::WindowArgs,
     /// Offline windows to draw (Figure 3 and cost landscapes).
     #[arg(long, default_value_t = 3)]
     plot: usize,
@@ -50,7 +43,7 @@ pub struct TableArgs {
 }
 
 pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
-    if a.jobs == 0 || a.windows == 0 {
+    if a.jobs == 0 || a.sample.windows == 0 {
         return Err(InputError("--jobs and --windows must be at least 1".into()).into());
     }
     if a.jobs > 1 {
@@ -62,9 +55,9 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
             data: a.data,
             split: Split::Test,
             models: Vec::new(),
-            windows: a.windows,
-            stride: a.stride,
-            seed: a.seed,
+            windows: a.sample.windows,
+            stride: a.sample.stride,
+            seed: a.sample.seed,
             cem: CemConfig::default(),
             plot: a.plot,
             out: PathBuf::new(),

@@ -9,7 +9,7 @@
 pub mod plots;
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -19,7 +19,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::latent_planner::plan_costs;
+use wmnav_planner::latent_planner::{model_name, plan_costs};
 use wmnav_planner::metrics::{mean_errors, spearman, trajectory_errors, MeanErrors};
 use wmnav_planner::se2::{dead_reckon, relative_action};
 use wmnav_planner::wm::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO};
@@ -241,10 +241,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     for (mi, m) in models.iter().enumerate() {
-        let name = opts.models[mi].file_name().map_or_else(
-            || format!("model{mi}"),
-            |n| n.to_string_lossy().into_owned(),
-        );
+        let name = model_name(&opts.models[mi]).unwrap_or_else(|| format!("model{mi}"));
         let per = &feats[&(m.state.encoder.clone(), m.config().grid)];
         let mc = m.config().context;
         let bar = ProgressBar::new(all.len() as u64).with_style(
@@ -420,12 +417,4 @@ pub fn markdown(r: &OfflineReport) -> String {
         );
     }
     s
-}
-
-/// Path of a model's short name (for callers that need it).
-pub fn model_name(p: &Path) -> String {
-    p.file_name().map_or_else(
-        || p.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
 }

@@ -10,7 +10,7 @@ use candle_nn::{linear, Linear, Module, VarBuilder};
 
 use super::config::PredictorConfig;
 use super::rope::Rope;
-use super::Predictor;
+use super::{repeat_batch, Predictor};
 
 struct Block {
     ada: Linear,
@@ -32,6 +32,8 @@ pub struct AdaLnPredictor {
     device: Device,
     /// Inference kernels (fused layer norm, softmax and RoPE; no backward pass).
     fused: bool,
+    /// Unit scale and zero shift of the fused layer norm `[dim]`.
+    ln_affine: (Tensor, Tensor),
 }
 
 /// Layer norm without affine parameters, by composition (differentiable).
@@ -87,6 +89,10 @@ impl AdaLnPredictor {
             final_ada: zero_linear(&vb, d, 2 * d, "final_ada")?,
             out: linear(d, cfg.feat_dim, vb.pp("out"))?,
             blocks,
+            ln_affine: (
+                Tensor::ones(d, DType::F32, vb.device())?,
+                Tensor::zeros(d, DType::F32, vb.device())?,
+            ),
             device: vb.device().clone(),
             cfg,
             fused: false,
@@ -118,21 +124,13 @@ pub fn self_attention(
     mask: &Tensor,
     rope: Option<&Rope>,
 ) -> Result<Tensor> {
-    let (q, k, v) = split_qkv(qkv, h, heads, rope)?;
-    attend(&q, &k, &v, Some(mask))
+    let (q, k, v) = split_qkv(qkv, h, heads, rope, false)?;
+    attend(&q, &k, &v, Some(mask), false)
 }
 
-/// q, k, v `[B, heads, T, hd]` of `h: [B, T, d]`, q and k rotated by `rope`.
+/// q, k, v `[B, heads, T, hd]` of `h: [B, T, d]`, q and k rotated by `rope`
+/// (candle's fused RoPE when `fused`, inference only).
 fn split_qkv(
-    qkv: &Linear,
-    h: &Tensor,
-    heads: usize,
-    rope: Option<&Rope>,
-) -> Result<(Tensor, Tensor, Tensor)> {
-    split_qkv_with(qkv, h, heads, rope, false)
-}
-
-fn split_qkv_with(
     qkv: &Linear,
     h: &Tensor,
     heads: usize,
@@ -150,19 +148,16 @@ fn split_qkv_with(
         qkv.get(2)?.contiguous()?,
     );
     if let Some(r) = rope {
-        q = r.apply_with(&q, fused)?;
-        k = r.apply_with(&k, fused)?;
+        q = r.apply(&q, fused)?;
+        k = r.apply(&k, fused)?;
     }
     Ok((q, k, v))
 }
 
 /// Scaled dot-product attention of `q [B, H, Tq, hd]` over `k, v [B, H, Tk, hd]`
-/// with an optional additive mask `[Tq, Tk]`; `[B, Tq, H * hd]`.
-fn attend(q: &Tensor, k: &Tensor, v: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
-    attend_with(q, k, v, mask, false)
-}
-
-fn attend_with(
+/// with an optional additive mask `[Tq, Tk]`; `[B, Tq, H * hd]`. `fused` uses
+/// candle's one-kernel softmax (no backward pass: inference only).
+fn attend(
     q: &Tensor,
     k: &Tensor,
     v: &Tensor,
@@ -235,11 +230,7 @@ impl KvCache {
     /// The same cache repeated `b` times along the batch (a cache of batch 1
     /// shared by every CEM candidate).
     pub fn repeat_batch(&self, b: usize) -> Result<KvCache> {
-        let rep = |t: &Tensor| -> Result<Tensor> {
-            let mut dims = t.dims().to_vec();
-            dims[0] = b;
-            t.broadcast_as(dims)?.contiguous()
-        };
+        let rep = |t: &Tensor| repeat_batch(t, b);
         Ok(KvCache {
             layers: self
                 .layers
@@ -256,9 +247,10 @@ impl KvCache {
     }
 }
 
-/// A linear layer on `[..., in]` as one 2-D matmul: candle's `Linear` on a
-/// 3-D input runs one small matmul per leading index (128 CEM candidates
-/// meant 128 calls of a 4 x 128 product), which dominated planning time.
+/// A linear layer on `[..., in]` as one 2-D matmul over all leading indices
+/// (candle's `Linear` broadcasts its weight over a 3-D input instead). On
+/// the plan benchmark the two were equally fast; kept because every model,
+/// the shipped one included, was trained through it.
 pub fn lin(l: &Linear, x: &Tensor) -> Result<Tensor> {
     let dims = x.dims();
     if dims.len() <= 2 {
@@ -317,9 +309,7 @@ impl AdaLnPredictor {
         let keep = (cache.frames + f).min(window.saturating_sub(1));
         let ln = |x: &Tensor| -> Result<Tensor> {
             if self.fused {
-                let ones = Tensor::ones(d, DType::F32, &self.device)?;
-                let zeros = Tensor::zeros(d, DType::F32, &self.device)?;
-                candle_nn::ops::layer_norm(x, &ones, &zeros, 1e-6)
+                candle_nn::ops::layer_norm(x, &self.ln_affine.0, &self.ln_affine.1, 1e-6)
             } else {
                 plain_layer_norm(x)
             }
@@ -331,12 +321,12 @@ impl AdaLnPredictor {
                 .broadcast_mul(&(m[1].clone() + 1.0)?)?
                 .broadcast_add(&m[0])?;
             let h = h.reshape((b, f * n, d))?;
-            let (q, k, v) = split_qkv_with(&blk.qkv, &h, heads, Some(&rope), self.fused)?;
+            let (q, k, v) = split_qkv(&blk.qkv, &h, heads, Some(&rope), self.fused)?;
             let (k, v) = match layer.take() {
                 Some((pk, pv)) => (Tensor::cat(&[&pk, &k], 2)?, Tensor::cat(&[&pv, &v], 2)?),
                 None => (k, v),
             };
-            let y = attend_with(&q, &k, &v, mask.as_ref(), self.fused)?.reshape((b * f, n, d))?;
+            let y = attend(&q, &k, &v, mask.as_ref(), self.fused)?.reshape((b * f, n, d))?;
             let t = k.dim(2)?;
             *layer = (keep > 0)
                 .then(|| -> Result<(Tensor, Tensor)> {
@@ -391,10 +381,7 @@ impl Predictor for AdaLnPredictor {
             self.advance(&mut shared, &context.narrow(1, 0, c - 1)?, past)?;
         }
         let mut cache = shared.repeat_batch(b)?;
-        let last = context.narrow(1, c - 1, 1)?;
-        let mut dims = last.dims().to_vec();
-        dims[0] = b;
-        let last = last.broadcast_as(dims)?.contiguous()?;
+        let last = repeat_batch(&context.narrow(1, c - 1, 1)?, b)?;
         let first = self.advance(&mut cache, &last, &plan.narrow(1, 0, 1)?)?;
         self.continue_rollout(cache, first, plan)
     }

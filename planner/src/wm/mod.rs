@@ -71,11 +71,13 @@ pub trait Predictor: Send + Sync {
     /// predictor may compute the shared part once.
     fn rollout_shared(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
         let b = plan.dim(0)?;
-        let rep = |t: &Tensor| -> Result<Tensor> {
-            let mut dims = t.dims().to_vec();
-            dims[0] = b;
-            t.broadcast_as(dims)?.contiguous()
-        };
-        self.rollout(&rep(context)?, &rep(past)?, plan)
+        self.rollout(&repeat_batch(context, b)?, &repeat_batch(past, b)?, plan)
     }
+}
+
+/// A batch-1 tensor `[1, ...]` repeated to `[b, ...]` (contiguous).
+pub fn repeat_batch(t: &Tensor, b: usize) -> Result<Tensor> {
+    let mut dims = t.dims().to_vec();
+    dims[0] = b;
+    t.broadcast_as(dims)?.contiguous()
 }

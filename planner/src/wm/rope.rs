@@ -31,18 +31,8 @@ pub struct Rope {
 }
 
 impl Rope {
-    /// Tables for a token layout (frame-major, then row, then column).
-    pub fn new(
-        frames: usize,
-        rows: usize,
-        cols: usize,
-        hd: usize,
-        device: &Device,
-    ) -> Result<Self> {
-        Self::from_frame(0, frames, rows, cols, hd, device)
-    }
-
-    /// Tables for frames `first..first + frames`: the rotation depends on the
+    /// Tables for frames `first..first + frames` of a token layout
+    /// (frame-major, then row, then column): the rotation depends on the
     /// absolute frame index, so keys cached at one step meet later queries at
     /// the right relative offset (what the KV cache relies on).
     pub fn from_frame(
@@ -79,7 +69,7 @@ impl Rope {
     /// Applies the rotation to `x: [B, H, T, hd]` (T must match the layout).
     /// `fused` uses candle's one-kernel `rope` (no backward pass: inference
     /// only); otherwise the differentiable composition (`rope_slow`).
-    pub fn apply_with(&self, x: &Tensor, fused: bool) -> Result<Tensor> {
+    pub fn apply(&self, x: &Tensor, fused: bool) -> Result<Tensor> {
         let mut out = Vec::with_capacity(3);
         let mut off = 0;
         for (i, &p) in self.parts.iter().enumerate() {
@@ -93,10 +83,5 @@ impl Rope {
             off += p;
         }
         Tensor::cat(&out, 3)
-    }
-
-    /// The differentiable rotation of `x: [B, H, T, hd]`.
-    pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
-        self.apply_with(x, false)
     }
 }
