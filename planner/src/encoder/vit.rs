@@ -392,6 +392,18 @@ mod tests {
     use super::*;
     use candle_core::D;
 
+    /// max |a - b| over all elements.
+    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    }
+
     fn tiny() -> VitConfig {
         VitConfig {
             dim: 64,
@@ -425,15 +437,7 @@ mod tests {
         assert_eq!(f.tokens.dims(), &[3, 9, 64]);
         assert_eq!(f.grid, (3, 3));
         let again = enc.encode(&batch).unwrap();
-        let diff = (f.tokens.clone() - again.tokens)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        assert_eq!(diff, 0.0);
+        assert_eq!(max_diff(&f.tokens, &again.tokens), 0.0);
         for i in 0..3 {
             let one = &data[i * 3600..(i + 1) * 3600];
             let single = enc
@@ -444,14 +448,7 @@ mod tests {
                 })
                 .unwrap()
                 .tokens;
-            let d = (f.tokens.get(i).unwrap() - single.get(0).unwrap())
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
+            let d = max_diff(&f.tokens.get(i).unwrap(), &single.get(0).unwrap());
             assert!(d < 1e-4, "image {i}: batch and single differ by {d}");
         }
         // Different images give different features; features are normalised per token.
