@@ -27,6 +27,9 @@ pub struct FeatureMeta {
     pub grid: (usize, usize),
     /// Feature dimension.
     pub dim: usize,
+    /// The encoder's weights fingerprint (`Encoder::fingerprint`); empty in caches made before it was kept.
+    #[serde(default)]
+    pub fingerprint: String,
 }
 
 /// The cache folder of an encoder.
@@ -49,6 +52,25 @@ pub fn write_features(path: &Path, meta: &FeatureMeta, values: &[f32]) -> anyhow
     std::fs::write(&tmp, out).with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, path)?;
     Ok(())
+}
+
+/// Reads a shard's metadata only (its safetensors header).
+pub fn read_meta(path: &Path) -> anyhow::Result<FeatureMeta> {
+    use std::io::Read;
+    let mut f =
+        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut len = [0u8; 8];
+    f.read_exact(&mut len)?;
+    let n = u64::from_le_bytes(len) as usize;
+    anyhow::ensure!(n < 1 << 26, "{}: not a safetensors file", path.display());
+    let mut header = vec![0u8; n];
+    f.read_exact(&mut header)?;
+    let v: serde_json::Value = serde_json::from_slice(&header)
+        .with_context(|| format!("{}: unreadable safetensors header", path.display()))?;
+    let text = v["__metadata__"]["wmnav"]
+        .as_str()
+        .with_context(|| format!("{}: no wmnav metadata", path.display()))?;
+    Ok(serde_json::from_str(text)?)
 }
 
 /// Reads one shard as f32 values `[frames, N, D]` in row-major order.
@@ -89,6 +111,8 @@ pub struct EncodeSummary {
     pub frames: usize,
     /// Seconds spent encoding.
     pub seconds: f64,
+    /// Shards re-encoded because another encoder's weights made them.
+    pub replaced: usize,
 }
 
 /// Encodes every trajectory of every split into the cache (resumable: existing shards are kept).
@@ -123,15 +147,21 @@ pub fn encode_dataset(
     let mut s = EncodeSummary {
         written: 0,
         skipped: 0,
+        replaced: 0,
         frames: 0,
         seconds: 0.0,
     };
     for m in &metas {
         let path = dir.join(&m.file);
         if path.exists() {
-            s.skipped += 1;
-            bar.inc(1);
-            continue;
+            let same = read_meta(&path).is_ok_and(|meta| meta.fingerprint == encoder.fingerprint());
+            if same {
+                s.skipped += 1;
+                bar.inc(1);
+                continue;
+            }
+            // Made by other weights under the same name: encode again.
+            s.replaced += 1;
         }
         let t = ds.load(m)?;
         let per = t.frame_len();
@@ -152,6 +182,7 @@ pub fn encode_dataset(
             frames: t.poses.len(),
             grid,
             dim: encoder.dim(),
+            fingerprint: encoder.fingerprint(),
         };
         write_features(&path, &meta, &values)?;
         s.written += 1;

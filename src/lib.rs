@@ -12,6 +12,7 @@ pub mod features;
 pub mod input_error;
 pub mod machine;
 pub mod offline;
+pub mod pretrain;
 pub mod probe;
 pub mod record;
 pub mod report;

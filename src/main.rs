@@ -7,6 +7,13 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// mimalloc instead of the system allocator: candle allocates a fresh buffer
+/// for every tensor op, and glibc's malloc returns the large ones to the OS
+/// each time (mmap, page faults on reuse). DINO training runs 40 % faster
+/// with mimalloc, same numbers (docs/benchmarks.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     // Mesa's Vulkan loader asks libwayland for a display, which complains on
     // stderr when XDG_RUNTIME_DIR is unset (headless machines, CI). We never

@@ -58,6 +58,7 @@ fn tiny_model(name: &str) -> PathBuf {
         act_negatives: None,
         act_permutation: false,
         schedule_scale: 1.0,
+        encoder_fingerprint: None,
     };
     Trainer::new(state, &candle_core::Device::Cpu)
         .unwrap()

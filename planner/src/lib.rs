@@ -8,6 +8,7 @@
 //! (`latent_planner`) and the offline metrics (`metrics`).
 
 pub mod cem;
+pub mod dino;
 pub mod encoder;
 pub mod latent_planner;
 pub mod metrics;

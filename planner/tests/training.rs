@@ -76,6 +76,7 @@ fn state(recipe: Recipe) -> TrainerState {
         act_negatives: Some(3),
         act_permutation: false,
         schedule_scale: 1.0,
+        encoder_fingerprint: None,
     }
 }
 

@@ -38,7 +38,8 @@ pub struct WmConfig {
     /// episode still ends when the robot reaches the goal region).
     #[serde(default)]
     pub stop_cost: Option<f64>,
-    /// DINOv2 weights file, for models trained on `dinov2-vits14` features.
+    /// The encoder's weights file, for models trained on `tiny-dino` or
+    /// `dinov2-vits14` features (default: where `load_encoder` looks).
     #[serde(default)]
     pub encoder_weights: Option<PathBuf>,
 }
@@ -67,6 +68,21 @@ pub enum WmAgentError {
         encoder: String,
         /// Why.
         source: Box<wmnav_planner::encoder::EncoderError>,
+    },
+    /// The encoder's weights are not those the model was trained on.
+    #[error(
+        "{model}: trained on features of {encoder} weights {trained}, but the {encoder} found now is {now}; \
+         pass the weights it was trained with (`encoder_weights` in the suite's [agent.settings], or WMNAV_TINY_DINO_WEIGHTS) or retrain the model on a fresh `wmnav encode`"
+    )]
+    StaleEncoder {
+        /// The model folder.
+        model: String,
+        /// The encoder name.
+        encoder: String,
+        /// Fingerprint at training time.
+        trained: String,
+        /// Fingerprint of the encoder loaded now.
+        now: String,
     },
     /// The encoder's width does not match the model's.
     #[error(
@@ -106,6 +122,16 @@ pub fn load_model(dir: &Path, weights: Option<&Path>) -> Result<Arc<LoadedModel>
             encoder: name.clone(),
             source: Box::new(source),
         })?;
+    if let Some(trained) = &model.state.encoder_fingerprint {
+        if *trained != encoder.fingerprint() {
+            return Err(WmAgentError::StaleEncoder {
+                model: dir.display().to_string(),
+                encoder: name,
+                trained: trained.clone(),
+                now: encoder.fingerprint(),
+            });
+        }
+    }
     if encoder.dim() != model.config().feat_dim {
         return Err(WmAgentError::Width {
             model: dir.display().to_string(),

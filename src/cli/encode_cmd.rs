@@ -13,13 +13,13 @@ use super::InputError;
 
 #[derive(Args, Debug)]
 pub struct EncodeArgs {
-    /// Encoder: pixels, random-vit or dinov2-vits14.
+    /// Encoder: pixels, random-vit, tiny-dino or dinov2-vits14.
     #[arg(long)]
     encoder: String,
     /// Dataset folder written by `wmnav record`.
     #[arg(long)]
     data: PathBuf,
-    /// DINOv2 weights (safetensors, Meta's layout).
+    /// Weights of tiny-dino or dinov2-vits14 (safetensors, Meta's layout).
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Frames per forward pass.
@@ -58,9 +58,10 @@ pub fn encode(a: EncodeArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| InputError(e.to_string()))?;
     let s = encode_dataset(&ds, enc.as_ref(), a.batch, true)?;
     println!(
-        "encoded {} trajectories ({} already cached), {} frames in {:.1} s ({:.0} frames/s) into {}",
+        "encoded {} trajectories ({} already cached, {} re-encoded as other weights made them), {} frames in {:.1} s ({:.0} frames/s) into {}",
         s.written,
         s.skipped,
+        s.replaced,
         s.frames,
         s.seconds,
         s.frames as f64 / s.seconds.max(1e-9),

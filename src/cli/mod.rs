@@ -5,6 +5,7 @@ mod encode_cmd;
 mod eval_cmd;
 mod input_error;
 mod offline_cmd;
+mod pretrain_cmd;
 mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
@@ -44,6 +45,8 @@ enum Command {
     Record(record_cmd::RecordArgs),
     /// Encode every frame of a dataset once with a frozen encoder into the feature cache.
     Encode(encode_cmd::EncodeArgs),
+    /// Train the tiny-dino encoder by DINO self-distillation on a dataset's training frames.
+    PretrainEncoder(pretrain_cmd::PretrainArgs),
     /// Compare encoders on held-out frames: embedding vs pose distance correlations and goal retrieval.
     EncoderProbe(encode_cmd::ProbeArgs),
     /// Train a world model on a feature cache with a recipe (tf, tf+mcr, base, mcr, act, act+mcr, dinowm).
@@ -71,6 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(a) => train_cmd::run(a),
         Command::Encode(a) => encode_cmd::encode(a),
         Command::EncoderProbe(a) => encode_cmd::encoder_probe(a),
+        Command::PretrainEncoder(a) => pretrain_cmd::run(a),
         Command::Merge(a) => eval_cmd::merge_cmd(a),
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),

@@ -26,6 +26,7 @@ pub struct FeatureWindows {
     n: usize,
     d: usize,
     context: usize,
+    fingerprint: String,
 }
 
 /// Average-pools a `h x w` grid of `d`-vectors to `gh x gw` (bins by integer division).
@@ -71,6 +72,7 @@ impl FeatureWindows {
         let m = ds.manifest(split)?;
         let mut trajectories = Vec::new();
         let mut d = 0;
+        let mut fingerprint: Option<String> = None;
         for t in &m.trajectories {
             let shard = dir.join(&t.file);
             if !shard.exists() {
@@ -83,6 +85,18 @@ impl FeatureWindows {
                 shard.display(),
                 fm.encoder
             );
+            match &fingerprint {
+                None => fingerprint = Some(fm.fingerprint.clone()),
+                Some(f) if *f != fm.fingerprint => {
+                    return Err(InputError(format!(
+                        "{}: made by other {encoder} weights than the rest of the cache; rerun `wmnav encode --encoder {encoder} --data {}`",
+                        shard.display(),
+                        ds.root.display()
+                    ))
+                    .into())
+                }
+                _ => {}
+            }
             d = fm.dim;
             let per = fm.grid.0 * fm.grid.1 * fm.dim;
             let pooled: Vec<f32> = values
@@ -97,7 +111,13 @@ impl FeatureWindows {
             n: grid.0 * grid.1,
             d,
             context,
+            fingerprint: fingerprint.unwrap_or_default(),
         })
+    }
+
+    /// The fingerprint of the encoder weights that made the features (empty for old caches).
+    pub fn fingerprint(&self) -> &str {
+        &self.fingerprint
     }
 
     /// Feature dimension.
@@ -268,6 +288,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             },
             act_permutation: opts.act_permutation,
             schedule_scale: opts.schedule_scale,
+            encoder_fingerprint: Some(probe.fingerprint().to_string()).filter(|f| !f.is_empty()),
         };
         let mut t = Trainer::new(state, &dev)?;
         if let Some(from) = &opts.from {

@@ -1,7 +1,9 @@
 //! Frozen encoders (paper section 3.2): a batch of RGB8 images to patch
 //! features `[B, N, D]` with their grid shape. `pixels` (patch means),
-//! `random-vit` (a fixed-seed untrained ViT, the honest lower baseline) and
-//! `dinov2-vits14` (DINOv2 ViT-S/14 from Meta's safetensors weights).
+//! `random-vit` (a fixed-seed untrained ViT, the honest lower baseline),
+//! `tiny-dino` (the testbed's own DINO-trained ViT, `wmnav pretrain-encoder`,
+//! shipped in models/tiny-dino) and `dinov2-vits14` (DINOv2 ViT-S/14 from
+//! Meta's safetensors weights).
 
 mod bicubic;
 mod pixels;
@@ -13,7 +15,7 @@ use candle_core::{Device, Tensor};
 
 pub use bicubic::bicubic_resize;
 pub use pixels::PixelsEncoder;
-pub use vit::{random_vit_weights, VitConfig, VitEncoder};
+pub use vit::{patchify, random_vit_weights, resize_positions, VitConfig, VitEncoder};
 
 /// A batch of RGB8 images of one size, row-major, `B * height * width * 3` bytes.
 #[derive(Clone, Copy, Debug)]
@@ -50,7 +52,7 @@ pub struct Features {
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
     /// Unknown encoder name.
-    #[error("unknown encoder {0:?}: use one of pixels, random-vit, dinov2-vits14")]
+    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, dinov2-vits14")]
     Unknown(String),
     /// The DINOv2 weights file is missing.
     #[error(
@@ -60,6 +62,14 @@ pub enum EncoderError {
         .0.display()
     )]
     MissingWeights(PathBuf),
+    /// The tiny-dino weights file is missing.
+    #[error(
+        "tiny-dino weights not found at {}: the repository ships them as models/tiny-dino/weights.safetensors \
+         (run from the repository root), or make them with `wmnav pretrain-encoder --data DIR --out DIR` \
+         and pass --weights DIR/weights.safetensors or set WMNAV_TINY_DINO_WEIGHTS",
+        .0.display()
+    )]
+    MissingTinyDino(PathBuf),
     /// The weights file does not have the expected layout.
     #[error("{}: not a DINOv2 checkpoint in Meta's layout: {message}", file.display())]
     Layout {
@@ -89,8 +99,40 @@ pub trait Encoder: Send + Sync {
     fn name(&self) -> String;
     /// Feature dimension D.
     fn dim(&self) -> usize;
+    /// Identifies the weights: two encoders with the same fingerprint give the
+    /// same features. Stored with feature caches and trained models, so stale
+    /// ones are noticed.
+    fn fingerprint(&self) -> String {
+        self.name()
+    }
     /// Patch features of a batch; the ViT encoders layer-normalise them over D (paper section 3.2).
     fn encode(&self, batch: &ImageBatch<'_>) -> Result<Features, EncoderError>;
+}
+
+/// A 64-bit FNV-1a hash of named tensors (sorted by name, f32 bits), in hex.
+pub fn fingerprint_tensors(
+    w: &std::collections::HashMap<String, Tensor>,
+) -> candle_core::Result<String> {
+    let mut names: Vec<&String> = w.keys().collect();
+    names.sort();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= *b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for n in names {
+        eat(n.as_bytes());
+        let v: Vec<f32> = w[n]
+            .to_dtype(candle_core::DType::F32)?
+            .flatten_all()?
+            .to_vec1()?;
+        for x in v {
+            eat(&x.to_bits().to_le_bytes());
+        }
+    }
+    Ok(format!("{h:016x}"))
 }
 
 /// Layer normalisation over the last dimension without affine parameters
@@ -103,7 +145,37 @@ pub fn normalise_features(x: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 /// The names `load_encoder` accepts.
-pub const ENCODER_NAMES: [&str; 3] = ["pixels", "random-vit", "dinov2-vits14"];
+pub const ENCODER_NAMES: [&str; 4] = ["pixels", "random-vit", "tiny-dino", "dinov2-vits14"];
+
+/// Where `tiny-dino`'s weights are looked for when no file is given:
+/// `$WMNAV_TINY_DINO_WEIGHTS`, then `models/tiny-dino/weights.safetensors`
+/// under the working directory, then under the repository this was built from.
+pub fn tiny_dino_weights_path() -> PathBuf {
+    if let Some(p) = std::env::var_os("WMNAV_TINY_DINO_WEIGHTS") {
+        return PathBuf::from(p);
+    }
+    let rel = Path::new("models/tiny-dino/weights.safetensors");
+    if rel.exists() {
+        return rel.to_path_buf();
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel);
+    if built.exists() {
+        built
+    } else {
+        rel.to_path_buf()
+    }
+}
+
+/// Reads a safetensors file of ViT weights.
+fn read_weights(
+    path: &Path,
+    device: &Device,
+) -> Result<std::collections::HashMap<String, Tensor>, EncoderError> {
+    candle_core::safetensors::load(path, device).map_err(|e| EncoderError::Layout {
+        file: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
 
 /// Builds an encoder by name. `weights` is the DINOv2 safetensors file
 /// (default: `$WMNAV_DINOV2_WEIGHTS`, then `models/dinov2_vits14.safetensors`).
@@ -135,16 +207,33 @@ pub fn load_encoder(
             if !path.exists() {
                 return Err(EncoderError::MissingWeights(path));
             }
-            let w = candle_core::safetensors::load(&path, device).map_err(|e| {
-                EncoderError::Layout {
-                    file: path.clone(),
-                    message: e.to_string(),
-                }
-            })?;
+            let w = read_weights(&path, device)?;
             Ok(Box::new(VitEncoder::from_weights(
                 "dinov2-vits14",
                 w,
                 224,
+                device,
+                Some(&path),
+            )?))
+        }
+        "tiny-dino" => {
+            let path = weights.map_or_else(tiny_dino_weights_path, Path::to_path_buf);
+            if !path.exists() {
+                return Err(EncoderError::MissingTinyDino(path));
+            }
+            let w = read_weights(&path, device)?;
+            // It sees frames at the size of its global views: the position grid times the patch.
+            let size = match (w.get("pos_embed"), w.get("patch_embed.proj.weight")) {
+                (Some(pos), Some(pw)) if pos.dims().len() == 3 && pw.dims().len() == 4 => {
+                    let n = pos.dims()[1].saturating_sub(1);
+                    (n as f64).sqrt().round() as u32 * pw.dims()[2] as u32
+                }
+                _ => 0,
+            };
+            Ok(Box::new(VitEncoder::from_weights(
+                "tiny-dino",
+                w,
+                size,
                 device,
                 Some(&path),
             )?))

@@ -68,6 +68,7 @@ struct Block {
 /// A ViT encoder (DINOv2 or the random baseline).
 pub struct VitEncoder {
     name: String,
+    fingerprint: String,
     cfg: VitConfig,
     patch_w: Tensor,
     patch_b: Tensor,
@@ -148,6 +149,64 @@ pub fn random_vit_weights(
 const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 const STD: [f32; 3] = [0.229, 0.224, 0.225];
 
+/// A square grid of `m x m` position vectors (`d` each) resized to `gh x gw`
+/// as DINOv2's `interpolate_pos_encoding` (bicubic, with its offset of 0.1);
+/// the grid itself when the sizes match.
+pub fn resize_positions(pos: &[f32], m: usize, d: usize, (gh, gw): (usize, usize)) -> Vec<f32> {
+    if gh == m && gw == m {
+        return pos.to_vec();
+    }
+    let scale_h = (gh as f64 + 0.1) / m as f64;
+    let scale_w = (gw as f64 + 0.1) / m as f64;
+    bicubic_resize(pos, (m, m), d, (gh, gw), (scale_h, scale_w))
+}
+
+/// Images resized (bilinear, half-pixel centres; the identity at `size`) to
+/// `size x size`, ImageNet-normalised and cut into `p x p` patches:
+/// `[B, (size / p)^2, 3 * p * p]`, channel-major within a patch as the
+/// patch-embedding convolution's weight. Returns the grid side too.
+pub fn patchify(
+    batch: &ImageBatch<'_>,
+    size: usize,
+    p: usize,
+    device: &Device,
+) -> Result<(Tensor, usize), EncoderError> {
+    let (w, h) = (batch.width as usize, batch.height as usize);
+    if w == 0 || h == 0 {
+        return Err(EncoderError::Input {
+            width: batch.width,
+            height: batch.height,
+            message: "empty image".into(),
+        });
+    }
+    let s = size;
+    let g = s / p;
+    let b = batch.len();
+    let mut out = vec![0f32; b * g * g * 3 * p * p];
+    for i in 0..b {
+        let img = &batch.data[i * w * h * 3..(i + 1) * w * h * 3];
+        for y in 0..g * p {
+            let sy = ((y as f32 + 0.5) * h as f32 / s as f32 - 0.5).clamp(0.0, (h - 1) as f32);
+            let (y0, fy) = (sy.floor() as usize, sy - sy.floor());
+            let y1 = (y0 + 1).min(h - 1);
+            for x in 0..g * p {
+                let sx = ((x as f32 + 0.5) * w as f32 / s as f32 - 0.5).clamp(0.0, (w - 1) as f32);
+                let (x0, fx) = (sx.floor() as usize, sx - sx.floor());
+                let x1 = (x0 + 1).min(w - 1);
+                let (gy, gx, py, px) = (y / p, x / p, y % p, x % p);
+                let base = ((i * g + gy) * g + gx) * 3 * p * p;
+                for c in 0..3 {
+                    let at = |yy: usize, xx: usize| img[(yy * w + xx) * 3 + c] as f32 / 255.0;
+                    let v = (at(y0, x0) * (1.0 - fx) + at(y0, x1) * fx) * (1.0 - fy)
+                        + (at(y1, x0) * (1.0 - fx) + at(y1, x1) * fx) * fy;
+                    out[base + c * p * p + py * p + px] = (v - MEAN[c]) / STD[c];
+                }
+            }
+        }
+    }
+    Ok((Tensor::from_vec(out, (b, g * g, 3 * p * p), device)?, g))
+}
+
 impl VitEncoder {
     /// Builds the encoder from weights in Meta's layout; the architecture is
     /// read from the tensor shapes. `image_size` is the input side images are
@@ -169,6 +228,7 @@ impl VitEncoder {
         let depth = (0..)
             .take_while(|i| w.contains_key(&format!("blocks.{i}.norm1.weight")))
             .count();
+        let fingerprint = format!("{name}-{}", super::fingerprint_tensors(&w)?);
         let mut take = |k: &str| {
             w.remove(k)
                 .ok_or_else(|| layout(format!("missing tensor {k}")))
@@ -239,6 +299,7 @@ impl VitEncoder {
         let heads = (dim / 64).max(1);
         let size = (image_size as usize).div_ceil(patch) * patch;
         Ok(VitEncoder {
+            fingerprint,
             name: name.to_string(),
             cfg: VitConfig {
                 dim,
@@ -269,64 +330,19 @@ impl VitEncoder {
     fn position_embedding(&self, gh: usize, gw: usize) -> candle_core::Result<Tensor> {
         let (d, m) = (self.cfg.dim, self.cfg.pos_grid);
         let mut out = self.pos[..d].to_vec();
-        if gh == m && gw == m {
-            out.extend_from_slice(&self.pos[d..]);
-        } else {
-            let scale_h = (gh as f64 + 0.1) / m as f64;
-            let scale_w = (gw as f64 + 0.1) / m as f64;
-            out.extend(bicubic_resize(
-                &self.pos[d..],
-                (m, m),
-                d,
-                (gh, gw),
-                (scale_h, scale_w),
-            ));
-        }
+        out.extend(resize_positions(&self.pos[d..], m, d, (gh, gw)));
         Tensor::from_vec(out, (1, 1 + gh * gw, d), &self.device)
     }
 
-    /// Resized, ImageNet-normalised patches `[B, N, 3 * p * p]` (channel-major within a patch, as the conv weight).
+    /// Resized, ImageNet-normalised patches `[B, N, 3 * p * p]`.
     fn patches(&self, batch: &ImageBatch<'_>) -> Result<(Tensor, usize, usize), EncoderError> {
-        let (w, h) = (batch.width as usize, batch.height as usize);
-        if w == 0 || h == 0 {
-            return Err(EncoderError::Input {
-                width: batch.width,
-                height: batch.height,
-                message: "empty image".into(),
-            });
-        }
-        let (p, s) = (self.cfg.patch, self.cfg.image_size as usize);
-        let g = s / p;
-        let b = batch.len();
-        let mut out = vec![0f32; b * g * g * 3 * p * p];
-        for i in 0..b {
-            let img = &batch.data[i * w * h * 3..(i + 1) * w * h * 3];
-            for y in 0..s {
-                // Bilinear resize with half-pixel centres.
-                let sy = ((y as f32 + 0.5) * h as f32 / s as f32 - 0.5).clamp(0.0, (h - 1) as f32);
-                let (y0, fy) = (sy.floor() as usize, sy - sy.floor());
-                let y1 = (y0 + 1).min(h - 1);
-                for x in 0..s {
-                    let sx =
-                        ((x as f32 + 0.5) * w as f32 / s as f32 - 0.5).clamp(0.0, (w - 1) as f32);
-                    let (x0, fx) = (sx.floor() as usize, sx - sx.floor());
-                    let x1 = (x0 + 1).min(w - 1);
-                    let (gy, gx, py, px) = (y / p, x / p, y % p, x % p);
-                    let base = ((i * g + gy) * g + gx) * 3 * p * p;
-                    for c in 0..3 {
-                        let at = |yy: usize, xx: usize| img[(yy * w + xx) * 3 + c] as f32 / 255.0;
-                        let v = (at(y0, x0) * (1.0 - fx) + at(y0, x1) * fx) * (1.0 - fy)
-                            + (at(y1, x0) * (1.0 - fx) + at(y1, x1) * fx) * fy;
-                        out[base + c * p * p + py * p + px] = (v - MEAN[c]) / STD[c];
-                    }
-                }
-            }
-        }
-        Ok((
-            Tensor::from_vec(out, (b, g * g, 3 * p * p), &self.device)?,
-            g,
-            g,
-        ))
+        let (x, g) = patchify(
+            batch,
+            self.cfg.image_size as usize,
+            self.cfg.patch,
+            &self.device,
+        )?;
+        Ok((x, g, g))
     }
 
     /// The patch tokens after the final norm, `[B, N, D]`.
@@ -378,10 +394,14 @@ impl Encoder for VitEncoder {
     fn dim(&self) -> usize {
         self.cfg.dim
     }
+    fn fingerprint(&self) -> String {
+        self.fingerprint.clone()
+    }
     fn encode(&self, batch: &ImageBatch<'_>) -> Result<Features, EncoderError> {
         let (tokens, grid) = self.forward(batch)?;
         Ok(Features {
-            tokens: normalise_features(&tokens)?,
+            // Detached: an encoder is frozen, whatever tensors it was built from.
+            tokens: normalise_features(&tokens)?.detach(),
             grid,
         })
     }

@@ -44,6 +44,8 @@ pub struct AdamW {
     m: Vec<Tensor>,
     v: Vec<Tensor>,
     t: usize,
+    /// Per variable: whether weight decay applies (all by default).
+    decays: Vec<bool>,
 }
 
 impl AdamW {
@@ -58,13 +60,29 @@ impl AdamW {
             .iter()
             .map(|(_, v)| v.as_tensor().zeros_like())
             .collect::<Result<Vec<_>>>()?;
+        let decays = vec![true; vars.len()];
         Ok(AdamW {
             cfg,
             vars,
             m,
             v,
             t: 0,
+            decays,
         })
+    }
+
+    /// Exempts the variables whose name and tensor satisfy `exempt` from
+    /// weight decay (DINO: biases and layer-norm parameters).
+    pub fn without_decay_for(mut self, exempt: impl Fn(&str, &Tensor) -> bool) -> Self {
+        for (i, (name, var)) in self.vars.iter().enumerate() {
+            self.decays[i] = !exempt(name, var.as_tensor());
+        }
+        self
+    }
+
+    /// Changes the weight decay (for a schedule).
+    pub fn set_weight_decay(&mut self, weight_decay: f64) {
+        self.cfg.weight_decay = weight_decay;
     }
 
     /// Steps taken.
@@ -99,7 +117,12 @@ impl AdamW {
             self.m[i] = ((&self.m[i] * b1)? + (&g * (1.0 - b1))?)?;
             self.v[i] = ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
             let var = &self.vars[i].1;
-            let decayed = (var.as_tensor() * (1.0 - lr * self.cfg.weight_decay))?;
+            let wd = if self.decays[i] {
+                self.cfg.weight_decay
+            } else {
+                0.0
+            };
+            let decayed = (var.as_tensor() * (1.0 - lr * wd))?;
             let update = ((&self.m[i] / c1)? / ((&self.v[i] / c2)?.sqrt()? + self.cfg.eps)?)?;
             var.set(&(decayed - (update * lr)?)?)?;
         }

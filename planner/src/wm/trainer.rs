@@ -63,6 +63,10 @@ pub struct TrainerState {
     /// Every phase's steps times this (1: the preset's schedule).
     #[serde(default = "one")]
     pub schedule_scale: f64,
+    /// Fingerprint of the encoder weights whose features it was trained on
+    /// (`Encoder::fingerprint`); None for runs made before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoder_fingerprint: Option<String>,
 }
 
 fn one() -> f64 {

@@ -1,0 +1,159 @@
+//! `wmnav pretrain-encoder`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use wmnav::pretrain::{pretrain, PretrainOptions};
+use wmnav_planner::dino::{Centering, DinoConfig, HeadInput};
+
+use super::InputError;
+
+#[derive(Args, Debug)]
+pub struct PretrainArgs {
+    /// Dataset folder written by `wmnav record` (its training split is used).
+    #[arg(long)]
+    data: PathBuf,
+    /// Output folder: weights.safetensors + encoder.json (the frozen encoder), log.jsonl, checkpoint/.
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed of the initial weights, the batches and the views.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Continue the run in --out (its own settings are kept).
+    #[arg(long)]
+    resume: bool,
+    /// Optimiser steps (default: the shipped tiny-dino's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Frames per step.
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Backbone width (heads = width / 64).
+    #[arg(long)]
+    dim: Option<usize>,
+    /// Backbone blocks.
+    #[arg(long)]
+    depth: Option<usize>,
+    /// Local views per frame.
+    #[arg(long)]
+    local_crops: Option<usize>,
+    /// Peak learning rate per 256 frames (DINO: 0.0005).
+    #[arg(long)]
+    base_lr: Option<f64>,
+    /// Head output dimension K.
+    #[arg(long)]
+    out_dim: Option<usize>,
+    /// What the projection head reads: `cls` (DINO's class token) or `mean-patch` (the mean patch token).
+    #[arg(long)]
+    head_input: Option<String>,
+    /// Centring of the teacher's output: `ema` (DINO) or `sinkhorn-knopp` (DINOv2).
+    #[arg(long)]
+    centering: Option<String>,
+    /// Teacher temperature (DINO: 0.04).
+    #[arg(long)]
+    teacher_temp: Option<f64>,
+    /// Teacher EMA momentum at the start; it rises to 1 on a cosine (DINO: 0.996).
+    #[arg(long)]
+    momentum: Option<f64>,
+    /// Checkpoint and export every N steps.
+    #[arg(long, default_value_t = 100)]
+    checkpoint_every: usize,
+    /// Stop after N steps of this call (resume later with --resume).
+    #[arg(long)]
+    max_steps: Option<usize>,
+}
+
+pub fn run(a: PretrainArgs) -> anyhow::Result<ExitCode> {
+    let mut config = DinoConfig::tiny();
+    let positive = |name: &str, v: Option<usize>| -> Result<Option<usize>, InputError> {
+        match v {
+            Some(0) => Err(InputError(format!("--{name} 0: must be at least 1"))),
+            v => Ok(v),
+        }
+    };
+    if let Some(v) = positive("steps", a.steps)? {
+        config.steps = v;
+    }
+    if let Some(v) = positive("batch", a.batch)? {
+        config.batch = v;
+    }
+    if let Some(v) = positive("dim", a.dim)? {
+        if v % 64 != 0 && v > 64 {
+            return Err(InputError(format!(
+                "--dim {v}: use a multiple of 64 (heads are 64 wide)"
+            ))
+            .into());
+        }
+        config.backbone.dim = v;
+    }
+    if let Some(v) = positive("depth", a.depth)? {
+        config.backbone.depth = v;
+    }
+    if let Some(v) = positive("out-dim", a.out_dim)? {
+        config.head.out = v;
+    }
+    if let Some(v) = a.local_crops {
+        config.crops.local_crops = v;
+    }
+    if let Some(v) = a.base_lr {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(InputError(format!("--base-lr {v}: must be a positive number")).into());
+        }
+        config.base_lr = v;
+    }
+    if let Some(h) = &a.head_input {
+        config.head_input = match h.as_str() {
+            "cls" => HeadInput::Cls,
+            "mean-patch" => HeadInput::MeanPatch,
+            o => {
+                return Err(InputError(format!(
+                    "unknown --head-input {o:?}: use cls or mean-patch"
+                ))
+                .into())
+            }
+        };
+    }
+    if let Some(c) = &a.centering {
+        config.centering = match c.as_str() {
+            "ema" => Centering::Ema,
+            "sinkhorn-knopp" => Centering::SinkhornKnopp,
+            o => {
+                return Err(InputError(format!(
+                    "unknown --centering {o:?}: use ema or sinkhorn-knopp"
+                ))
+                .into())
+            }
+        };
+    }
+    if let Some(t) = a.teacher_temp {
+        if !(t > 0.0 && t.is_finite()) {
+            return Err(
+                InputError(format!("--teacher-temp {t}: must be a positive number")).into(),
+            );
+        }
+        config.teacher_temp = (t, t);
+    }
+    if let Some(m) = a.momentum {
+        if !(0.0..1.0).contains(&m) {
+            return Err(InputError(format!("--momentum {m}: must be in [0, 1)")).into());
+        }
+        config.momentum.0 = m;
+    }
+    let steps = pretrain(&PretrainOptions {
+        data: a.data,
+        out: a.out.clone(),
+        config,
+        seed: a.seed,
+        resume: a.resume,
+        checkpoint_every: a.checkpoint_every,
+        max_steps: a.max_steps,
+        progress: true,
+    })?;
+    println!(
+        "trained {steps} steps; encoder in {} (weights.safetensors, encoder.json); use it with --encoder tiny-dino --weights {}",
+        a.out.display(),
+        a.out.join("weights.safetensors").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
