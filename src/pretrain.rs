@@ -75,6 +75,8 @@ pub fn load_frames(ds: &Dataset, split: Split) -> anyhow::Result<FrameSet> {
             ))
             .into());
         }
+        set.sequence_starts
+            .push(set.data.len() / (w * h * 3).max(1));
         set.data.extend_from_slice(&traj.frames);
     }
     Ok(set)

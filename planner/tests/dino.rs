@@ -56,6 +56,7 @@ fn frames() -> FrameSet {
         width: n,
         height: n,
         data,
+        sequence_starts: Vec::new(),
     }
 }
 
@@ -304,4 +305,80 @@ fn no_gradient_reaches_the_encoder_during_world_model_training() {
         .filter(|v| grads.get(v.as_tensor()).is_some())
         .count();
     assert!(trained > 0, "no predictor parameter got a gradient");
+}
+
+#[test]
+fn gradients_match_finite_differences() {
+    use wmnav_planner::dino::loss::{cross_entropy, teacher_probs};
+    let dev = Device::Cpu;
+    let cfg = tiny();
+    let t = DinoTrainer::new(cfg, 1, &dev).unwrap();
+    let w0: HashMap<String, Tensor> = t.teacher_weights().clone();
+    let f = frames();
+    let batch = ImageBatch {
+        width: 24,
+        height: 24,
+        data: &f.data[..24 * 24 * 3 * 8],
+    };
+    let (x, g) = patchify(&batch, 16, 4, &dev).unwrap();
+    // A fixed target: the distribution of a teacher with scaled weights.
+    let target = {
+        let w: HashMap<String, Tensor> = w0
+            .iter()
+            .map(|(k, v)| (k.clone(), (v * 1.3).unwrap()))
+            .collect();
+        let n = DinoNet::new(&cfg, &w, &[]).unwrap();
+        let zero = Tensor::zeros((1, cfg.head.out), candle_core::DType::F32, &dev).unwrap();
+        teacher_probs(&n.forward(&x, g).unwrap(), &zero, 0.04).unwrap()
+    };
+    let loss_of = |w: &HashMap<String, Tensor>| -> Tensor {
+        let n = DinoNet::new(&cfg, w, &[]).unwrap();
+        cross_entropy(&target, &n.forward(&x, g).unwrap(), 0.1).unwrap()
+    };
+    let vars: HashMap<String, Tensor> = w0
+        .iter()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                candle_core::Var::from_tensor(v).unwrap().as_tensor().clone(),
+            )
+        })
+        .collect();
+    let grads = loss_of(&vars).backward().unwrap();
+    for name in [
+        "cls_token",
+        "patch_embed.proj.weight",
+        "blocks.0.mlp.fc1.weight",
+        "blocks.1.attn.qkv.weight",
+        "blocks.0.norm1.weight",
+        "head.mlp.0.weight",
+    ] {
+        let v = &w0[name];
+        let flat: Vec<f32> = v.flatten_all().unwrap().to_vec1().unwrap();
+        let an: Vec<f32> = grads
+            .get(&vars[name])
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        // The entry with the largest analytic gradient, where the check is meaningful.
+        let idx = (0..an.len())
+            .max_by(|&a, &b| an[a].abs().total_cmp(&an[b].abs()))
+            .unwrap();
+        let eps = 1e-2f32;
+        let at = |d: f32| {
+            let mut p = flat.clone();
+            p[idx] += d;
+            let mut w = w0.clone();
+            w.insert(
+                name.into(),
+                Tensor::from_vec(p, v.shape(), &dev).unwrap(),
+            );
+            loss_of(&w).to_scalar::<f32>().unwrap()
+        };
+        let fd = (at(eps) - at(-eps)) / (2.0 * eps);
+        let rel = (fd - an[idx]).abs() / an[idx].abs().max(1e-3);
+        assert!(rel < 0.05, "{name}[{idx}]: analytic {} vs finite difference {fd}", an[idx]);
+    }
 }

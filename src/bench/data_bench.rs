@@ -86,6 +86,10 @@ pub fn bench_encode(
         load_encoder("pixels", None, &dev)?,
         load_encoder("random-vit", None, &dev)?,
     ];
+    // The shipped tiny-dino, when its weights are where load_encoder looks.
+    if let Ok(e) = load_encoder("tiny-dino", None, &dev) {
+        encoders.push(e);
+    }
     let dinov2_note = match load_encoder("dinov2-vits14", None, &dev) {
         Ok(e) => {
             encoders.push(e);

@@ -56,6 +56,18 @@ pub struct PretrainArgs {
     /// Teacher EMA momentum at the start; it rises to 1 on a cosine (DINO: 0.996).
     #[arg(long)]
     momentum: Option<f64>,
+    /// Probability of colour jitter per view (DINO: 0.8).
+    #[arg(long)]
+    jitter_p: Option<f64>,
+    /// Probability of grey-scale per view (DINO: 0.2).
+    #[arg(long)]
+    grey_p: Option<f64>,
+    /// Smallest area share of a global crop (DINO: 0.4).
+    #[arg(long)]
+    global_scale_min: Option<f64>,
+    /// Temporal views: the second global view from a frame up to N steps away in the same trajectory (0: DINO's views of one frame).
+    #[arg(long)]
+    temporal_offset: Option<usize>,
     /// Checkpoint and export every N steps.
     #[arg(long, default_value_t = 100)]
     checkpoint_every: usize,
@@ -139,6 +151,21 @@ pub fn run(a: PretrainArgs) -> anyhow::Result<ExitCode> {
             return Err(InputError(format!("--momentum {m}: must be in [0, 1)")).into());
         }
         config.momentum.0 = m;
+    }
+    for (flag, v, field) in [
+        ("jitter-p", a.jitter_p, &mut config.crops.jitter_p),
+        ("grey-p", a.grey_p, &mut config.crops.grey_p),
+        ("global-scale-min", a.global_scale_min, &mut config.crops.global_scale.0),
+    ] {
+        if let Some(v) = v {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(InputError(format!("--{flag} {v}: must be in [0, 1]")).into());
+            }
+            *field = v;
+        }
+    }
+    if let Some(t) = a.temporal_offset {
+        config.crops.temporal_offset = t;
     }
     let steps = pretrain(&PretrainOptions {
         data: a.data,

@@ -35,7 +35,9 @@ pub struct HeadConfig {
     pub hidden: usize,
     /// Bottleneck (DINO: 256).
     pub bottleneck: usize,
-    /// Output dimension K (DINO: 65,536).
+    /// Output dimension K (DINO: 65,536; ours 256: with K = 2,048 and
+    /// batches of 32 the teacher stayed near uniform, entropy 6.7 of 7.6, in
+    /// pilots; at 256 it sharpened, docs/encoders.md).
     pub out: usize,
 }
 
@@ -69,6 +71,12 @@ pub struct CropConfig {
     /// must tell a left turn from a right one, and mirrored views would teach
     /// it that they look alike.
     pub flip: bool,
+    /// Temporal views (ours; 0: off, DINO's views of one image): the second
+    /// global view is taken from a frame up to this many steps away in the
+    /// same recorded trajectory, so nearby poses are what the teacher and
+    /// student must agree on.
+    #[serde(default)]
+    pub temporal_offset: usize,
 }
 
 impl Default for CropConfig {
@@ -86,6 +94,7 @@ impl Default for CropConfig {
             hue: 0.1,
             grey_p: 0.2,
             flip: false,
+            temporal_offset: 0,
         }
     }
 }
@@ -124,7 +133,9 @@ pub struct DinoConfig {
     pub batch: usize,
     /// Optimiser steps.
     pub steps: usize,
-    /// Peak learning rate per 256 frames (DINO: lr = 0.0005 * batch / 256).
+    /// Peak learning rate per 256 frames (DINO: lr = 0.0005 * batch / 256;
+    /// ours 0.008: DINO's rule assumes 100 epochs, the shipped run has 2,000
+    /// steps, and at 0.0005 the loss had not moved after 100 of them).
     pub base_lr: f64,
     /// Final learning rate of the cosine decay (DINO: 1e-6).
     pub min_lr: f64,
@@ -166,12 +177,12 @@ impl DinoConfig {
             head: HeadConfig {
                 hidden: 512,
                 bottleneck: 128,
-                out: 2048,
+                out: 256,
             },
             crops: CropConfig::default(),
             batch: 32,
-            steps: 3000,
-            base_lr: 0.0005,
+            steps: 2000,
+            base_lr: 0.008,
             min_lr: 1e-6,
             warmup: 0.1,
             weight_decay: (0.04, 0.4),
@@ -252,7 +263,7 @@ mod tests {
         assert!((c.lr(99) - c.peak_lr()).abs() < 1e-12);
         assert!(c.lr(0) < c.lr(50));
         assert!((c.lr(999) - c.min_lr).abs() < 1e-9);
-        assert!((c.peak_lr() - 0.0005 * 32.0 / 256.0).abs() < 1e-15);
+        assert!((c.peak_lr() - 0.008 * 32.0 / 256.0).abs() < 1e-15);
         assert!(c.last_layer_frozen(9) && !c.last_layer_frozen(10));
         assert_eq!(c.backbone.heads(), 2);
     }

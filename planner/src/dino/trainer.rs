@@ -34,6 +34,11 @@ pub trait FrameSource {
     fn size(&self) -> (usize, usize);
     /// Frame `i`, `width * height * 3` bytes.
     fn frame(&self, i: usize) -> &[u8];
+    /// The frames of the same recorded sequence as frame `i`, as a range of
+    /// indices (for temporal views); the frame alone when unknown.
+    fn sequence(&self, i: usize) -> std::ops::Range<usize> {
+        i..i + 1
+    }
 }
 
 /// Frames held in memory.
@@ -45,6 +50,8 @@ pub struct FrameSet {
     pub height: usize,
     /// The frames back to back.
     pub data: Vec<u8>,
+    /// Index of the first frame of each recorded sequence, ascending (empty: each frame alone).
+    pub sequence_starts: Vec<usize>,
 }
 
 impl FrameSource for FrameSet {
@@ -57,6 +64,15 @@ impl FrameSource for FrameSet {
     fn frame(&self, i: usize) -> &[u8] {
         let n = self.width * self.height * 3;
         &self.data[i * n..(i + 1) * n]
+    }
+    fn sequence(&self, i: usize) -> std::ops::Range<usize> {
+        let k = self.sequence_starts.partition_point(|&s| s <= i);
+        if k == 0 {
+            return i..i + 1;
+        }
+        let start = self.sequence_starts[k - 1];
+        let end = self.sequence_starts.get(k).copied().unwrap_or(self.len());
+        start..end
     }
 }
 
@@ -213,8 +229,20 @@ impl DinoTrainer {
         for (b, &i) in picks.iter().enumerate() {
             let mut r = ChaCha8Rng::seed_from_u64(rng.random::<u64>() ^ b as u64);
             let f = src.frame(i);
+            // Temporal views: the second global view from a frame up to
+            // `temporal_offset` steps away in the same sequence.
+            let other = if c.crops.temporal_offset > 0 {
+                let seq = src.sequence(i);
+                let lo = i.saturating_sub(c.crops.temporal_offset).max(seq.start);
+                let hi = (i + c.crops.temporal_offset).min(seq.end - 1);
+                r.random_range(lo..=hi)
+            } else {
+                i
+            };
             globals[0].extend(augment(f, size, ViewKind::Global1, &c.crops, &mut r).data);
-            globals[1].extend(augment(f, size, ViewKind::Global2, &c.crops, &mut r).data);
+            globals[1].extend(
+                augment(src.frame(other), size, ViewKind::Global2, &c.crops, &mut r).data,
+            );
             for l in locals.iter_mut() {
                 l.extend(augment(f, size, ViewKind::Local, &c.crops, &mut r).data);
             }
