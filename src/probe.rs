@@ -40,6 +40,9 @@ pub struct ProbeRow {
     /// Fraction whose nearest embedding (same scene, not within 3 steps of the
     /// same trajectory) has a pose within 0.5 m and 30 deg.
     pub retrieval_accuracy: f64,
+    /// Fraction of the queries for which any candidate has such a pose: the
+    /// accuracy a perfect embedding would reach.
+    pub retrieval_possible: f64,
 }
 
 /// Runs the probe on frames.
@@ -70,25 +73,38 @@ pub fn probe(
         dh.push(wmnav_sim::pose::wrap_angle(a.pose[2] - b.pose[2]).abs());
     }
     let mut hits = 0;
+    let mut possible = 0;
     let mut asked = 0;
-    for _ in 0..queries.min(frames.len()) {
-        let q = &frames[rng.random_range(0..frames.len())];
-        let best = frames
-            .iter()
-            .filter(|f| {
+    let close = |a: &ProbeFrame, b: &ProbeFrame| {
+        let dpos = (b.pose[0] - a.pose[0]).hypot(b.pose[1] - a.pose[1]);
+        let dhead = wmnav_sim::pose::wrap_angle(b.pose[2] - a.pose[2])
+            .abs()
+            .to_degrees();
+        dpos <= 0.5 && dhead <= 30.0
+    };
+    // Every frame once when the budget allows, else a seeded sample.
+    let query_ids: Vec<usize> = if queries >= frames.len() {
+        (0..frames.len()).collect()
+    } else {
+        (0..queries)
+            .map(|_| rng.random_range(0..frames.len()))
+            .collect()
+    };
+    for &qi in &query_ids {
+        let q = &frames[qi];
+        let candidates = || {
+            frames.iter().filter(|f| {
                 f.scene == q.scene
                     && !(f.trajectory == q.trajectory && f.step.abs_diff(q.step) <= 3)
             })
-            .min_by(|a, b| {
-                cos_d(&a.embedding, &q.embedding).total_cmp(&cos_d(&b.embedding, &q.embedding))
-            });
+        };
+        let best = candidates().min_by(|a, b| {
+            cos_d(&a.embedding, &q.embedding).total_cmp(&cos_d(&b.embedding, &q.embedding))
+        });
         if let Some(b) = best {
             asked += 1;
-            let dpos = (b.pose[0] - q.pose[0]).hypot(b.pose[1] - q.pose[1]);
-            let dhead = wmnav_sim::pose::wrap_angle(b.pose[2] - q.pose[2])
-                .abs()
-                .to_degrees();
-            hits += (dpos <= 0.5 && dhead <= 30.0) as usize;
+            hits += close(q, b) as usize;
+            possible += candidates().any(|f| close(q, f)) as usize;
         }
     }
     ProbeRow {
@@ -102,12 +118,52 @@ pub fn probe(
         } else {
             hits as f64 / asked as f64
         },
+        retrieval_possible: if asked == 0 {
+            0.0
+        } else {
+            possible as f64 / asked as f64
+        },
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn frame(trajectory: usize, x: f64, e: [f32; 2]) -> ProbeFrame {
+        ProbeFrame {
+            scene: 0,
+            trajectory,
+            step: 10,
+            pose: [x, 0.0, 0.0],
+            embedding: e.to_vec(),
+        }
+    }
+
+    #[test]
+    fn retrieval_counts_hits_and_what_was_possible() {
+        // Two pairs of frames 0.2 m apart, the pairs 5 m apart. When each
+        // frame's nearest embedding is in the other pair, every query misses
+        // though a hit was possible; when it is its partner, every query hits.
+        let (e1, e2) = ([1.0, 0.0], [0.0, 1.0]);
+        let crossed = vec![
+            frame(0, 0.0, e1),
+            frame(1, 0.2, e2),
+            frame(2, 5.0, e1),
+            frame(3, 5.2, e2),
+        ];
+        let r = probe("t", &crossed, 10, 4, 0);
+        assert_eq!(r.queries, 4);
+        assert_eq!((r.retrieval_accuracy, r.retrieval_possible), (0.0, 1.0));
+        let paired = vec![
+            frame(0, 0.0, e1),
+            frame(1, 0.2, [0.99, 0.141]),
+            frame(2, 5.0, e2),
+            frame(3, 5.2, [0.141, 0.99]),
+        ];
+        let r = probe("t", &paired, 10, 4, 0);
+        assert_eq!((r.retrieval_accuracy, r.retrieval_possible), (1.0, 1.0));
+    }
 
     #[test]
     fn spearman_of_known_orderings() {

@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 use candle_core::Device;
 use wmnav::features::{cache_dir, encode_dataset, read_meta};
 use wmnav::record::{record, Dataset, RecordConfig, RecordKind, Split};
-use wmnav_planner::encoder::{load_encoder, Encoder};
+use wmnav_planner::encoder::load_encoder;
 
 fn wmnav<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_wmnav"))
@@ -134,7 +134,10 @@ fn a_cache_made_by_other_weights_is_encoded_again() {
     assert_ne!(ea.fingerprint(), eb.fingerprint());
     let s = encode_dataset(&ds, ea.as_ref(), 8, false).unwrap();
     assert_eq!((s.written, s.replaced), (3, 0));
-    assert_eq!(encode_dataset(&ds, ea.as_ref(), 8, false).unwrap().skipped, 3);
+    assert_eq!(
+        encode_dataset(&ds, ea.as_ref(), 8, false).unwrap().skipped,
+        3
+    );
     let s = encode_dataset(&ds, eb.as_ref(), 8, false).unwrap();
     assert_eq!((s.written, s.replaced, s.skipped), (3, 3, 0));
     for dir in [&data, &a, &b] {
@@ -175,7 +178,10 @@ fn bad_input_exits_2_with_the_fix() {
     let o = bare(&["--centering", "batchnorm"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("sinkhorn-knopp"), "{}", stderr(&o));
-    assert!(!out.join("checkpoint").exists(), "a refused run wrote a checkpoint");
+    assert!(
+        !out.join("checkpoint").exists(),
+        "a refused run wrote a checkpoint"
+    );
     // A missing weights file names where to get it.
     let o = wmnav(&[
         "encode",

@@ -340,7 +340,10 @@ fn gradients_match_finite_differences() {
         .map(|(k, v)| {
             (
                 k.clone(),
-                candle_core::Var::from_tensor(v).unwrap().as_tensor().clone(),
+                candle_core::Var::from_tensor(v)
+                    .unwrap()
+                    .as_tensor()
+                    .clone(),
             )
         })
         .collect();
@@ -371,14 +374,15 @@ fn gradients_match_finite_differences() {
             let mut p = flat.clone();
             p[idx] += d;
             let mut w = w0.clone();
-            w.insert(
-                name.into(),
-                Tensor::from_vec(p, v.shape(), &dev).unwrap(),
-            );
+            w.insert(name.into(), Tensor::from_vec(p, v.shape(), &dev).unwrap());
             loss_of(&w).to_scalar::<f32>().unwrap()
         };
         let fd = (at(eps) - at(-eps)) / (2.0 * eps);
         let rel = (fd - an[idx]).abs() / an[idx].abs().max(1e-3);
-        assert!(rel < 0.05, "{name}[{idx}]: analytic {} vs finite difference {fd}", an[idx]);
+        assert!(
+            rel < 0.05,
+            "{name}[{idx}]: analytic {} vs finite difference {fd}",
+            an[idx]
+        );
     }
 }

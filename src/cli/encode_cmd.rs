@@ -41,7 +41,7 @@ pub struct ProbeArgs {
     /// Frame pairs for the correlations.
     #[arg(long, default_value_t = 4000)]
     pairs: usize,
-    /// Retrieval queries.
+    /// Retrieval queries (every held-out frame once when at least their number).
     #[arg(long, default_value_t = 500)]
     queries: usize,
     /// Seed of the sampling.
@@ -118,18 +118,25 @@ pub fn encoder_probe(a: ProbeArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     println!(
-        "{:<16} {:>7} {:>18} {:>17} {:>8} {:>10}",
-        "encoder", "pairs", "spearman position", "spearman heading", "queries", "retrieval"
+        "{:<16} {:>7} {:>18} {:>17} {:>8} {:>10} {:>9}",
+        "encoder",
+        "pairs",
+        "spearman position",
+        "spearman heading",
+        "queries",
+        "retrieval",
+        "possible"
     );
     for r in &rows {
         println!(
-            "{:<16} {:>7} {:>18.3} {:>17.3} {:>8} {:>9.1}%",
+            "{:<16} {:>7} {:>18.3} {:>17.3} {:>8} {:>9.1}% {:>8.1}%",
             r.encoder,
             r.pairs,
             r.spearman_position,
             r.spearman_heading,
             r.queries,
-            100.0 * r.retrieval_accuracy
+            100.0 * r.retrieval_accuracy,
+            100.0 * r.retrieval_possible
         );
     }
     Ok(ExitCode::SUCCESS)

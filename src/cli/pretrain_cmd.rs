@@ -155,7 +155,11 @@ pub fn run(a: PretrainArgs) -> anyhow::Result<ExitCode> {
     for (flag, v, field) in [
         ("jitter-p", a.jitter_p, &mut config.crops.jitter_p),
         ("grey-p", a.grey_p, &mut config.crops.grey_p),
-        ("global-scale-min", a.global_scale_min, &mut config.crops.global_scale.0),
+        (
+            "global-scale-min",
+            a.global_scale_min,
+            &mut config.crops.global_scale.0,
+        ),
     ] {
         if let Some(v) = v {
             if !(0.0..=1.0).contains(&v) {

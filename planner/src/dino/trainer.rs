@@ -224,7 +224,7 @@ impl DinoTrainer {
             .map(|_| rng.random_range(0..src.len()))
             .collect();
         let size = src.size();
-        let mut globals = vec![Vec::new(), Vec::new()];
+        let mut globals = [Vec::new(), Vec::new()];
         let mut locals = vec![Vec::new(); c.crops.local_crops];
         for (b, &i) in picks.iter().enumerate() {
             let mut r = ChaCha8Rng::seed_from_u64(rng.random::<u64>() ^ b as u64);
@@ -240,9 +240,8 @@ impl DinoTrainer {
                 i
             };
             globals[0].extend(augment(f, size, ViewKind::Global1, &c.crops, &mut r).data);
-            globals[1].extend(
-                augment(src.frame(other), size, ViewKind::Global2, &c.crops, &mut r).data,
-            );
+            globals[1]
+                .extend(augment(src.frame(other), size, ViewKind::Global2, &c.crops, &mut r).data);
             for l in locals.iter_mut() {
                 l.extend(augment(f, size, ViewKind::Local, &c.crops, &mut r).data);
             }
