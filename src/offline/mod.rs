@@ -240,8 +240,16 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     let mut rows = Vec::new();
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
+    let short: Vec<String> = (0..models.len())
+        .map(|mi| model_name(&opts.models[mi]).unwrap_or_else(|| format!("model{mi}")))
+        .collect();
     for (mi, m) in models.iter().enumerate() {
-        let name = model_name(&opts.models[mi]).unwrap_or_else(|| format!("model{mi}"));
+        // Folder names that collide (runs/mcr and runs/td/mcr) are told apart by their path.
+        let name = if short.iter().filter(|n| **n == short[mi]).count() > 1 {
+            opts.models[mi].display().to_string()
+        } else {
+            short[mi].clone()
+        };
         let per = &feats[&(m.state.encoder.clone(), m.config().grid)];
         let mc = m.config().context;
         let bar = ProgressBar::new(all.len() as u64).with_style(
@@ -370,7 +378,10 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         }
         for (m, l) in report.models.iter().zip(&landscapes) {
             std::fs::write(
-                dir.join(format!("cost-landscape-{}.svg", m.name)),
+                dir.join(format!(
+                    "cost-landscape-{}.svg",
+                    m.name.replace(['/', '\\'], "-")
+                )),
                 plots::landscape_svg(&m.name, l, m.cost_monotonicity.unwrap_or(f64::NAN)),
             )?;
         }
