@@ -131,18 +131,7 @@ pub fn encode_dataset(
         .into_iter()
         .flat_map(|m| m.trajectories)
         .collect();
-    let bar = if progress {
-        indicatif::ProgressBar::new(metas.len() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} trajectories, eta {eta} {msg}",
-        )
-        .expect("valid")
-        .progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(metas.len() as u64, "trajectories", "", progress);
     let t0 = std::time::Instant::now();
     let mut s = EncodeSummary {
         written: 0,

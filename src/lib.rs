@@ -14,6 +14,7 @@ pub mod machine;
 pub mod offline;
 pub mod pretrain;
 pub mod probe;
+pub mod progress;
 pub mod record;
 pub mod report;
 pub mod scoring;

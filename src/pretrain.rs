@@ -142,18 +142,7 @@ pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
     std::fs::create_dir_all(&opts.out)?;
     let cfg = trainer.state.config;
     let total = cfg.steps;
-    let bar = if opts.progress {
-        indicatif::ProgressBar::new(total as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} steps, eta {eta} {msg}",
-        )
-        .expect("valid")
-        .progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(total as u64, "steps", "", opts.progress);
     bar.set_position(trainer.state.step as u64);
     let mut log = std::fs::OpenOptions::new()
         .create(true)

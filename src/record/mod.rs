@@ -171,18 +171,7 @@ pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<
     }
     let splits = scene_splits(cfg.scenes, cfg.val_fraction, cfg.test_fraction, cfg.seed);
     let total = (cfg.scenes * cfg.trajectories) as u64;
-    let bar = if progress {
-        indicatif::ProgressBar::new(total)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} trajectories, {per_sec}, eta {eta} {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(total, "trajectories", "{per_sec}, ", progress);
     let mut renderer = Renderer::new(RendererConfig::default())?;
     let mut summary = RecordSummary {
         written: 0,

@@ -325,18 +325,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         .ok()
         .filter(|v| !v.is_empty());
     let total = trainer.total_steps();
-    let bar = if opts.progress {
-        indicatif::ProgressBar::new(total as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} steps, eta {eta} {msg}",
-        )
-        .expect("valid")
-        .progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(total as u64, "steps", "", opts.progress);
     bar.set_position(trainer.state.step as u64);
     let mut log = std::fs::OpenOptions::new()
         .create(true)
