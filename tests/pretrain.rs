@@ -178,6 +178,9 @@ fn bad_input_exits_2_with_the_fix() {
     let o = bare(&["--centering", "batchnorm"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("sinkhorn-knopp"), "{}", stderr(&o));
+    let o = bare(&["--local-scale", "0.5,0.1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("MIN,MAX"), "{}", stderr(&o));
     assert!(
         !out.join("checkpoint").exists(),
         "a refused run wrote a checkpoint"

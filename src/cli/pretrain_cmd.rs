@@ -68,6 +68,9 @@ pub struct PretrainArgs {
     /// Temporal views: the second global view from a frame up to N steps away in the same trajectory (0: DINO's views of one frame).
     #[arg(long)]
     temporal_offset: Option<usize>,
+    /// Area share of a local crop as MIN,MAX (DINO: 0.05,0.4).
+    #[arg(long)]
+    local_scale: Option<String>,
     /// Checkpoint and export every N steps.
     #[arg(long, default_value_t = 100)]
     checkpoint_every: usize,
@@ -170,6 +173,22 @@ pub fn run(a: PretrainArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(t) = a.temporal_offset {
         config.crops.temporal_offset = t;
+    }
+    if let Some(ls) = &a.local_scale {
+        let bad = || {
+            InputError(format!(
+                "invalid --local-scale {ls:?}: write MIN,MAX with 0 < MIN <= MAX <= 1, e.g. 0.05,0.4"
+            ))
+        };
+        let (lo, hi) = ls.split_once(',').ok_or_else(bad)?;
+        let (lo, hi): (f64, f64) = (
+            lo.trim().parse().map_err(|_| bad())?,
+            hi.trim().parse().map_err(|_| bad())?,
+        );
+        if !(lo > 0.0 && lo <= hi && hi <= 1.0) {
+            return Err(bad().into());
+        }
+        config.crops.local_scale = (lo, hi);
     }
     let steps = pretrain(&PretrainOptions {
         data: a.data,
