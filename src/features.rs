@@ -75,15 +75,8 @@ pub fn read_meta(path: &Path) -> anyhow::Result<FeatureMeta> {
 
 /// Reads one shard as f32 values `[frames, N, D]` in row-major order.
 pub fn read_features(path: &Path) -> anyhow::Result<(FeatureMeta, Vec<f32>)> {
+    let meta = read_meta(path)?;
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes)?;
-    let meta: FeatureMeta = serde_json::from_str(
-        header
-            .metadata()
-            .as_ref()
-            .and_then(|m| m.get("wmnav"))
-            .with_context(|| format!("{}: no wmnav metadata", path.display()))?,
-    )?;
     let st = SafeTensors::deserialize(&bytes)?;
     let t = st.tensor("features")?;
     anyhow::ensure!(

@@ -12,7 +12,8 @@ use rand_chacha::ChaCha8Rng;
 
 use super::config::{DinoConfig, HeadInput};
 use crate::encoder::resize_positions;
-use crate::wm::adaln_vit::plain_layer_norm;
+use crate::wm::adaln_vit::{attend, plain_layer_norm, split_qkv};
+use candle_nn::Linear;
 
 /// The names and shapes of every trained tensor; backbone names as Meta's
 /// DINOv2 checkpoints, head names as DINO's `DINOHead`.
@@ -89,7 +90,7 @@ pub fn initial_weights(
 
 struct Block {
     norm1: (Tensor, Tensor),
-    qkv: (Tensor, Tensor),
+    qkv: Linear,
     proj: (Tensor, Tensor),
     norm2: (Tensor, Tensor),
     fc1: (Tensor, Tensor),
@@ -154,7 +155,10 @@ impl DinoNet {
             let k = |s: &str| format!("blocks.{i}.{s}");
             blocks.push(Block {
                 norm1: pair(&k("norm1"))?,
-                qkv: pair(&k("attn.qkv"))?,
+                qkv: {
+                    let (w, b) = pair(&k("attn.qkv"))?;
+                    Linear::new(w, Some(b))
+                },
                 proj: pair(&k("attn.proj"))?,
                 norm2: pair(&k("norm2"))?,
                 fc1: pair(&k("mlp.fc1"))?,
@@ -196,7 +200,7 @@ impl DinoNet {
     /// Every token after the final norm `[B, 1 + g * g, D]` (class token
     /// first) of patches `[B, g * g, 3 * p * p]`.
     pub fn tokens(&self, patches: &Tensor, g: usize) -> Result<Tensor> {
-        let (b, n, _) = patches.dims3()?;
+        let b = patches.dim(0)?;
         let d = self.dim;
         let x = patches
             .broadcast_matmul(&self.patch_w.t()?)?
@@ -211,21 +215,10 @@ impl DinoNet {
         }
         let cls = self.cls.broadcast_add(&cls_pos)?.broadcast_as((b, 1, d))?;
         let mut x = Tensor::cat(&[&cls, &x.broadcast_add(&patch_pos)?], 1)?;
-        let t = n + 1;
-        let (heads, hd) = (self.heads, d / self.heads);
         for blk in &self.blocks {
             let h = layer_norm(&x, &blk.norm1)?;
-            let qkv = linear(&h, &blk.qkv)?
-                .reshape((b, t, 3, heads, hd))?
-                .permute((2, 0, 3, 1, 4))?;
-            let (q, k, v) = (
-                qkv.get(0)?.contiguous()?,
-                qkv.get(1)?.contiguous()?,
-                qkv.get(2)?.contiguous()?,
-            );
-            let att = (q.matmul(&k.t()?)? * (hd as f64).powf(-0.5))?;
-            let att = candle_nn::ops::softmax(&att, D::Minus1)?;
-            let y = att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))?;
+            let (q, k, v) = split_qkv(&blk.qkv, &h, self.heads, None, false)?;
+            let y = attend(&q, &k, &v, None, false)?;
             x = (x + linear(&y, &blk.proj)?)?;
             let h = layer_norm(&x, &blk.norm2)?;
             x = (&x + linear(&linear(&h, &blk.fc1)?.gelu_erf()?, &blk.fc2)?)?;

@@ -222,18 +222,9 @@ pub fn load_encoder(
                 return Err(EncoderError::MissingTinyDino(path));
             }
             let w = read_weights(&path, device)?;
-            // It sees frames at the size of its global views: the position grid times the patch.
-            let size = match (w.get("pos_embed"), w.get("patch_embed.proj.weight")) {
-                (Some(pos), Some(pw)) if pos.dims().len() == 3 && pw.dims().len() == 4 => {
-                    let n = pos.dims()[1].saturating_sub(1);
-                    (n as f64).sqrt().round() as u32 * pw.dims()[2] as u32
-                }
-                _ => 0,
-            };
-            Ok(Box::new(VitEncoder::from_weights(
+            Ok(Box::new(VitEncoder::at_trained_size(
                 "tiny-dino",
                 w,
-                size,
                 device,
                 Some(&path),
             )?))

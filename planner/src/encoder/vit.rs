@@ -213,8 +213,29 @@ impl VitEncoder {
     /// resized to (rounded to the patch size).
     pub fn from_weights(
         name: &str,
-        mut w: HashMap<String, Tensor>,
+        w: HashMap<String, Tensor>,
         image_size: u32,
+        device: &Device,
+        file: Option<&Path>,
+    ) -> Result<Self, EncoderError> {
+        Self::build(name, w, Some(image_size), device, file)
+    }
+
+    /// As `from_weights`, at the input size the weights were trained at: the
+    /// position grid times the patch (tiny-dino's global views).
+    pub fn at_trained_size(
+        name: &str,
+        w: HashMap<String, Tensor>,
+        device: &Device,
+        file: Option<&Path>,
+    ) -> Result<Self, EncoderError> {
+        Self::build(name, w, None, device, file)
+    }
+
+    fn build(
+        name: &str,
+        mut w: HashMap<String, Tensor>,
+        image_size: Option<u32>,
         device: &Device,
         file: Option<&Path>,
     ) -> Result<Self, EncoderError> {
@@ -297,7 +318,7 @@ impl VitEncoder {
         }
         let norm = ln(&mut take, "norm")?;
         let heads = (dim / 64).max(1);
-        let size = (image_size as usize).div_ceil(patch) * patch;
+        let size = image_size.map_or(pos_grid * patch, |s| (s as usize).div_ceil(patch) * patch);
         Ok(VitEncoder {
             fingerprint,
             name: name.to_string(),

@@ -129,8 +129,9 @@ pub fn self_attention(
 }
 
 /// q, k, v `[B, heads, T, hd]` of `h: [B, T, d]`, q and k rotated by `rope`
-/// (candle's fused RoPE when `fused`, inference only).
-fn split_qkv(
+/// (candle's fused RoPE when `fused`, inference only). Shared with the
+/// DINO-WM predictor and the DINO training network.
+pub fn split_qkv(
     qkv: &Linear,
     h: &Tensor,
     heads: usize,
@@ -157,7 +158,7 @@ fn split_qkv(
 /// Scaled dot-product attention of `q [B, H, Tq, hd]` over `k, v [B, H, Tk, hd]`
 /// with an optional additive mask `[Tq, Tk]`; `[B, Tq, H * hd]`. `fused` uses
 /// candle's one-kernel softmax (no backward pass: inference only).
-fn attend(
+pub fn attend(
     q: &Tensor,
     k: &Tensor,
     v: &Tensor,
