@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::config::{DinoConfig, HeadInput};
 use crate::encoder::resize_positions;
-use crate::wm::adaln_vit::{attend, plain_layer_norm, split_qkv};
+use crate::wm::adaln_vit::{attend, lin, plain_layer_norm, split_qkv};
 use candle_nn::Linear;
 
 /// The names and shapes of every trained tensor; backbone names as Meta's
@@ -91,10 +91,10 @@ pub fn initial_weights(
 struct Block {
     norm1: (Tensor, Tensor),
     qkv: Linear,
-    proj: (Tensor, Tensor),
+    proj: Linear,
     norm2: (Tensor, Tensor),
-    fc1: (Tensor, Tensor),
-    fc2: (Tensor, Tensor),
+    fc1: Linear,
+    fc2: Linear,
 }
 
 /// Student or teacher: backbone plus head over one set of tensors.
@@ -109,15 +109,10 @@ pub struct DinoNet {
     patch_b: Tensor,
     blocks: Vec<Block>,
     norm: (Tensor, Tensor),
-    head: [(Tensor, Tensor); 3],
+    head: [Linear; 3],
     last_v: Tensor,
     /// Per smaller grid side, the bicubic map from the trained position grid `[g * g, G * G]`.
     resize: HashMap<usize, Tensor>,
-}
-
-/// `x @ w^T + b` for `x: [B, T, i]` or `[B, i]`.
-fn linear(x: &Tensor, (w, b): &(Tensor, Tensor)) -> Result<Tensor> {
-    x.broadcast_matmul(&w.t()?)?.broadcast_add(b)
 }
 
 fn layer_norm(x: &Tensor, (w, b): &(Tensor, Tensor)) -> Result<Tensor> {
@@ -146,6 +141,10 @@ impl DinoNet {
         let pair = |k: &str| -> Result<(Tensor, Tensor)> {
             Ok((get(&format!("{k}.weight"))?, get(&format!("{k}.bias"))?))
         };
+        let dense = |k: &str| -> Result<Linear> {
+            let (w, b) = pair(k)?;
+            Ok(Linear::new(w, Some(b)))
+        };
         let (d, p) = (cfg.backbone.dim, cfg.backbone.patch);
         let grid = cfg.crops.global_size / p;
         let patch_w = get("patch_embed.proj.weight")?;
@@ -155,14 +154,11 @@ impl DinoNet {
             let k = |s: &str| format!("blocks.{i}.{s}");
             blocks.push(Block {
                 norm1: pair(&k("norm1"))?,
-                qkv: {
-                    let (w, b) = pair(&k("attn.qkv"))?;
-                    Linear::new(w, Some(b))
-                },
-                proj: pair(&k("attn.proj"))?,
+                qkv: dense(&k("attn.qkv"))?,
+                proj: dense(&k("attn.proj"))?,
                 norm2: pair(&k("norm2"))?,
-                fc1: pair(&k("mlp.fc1"))?,
-                fc2: pair(&k("mlp.fc2"))?,
+                fc1: dense(&k("mlp.fc1"))?,
+                fc2: dense(&k("mlp.fc2"))?,
             });
         }
         let mut resize = HashMap::new();
@@ -188,9 +184,9 @@ impl DinoNet {
             blocks,
             norm: pair("norm")?,
             head: [
-                pair("head.mlp.0")?,
-                pair("head.mlp.2")?,
-                pair("head.mlp.4")?,
+                dense("head.mlp.0")?,
+                dense("head.mlp.2")?,
+                dense("head.mlp.4")?,
             ],
             last_v: get("head.last_layer.weight_v")?,
             resize,
@@ -219,9 +215,9 @@ impl DinoNet {
             let h = layer_norm(&x, &blk.norm1)?;
             let (q, k, v) = split_qkv(&blk.qkv, &h, self.heads, None, false)?;
             let y = attend(&q, &k, &v, None, false)?;
-            x = (x + linear(&y, &blk.proj)?)?;
+            x = (x + lin(&blk.proj, &y)?)?;
             let h = layer_norm(&x, &blk.norm2)?;
-            x = (&x + linear(&linear(&h, &blk.fc1)?.gelu_erf()?, &blk.fc2)?)?;
+            x = (&x + lin(&blk.fc2, &lin(&blk.fc1, &h)?.gelu_erf()?)?)?;
         }
         layer_norm(&x, &self.norm)
     }
@@ -240,9 +236,9 @@ impl DinoNet {
     /// then the weight-normalised last layer (unit-norm rows, gain fixed at
     /// 1): logits `[B, K]`.
     pub fn head(&self, cls: &Tensor) -> Result<Tensor> {
-        let h = linear(cls, &self.head[0])?.gelu_erf()?;
-        let h = linear(&h, &self.head[1])?.gelu_erf()?;
-        let z = l2_normalise(&linear(&h, &self.head[2])?)?;
+        let h = lin(&self.head[0], cls)?.gelu_erf()?;
+        let h = lin(&self.head[1], &h)?.gelu_erf()?;
+        let z = l2_normalise(&lin(&self.head[2], &h)?)?;
         z.matmul(&l2_normalise(&self.last_v)?.t()?)
     }
 
