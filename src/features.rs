@@ -177,6 +177,60 @@ pub fn encode_dataset(
     Ok(s)
 }
 
+/// Writes the privileged `pose` features of every frame of the dataset
+/// (computed from the recorded true poses, no images read) into the cache,
+/// as `encode_dataset` does for image encoders.
+pub fn encode_poses(ds: &Dataset, progress: bool) -> anyhow::Result<EncodeSummary> {
+    use wmnav_planner::encoder::{PoseEncoder, POSE_DIM, POSE_GRID};
+    let enc = PoseEncoder::new();
+    let dir = cache_dir(&ds.root, enc.name());
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let metas: Vec<TrajectoryMeta> = Split::ALL
+        .iter()
+        .map(|s| ds.manifest(*s))
+        .collect::<anyhow::Result<Vec<_>>>()?
+        .into_iter()
+        .flat_map(|m| m.trajectories)
+        .collect();
+    let bar = crate::progress::bar(metas.len() as u64, "trajectories", "", progress);
+    let t0 = std::time::Instant::now();
+    let mut s = EncodeSummary {
+        written: 0,
+        skipped: 0,
+        replaced: 0,
+        frames: 0,
+        seconds: 0.0,
+    };
+    for m in &metas {
+        let path = dir.join(&m.file);
+        if path.exists() {
+            if read_meta(&path).is_ok_and(|meta| meta.fingerprint == enc.fingerprint()) {
+                s.skipped += 1;
+                bar.inc(1);
+                continue;
+            }
+            s.replaced += 1;
+        }
+        let t = ds.load(m)?;
+        let values: Vec<f32> = t.poses.iter().flat_map(|p| enc.features(*p)).collect();
+        let meta = FeatureMeta {
+            encoder: enc.name().into(),
+            trajectory: m.file.clone(),
+            frames: t.poses.len(),
+            grid: POSE_GRID,
+            dim: POSE_DIM,
+            fingerprint: enc.fingerprint(),
+        };
+        write_features(&path, &meta, &values)?;
+        s.written += 1;
+        s.frames += t.poses.len();
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    s.seconds = t0.elapsed().as_secs_f64();
+    Ok(s)
+}
+
 /// The l2-normalised mean over patches of each frame: `[frames, D]` rows.
 pub fn pooled(values: &[f32], frames: usize, n: usize, d: usize) -> Vec<Vec<f32>> {
     (0..frames)

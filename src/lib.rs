@@ -11,6 +11,7 @@ pub mod executor;
 pub mod features;
 pub mod input_error;
 pub mod machine;
+pub mod model_inputs;
 pub mod offline;
 pub mod pretrain;
 pub mod probe;

@@ -154,7 +154,7 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
     let offline_opts = OfflineOptions {
         models: present.iter().map(|(_, d)| d.clone()).collect(),
         out: opts.out.join("offline"),
-        random_row: true,
+        controls: true,
         ..opts.offline.clone()
     };
     let offline = match previous_offline(&offline_opts) {

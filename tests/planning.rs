@@ -50,6 +50,8 @@ fn tiny_model(name: &str) -> PathBuf {
             heads: 1,
             mlp_ratio: 2,
             action_embed: 10,
+            delta: false,
+            action_norm: None,
         },
         optimizer: AdamWConfig::default(),
         step: 0,
@@ -58,6 +60,7 @@ fn tiny_model(name: &str) -> PathBuf {
         act_negatives: None,
         act_permutation: false,
         schedule_scale: 1.0,
+        lr_scale: 1.0,
         encoder_fingerprint: None,
     };
     Trainer::new(state, &candle_core::Device::Cpu)
@@ -175,6 +178,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
         frame: &frame,
         goal: &goal,
         state: None,
+        odometry: None,
     });
     let Decision::Plan(plan) = d else {
         panic!("expected a plan, got {d:?}")

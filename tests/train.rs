@@ -81,6 +81,13 @@ fn train_resume_and_mcr_from_base() {
     assert_eq!(l.iter().map(|x| x.step).collect::<Vec<_>>(), vec![1, 2, 3]);
     assert!(l.iter().all(|x| x.loss.is_finite() && x.k == 2));
     assert!(l[1].val_loss.is_some(), "validation loss every 2 steps");
+    // The diagnostics are on fixed windows: the copy-last reference does not move.
+    let d: Vec<_> = l.iter().filter_map(|x| x.diagnostics).collect();
+    assert!(
+        d.len() >= 2
+            && d.iter()
+                .all(|x| x.k == 8 && x.copy_last_loss == d[0].copy_last_loss)
+    );
     assert!(
         base.join("checkpoint/weights.safetensors").exists() && base.join("config.json").exists()
     );
@@ -124,7 +131,7 @@ fn train_resume_and_mcr_from_base() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let l = log(&mcr);
     assert_eq!((l[0].k, l[0].phase), (8, 4));
-    assert!((l[0].lr - 1e-5).abs() < 1e-12);
+    assert!((l[0].lr - wmnav_planner::wm::recipe::CPU_MCR_LR).abs() < 1e-12);
 }
 
 #[test]
@@ -180,4 +187,86 @@ fn bad_input_is_named() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// A trained model must use its actions: a small predictor trained for a few
+/// hundred steps on a tiny recorded dataset (privileged pose features, so
+/// no image encoder is needed) moves its predictions with the action
+/// sequence, and does worse under shuffled actions; the untrained one
+/// (AdaLN-Zero, delta output at zero) does neither.
+#[test]
+fn a_trained_model_uses_its_actions() {
+    use candle_core::Device;
+    use wmnav::train::FeatureWindows;
+    use wmnav_planner::wm::config::{ActionNorm, PredictorConfig, PredictorKind};
+    use wmnav_planner::wm::diagnostics::diagnose;
+    use wmnav_planner::wm::optim::AdamWConfig;
+    use wmnav_planner::wm::recipe::{Preset, Recipe};
+    use wmnav_planner::wm::trainer::{Trainer, TrainerState};
+
+    let d = temp("data-actions");
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 4, 4, 30, 3);
+    cfg.camera.width = 32;
+    cfg.camera.height = 32;
+    record(&cfg, &d, false).unwrap();
+    let ds = Dataset::open(&d).unwrap();
+    wmnav::features::encode_poses(&ds, false).unwrap();
+    let split = |s| FeatureWindows::load(&ds, "pose", s, (2, 2), 4).unwrap();
+    let mut train = split(wmnav::record::Split::Train);
+    // Held-out windows where there are any (the split of 4 scenes may leave val empty).
+    let held = [wmnav::record::Split::Val, wmnav::record::Split::Test]
+        .into_iter()
+        .map(split)
+        .find(|w| !w.is_empty())
+        .unwrap();
+    // Judged at the horizon it was trained on (the first phase of the curriculum, K = 2).
+    let val = held.fixed_windows(32, 2).unwrap().unwrap();
+    let state = TrainerState {
+        recipe: Recipe::Base,
+        preset: Preset::Cpu,
+        config: PredictorConfig {
+            kind: PredictorKind::AdaLn,
+            feat_dim: train.dim(),
+            grid: (2, 2),
+            context: 4,
+            dim: 32,
+            depth: 2,
+            heads: 2,
+            mlp_ratio: 2,
+            action_embed: 10,
+            delta: true,
+            action_norm: Some(ActionNorm::measure(&train.actions())),
+        },
+        optimizer: AdamWConfig::default(),
+        step: 0,
+        seed: 1,
+        encoder: "pose".into(),
+        act_negatives: None,
+        act_permutation: false,
+        schedule_scale: 1.0,
+        lr_scale: 1.0,
+        encoder_fingerprint: None,
+    };
+    let mut t = Trainer::new(state, &Device::Cpu).unwrap();
+    let seen = train.fixed_windows(32, 2).unwrap().unwrap();
+    let before = diagnose(t.model(), &val, 0.5).unwrap();
+    for _ in 0..300 {
+        t.train_step(&mut train).unwrap().unwrap();
+    }
+    let after = diagnose(t.model(), &val, 0.5).unwrap();
+    const THRESHOLD: f64 = 0.25;
+    assert!(
+        before.action_sensitivity < THRESHOLD,
+        "untrained: {before:?}"
+    );
+    assert!(after.action_sensitivity > THRESHOLD, "trained: {after:?}");
+    assert!(
+        after.shuffle_penalty() > 0.05,
+        "shuffled actions barely hurt: {after:?}"
+    );
+    eprintln!("untrained {before:?}\ntrained {after:?}");
+    // It learned the dynamics of what it saw: below copying the last frame.
+    let fit = diagnose(t.model(), &seen, 0.5).unwrap();
+    eprintln!("training windows {fit:?}");
+    assert!(fit.gain_over_copy() > 0.2, "{fit:?}");
 }

@@ -105,6 +105,9 @@ pub struct CemPlan {
     pub cost: f64,
     /// Per iteration, the mean cost of the elites (falls as CEM converges).
     pub elite_costs: Vec<f64>,
+    /// Standard deviation of the cost over the first iteration's candidates:
+    /// how much the cost tells the prior's samples apart.
+    pub first_spread: f64,
 }
 
 /// A CEM planner with its warm-start memory.
@@ -154,13 +157,17 @@ impl Cem {
         let mut std = vec![(p.v_std, p.omega_std); h];
         let mut elite_costs = Vec::with_capacity(c.iterations);
         let mut best: (f64, Vec<(f64, f64)>) = (f64::INFINITY, mean.clone());
-        for _ in 0..c.iterations {
+        let mut first_spread = 0.0;
+        for it in 0..c.iterations {
             let seqs: Vec<Vec<(f64, f64)>> = (0..c.samples)
                 .map(|_| p.sample_around(rng, &mean, &std))
                 .collect();
             let actions: Vec<Vec<Action>> = seqs.iter().map(|s| to_actions(s, p.dt)).collect();
             let costs = cost(&actions)?;
             assert_eq!(costs.len(), seqs.len(), "one cost per candidate");
+            if it == 0 {
+                first_spread = mean_std(costs.iter().copied()).1;
+            }
             let mut order: Vec<usize> = (0..seqs.len()).collect();
             order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
             let elites = &order[..c.elites];
@@ -179,6 +186,7 @@ impl Cem {
             velocities: best.1,
             cost: best.0,
             elite_costs,
+            first_spread,
         })
     }
 }

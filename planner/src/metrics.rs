@@ -176,3 +176,37 @@ mod tests {
         assert_eq!(m.samples, 3);
     }
 }
+
+/// A percentile-bootstrap 95 % interval of the mean of `values`
+/// (`resamples` resamples with replacement, seeded); (NaN, NaN) when empty.
+pub fn bootstrap_mean_ci(values: &[f64], resamples: usize, seed: u64) -> (f64, f64) {
+    use rand::{RngExt, SeedableRng};
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xb007);
+    let n = values.len();
+    let mut means: Vec<f64> = (0..resamples.max(1))
+        .map(|_| (0..n).map(|_| values[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((q * (means.len() - 1) as f64).round() as usize).min(means.len() - 1)];
+    (at(0.025), at(0.975))
+}
+
+#[cfg(test)]
+mod bootstrap_tests {
+    use super::*;
+
+    #[test]
+    fn the_bootstrap_interval_holds_the_mean_and_narrows_with_more_samples() {
+        let few: Vec<f64> = (0..20).map(|i| (i % 5) as f64).collect();
+        let many: Vec<f64> = (0..500).map(|i| (i % 5) as f64).collect();
+        let (a, b) = bootstrap_mean_ci(&few, 1000, 1);
+        let (c, d) = bootstrap_mean_ci(&many, 1000, 1);
+        assert!(a < 2.0 && 2.0 < b && c < 2.0 && 2.0 < d);
+        assert!(d - c < (b - a) / 2.0, "[{a}, {b}] vs [{c}, {d}]");
+        assert_eq!(bootstrap_mean_ci(&few, 1000, 1), (a, b), "seeded");
+        assert!(bootstrap_mean_ci(&[], 10, 0).0.is_nan());
+    }
+}

@@ -274,6 +274,8 @@ fn no_gradient_reaches_the_encoder_during_world_model_training() {
         grid: (4, 4),
         context: 4,
         action_embed: 10,
+        delta: false,
+        action_norm: None,
     };
     let varmap = candle_nn::VarMap::new();
     let model = wmnav_planner::latent_planner::build(

@@ -68,6 +68,8 @@ fn state(recipe: Recipe) -> TrainerState {
             heads: 2,
             mlp_ratio: 2,
             action_embed: 10,
+            delta: false,
+            action_norm: None,
         },
         optimizer: AdamWConfig::default(),
         step: 0,
@@ -76,6 +78,7 @@ fn state(recipe: Recipe) -> TrainerState {
         act_negatives: Some(3),
         act_permutation: false,
         schedule_scale: 1.0,
+        lr_scale: 1.0,
         encoder_fingerprint: None,
     }
 }
@@ -116,9 +119,11 @@ fn act_with_temporal_permutation_negatives_trains() {
     let mut s = state(Recipe::Act);
     s.act_permutation = true;
     let mut t = Trainer::new(s, &Device::Cpu).unwrap();
-    t.set_step(150);
+    // The first step of the cpu schedule's second phase (K = 4), past the 100-step warm-up.
+    let second = wmnav_planner::wm::recipe::schedule(Recipe::Act, Preset::Cpu)[0].steps;
+    assert!(second > 100);
+    t.set_step(second);
     let log = t.train_step(&mut Synthetic).unwrap().unwrap();
-    // Step 150 of the cpu schedule is in its second phase (K = 4), past the 100-step warm-up.
     assert!(log.loss.is_finite() && log.k == 4, "{log:?}");
 }
 

@@ -23,6 +23,8 @@ fn tiny(kind: PredictorKind) -> PredictorConfig {
         heads: 2,
         mlp_ratio: 2,
         action_embed: 10,
+        delta: false,
+        action_norm: None,
     }
 }
 

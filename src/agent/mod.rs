@@ -53,6 +53,9 @@ pub struct Observation<'a> {
     pub goal: &'a RgbImage,
     /// The true state, for privileged agents only.
     pub state: Option<PrivilegedState>,
+    /// The body-frame displacement the robot's odometry measured over the
+    /// previous step (seeded noise; not the true motion); None at step 0.
+    pub odometry: Option<Action>,
 }
 
 /// An agent's answer.

@@ -7,8 +7,12 @@
 //!
 //! Before C frames have been seen, the context repeats the first frame with
 //! idle actions between the copies (the robot stood still before the
-//! episode). The actions in the context are the ones the agent commanded;
-//! it is not told what the executor did with them.
+//! episode; training pads its windows at the start of a trajectory the
+//! same way). The actions in the context are the displacements the robot's
+//! odometry measured over each step (seeded noise, as on a real robot),
+//! as the recorder stores them, not the commands: the guarded executor
+//! scales or blocks commands and the acceleration limits shorten them.
+//! Without odometry (a caller that gives none) the commanded action stands in.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -23,7 +27,7 @@ use wmnav_planner::{Action, CemConfig, CemPlan, LatentPlanner, UnicyclePrior, Wo
 use wmnav_renderer::RgbImage;
 
 use super::{Agent, Decision, EpisodeStart, Observation};
-use crate::train::pool_grid;
+use crate::model_inputs::{pool_grid, to_cache_precision};
 
 /// Settings of the `wm` agent.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -149,7 +153,8 @@ pub fn load_model(dir: &Path, weights: Option<&Path>) -> Result<Arc<LoadedModel>
 }
 
 /// Encodes images with the model's encoder and pools them to its grid:
-/// `[N, D]` per image.
+/// `[N, D]` per image, rounded to the feature cache's precision (f16) as
+/// training saw them (`model_inputs`).
 pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Result<Vec<Tensor>> {
     let Some(first) = images.first() else {
         return Ok(Vec::new());
@@ -169,39 +174,14 @@ pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Resu
     let values = f.tokens.flatten_all()?.to_vec1::<f32>()?;
     (0..b)
         .map(|i| {
-            let pooled = pool_grid(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
+            let mut pooled = pool_grid(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
+            to_cache_precision(&mut pooled);
             Tensor::from_vec(pooled, (grid.0 * grid.1, d), &Device::Cpu)
         })
         .collect()
 }
 
-/// The context tensors `[1, C, N, D]` and `[1, C - 1, 4]` from the frames
-/// seen so far (oldest first) and the actions between them; fewer than C
-/// frames are padded by repeating the first with idle actions.
-pub fn context_tensors(
-    frames: &[Tensor],
-    actions: &[Action],
-    c: usize,
-) -> candle_core::Result<(Tensor, Tensor)> {
-    assert!(!frames.is_empty() && actions.len() + 1 == frames.len());
-    let mut fs: Vec<Tensor> = Vec::with_capacity(c);
-    let mut acts: Vec<Action> = Vec::with_capacity(c - 1);
-    let pad = c.saturating_sub(frames.len());
-    for _ in 0..pad {
-        fs.push(frames[0].clone());
-        acts.push(Action::IDLE);
-    }
-    let start = frames.len().saturating_sub(c);
-    fs.extend(frames[start..].iter().cloned());
-    acts.extend(actions[start..].iter().copied());
-    let ctx = Tensor::stack(&fs, 0)?.unsqueeze(0)?;
-    let v: Vec<f32> = acts
-        .iter()
-        .flat_map(|a| a.to_array().map(|x| x as f32))
-        .collect();
-    let past = Tensor::from_vec(v, (1, c - 1, 4), &Device::Cpu)?;
-    Ok((ctx, past))
-}
+pub use crate::model_inputs::context_tensors;
 
 /// The world-model agent.
 pub struct WmAgent {
@@ -242,6 +222,10 @@ impl WmAgent {
 
     fn decide(&mut self, obs: &Observation<'_>) -> candle_core::Result<Decision> {
         let c = self.loaded.model.config().context;
+        // What the previous step actually did, as the training data records it.
+        if let (Some(last), Some(odo)) = (self.actions.last_mut(), obs.odometry) {
+            *last = odo;
+        }
         if self.goal.is_none() {
             let mut both = encode_pooled(&self.loaded, &[obs.goal, obs.frame])?;
             self.frames.push(both.pop().expect("two images"));

@@ -107,6 +107,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     act_negatives: if preset == Preset::Cpu { Some(7) } else { None },
                     act_permutation: false,
                     schedule_scale: 1.0,
+                    lr_scale: 1.0,
                     encoder_fingerprint: None,
                 };
                 let mut t = Trainer::new(state, &Device::Cpu)?;

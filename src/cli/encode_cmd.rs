@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use wmnav::features::{cache_dir, encode_dataset, pooled, read_features};
+use wmnav::features::{cache_dir, encode_dataset, encode_poses, pooled, read_features};
 use wmnav::probe::{probe, ProbeFrame, ProbeRow};
 use wmnav::record::{Dataset, Split};
 use wmnav_planner::encoder::load_encoder;
@@ -13,7 +13,8 @@ use super::InputError;
 
 #[derive(Args, Debug)]
 pub struct EncodeArgs {
-    /// Encoder: pixels, random-vit, tiny-dino or dinov2-vits14.
+    /// Encoder: pixels, random-vit, tiny-dino or dinov2-vits14; or the
+    /// privileged `pose` (features of the recorded true poses, for diagnosis).
     #[arg(long)]
     encoder: String,
     /// Dataset folder written by `wmnav record`.
@@ -54,6 +55,18 @@ pub struct ProbeArgs {
 
 pub fn encode(a: EncodeArgs) -> anyhow::Result<ExitCode> {
     let ds = Dataset::open(&a.data)?;
+    if a.encoder == "pose" {
+        let s = encode_poses(&ds, true)?;
+        println!(
+            "wrote privileged pose features of {} trajectories ({} already cached), {} frames in {:.1} s into {}",
+            s.written,
+            s.skipped,
+            s.frames,
+            s.seconds,
+            cache_dir(&a.data, "pose").display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     let enc = load_encoder(&a.encoder, a.weights.as_deref(), &candle_core::Device::Cpu)
         .map_err(|e| InputError(e.to_string()))?;
     let s = encode_dataset(&ds, enc.as_ref(), a.batch, true)?;

@@ -43,9 +43,10 @@ pub struct OfflineArgs {
     /// Output folder (offline.json, offline.md, plots/).
     #[arg(long)]
     out: PathBuf,
-    /// Add a row of plans drawn from CEM's unicycle prior (no model), the lower bound.
-    #[arg(long)]
-    random: bool,
+    /// Add the control rows (one draw from CEM's prior, straight ahead,
+    /// CEM on a null cost) and the privileged end-point-arc reference.
+    #[arg(long, alias = "random")]
+    controls: bool,
 }
 
 pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
@@ -62,7 +63,7 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
         cem: CemConfig::default(),
         plot: a.plot,
         out: a.out.clone(),
-        random_row: a.random,
+        controls: a.controls,
     })?;
     print!("{}", wmnav::offline::markdown(&report));
     println!("written: {}", a.out.join("offline.md").display());

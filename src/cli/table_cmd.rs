@@ -61,7 +61,7 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
             cem: CemConfig::default(),
             plot: a.plot,
             out: PathBuf::new(),
-            random_row: true,
+            controls: true,
         },
         suite: a.suite,
         shard: a.shard,

@@ -39,7 +39,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Validation loss every N steps.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 100)]
     val_every: usize,
     /// Checkpoint every N steps.
     #[arg(long, default_value_t = 100)]
@@ -53,6 +53,19 @@ pub struct TrainArgs {
     /// Multiply every phase's steps (e.g. 5 for a longer run than the preset's).
     #[arg(long, default_value_t = 1.0)]
     schedule_scale: f64,
+    /// Multiply every phase's learning rate (for sweeps; saved with the run).
+    #[arg(long, default_value_t = 1.0)]
+    lr_scale: f64,
+    /// What the AdaLN predictor outputs: `delta` (the change from the last
+    /// frame, starting as a copy of it) or `absolute` (the features, as the paper).
+    #[arg(long, default_value = "delta", value_parser = ["delta", "absolute"])]
+    predict: String,
+    /// Standardise the action inputs by the training split's mean and std (`on`) or feed them raw (`off`).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    action_norm: String,
+    /// Windows of the fixed validation set the diagnostics are computed on.
+    #[arg(long, default_value_t = 64)]
+    val_windows: usize,
 }
 
 pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
@@ -72,6 +85,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         return Err(InputError(format!(
             "--schedule-scale {}: must be a positive number",
             a.schedule_scale
+        ))
+        .into());
+    }
+    if !(a.lr_scale > 0.0 && a.lr_scale.is_finite()) {
+        return Err(InputError(format!(
+            "--lr-scale {}: must be a positive number",
+            a.lr_scale
         ))
         .into());
     }
@@ -100,6 +120,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         max_steps: a.max_steps,
         act_permutation,
         schedule_scale: a.schedule_scale,
+        lr_scale: a.lr_scale,
+        delta: a.predict == "delta",
+        action_norm: a.action_norm == "on",
+        val_windows: a.val_windows.max(1),
         progress: true,
     };
     let steps = train(&opts)?;

@@ -107,8 +107,19 @@ pub fn run_episode(
     let (mut collisions, mut blocked_steps, mut path_length) = (0u32, 0u32, 0.0);
     let limit = episode.step_limit();
     let mut end = EndReason::StepLimit;
+    let odo_pose = |sim: &SimWorld| {
+        let o = sim.odometry();
+        [o.x, o.y, o.yaw]
+    };
+    let mut last_odometry = odo_pose(&sim);
     for step in 0..limit {
         let pose = sim.pose();
+        let odometry = (step > 0).then(|| {
+            let now = odo_pose(&sim);
+            let a = wmnav_planner::se2::relative_action(last_odometry, now);
+            last_odometry = now;
+            a
+        });
         let t = Instant::now();
         let mut frame = renderer.render_view(ViewPose::new(pose.x, pose.y, pose.yaw), &cam)?;
         if let Some(n) = settings.noise {
@@ -124,6 +135,7 @@ pub fn run_episode(
             frame: &frame,
             goal: &goal_image,
             state: privileged.then_some(PrivilegedState { pose, goal }),
+            odometry,
         });
         agent_s += t.elapsed().as_secs_f64();
         if keep_frames {

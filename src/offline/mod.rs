@@ -5,6 +5,17 @@
 //! action sequence, the Spearman correlation between the trajectory's
 //! deviation from the recorded one and the model's planning cost (a
 //! monotone cost, correlation 1, is the paper's thesis).
+//!
+//! Beside the models, control rows that any learned model must beat (one
+//! draw from CEM's prior, the prior's mean motion straight ahead, CEM on a
+//! null cost) and a privileged reference (the one constant-speed arc that
+//! ends at the recorded end point). Every column has a bootstrap 95 %
+//! interval over the windows, whose per-window figures are kept. Each model
+//! also gets the world-model diagnostics on fixed K = 8 windows of the split
+//! (`wm::diagnostics`) and two CEM figures: the spread of the cost over the
+//! first iteration's candidates, and how often CEM's plan is cheaper under
+//! the model than the recorded actions (if it is, the cost landscape is
+//! wrong about the data; if not, the search falls short).
 
 pub mod plots;
 
@@ -20,16 +31,20 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::latent_planner::{model_name, plan_costs};
-use wmnav_planner::metrics::{mean_errors, spearman, trajectory_errors, MeanErrors};
+use wmnav_planner::metrics::{
+    bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
+};
 use wmnav_planner::se2::{dead_reckon, relative_action};
+use wmnav_planner::unicycle_prior::gaussian;
+use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
 use wmnav_planner::wm::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO};
-use wmnav_planner::{Action, CemConfig, LatentPlanner, Waypoint, WorldModel};
+use wmnav_planner::{Action, Cem, CemConfig, LatentPlanner, Waypoint, WorldModel};
 
-use crate::features::{cache_dir, read_features};
 use crate::input_error::InputError;
 use crate::machine::MachineInfo;
+use crate::model_inputs::{context_tensors, load_pooled_split, PooledSplit};
 use crate::record::{Dataset, Split, Trajectory};
-use crate::train::pool_grid;
+use crate::train::{FeatureWindows, VAL_K};
 
 /// Noise scales of the perturbed sequences of the monotonicity diagnostic
 /// (the MCR scales 0.05 / 0.15 / 0.35 and three more), two draws each.
@@ -56,8 +71,49 @@ pub struct OfflineOptions {
     pub plot: usize,
     /// Output folder.
     pub out: PathBuf,
-    /// Add a `random` row: plans drawn from CEM's unicycle prior (no model).
-    pub random_row: bool,
+    /// Add the control rows (one prior draw, straight ahead, null-cost CEM)
+    /// and the privileged end-point-arc reference.
+    pub controls: bool,
+}
+
+/// What a row is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RowKind {
+    /// A trained world model planning with CEM.
+    Model,
+    /// A control that uses no model: a learned model must beat it.
+    Control,
+    /// A privileged reference (reads the recorded end point).
+    Reference,
+}
+
+/// Bootstrap 95 % intervals of a row's columns.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Intervals {
+    /// AOE, degrees.
+    pub aoe: (f64, f64),
+    /// MAOE, degrees.
+    pub maoe: (f64, f64),
+    /// ADE, m.
+    pub ade: (f64, f64),
+    /// MADE, m.
+    pub made: (f64, f64),
+    /// Cost monotonicity (models only).
+    pub cost_monotonicity: Option<(f64, f64)>,
+}
+
+/// One window's figures of one row.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowFigures {
+    /// Scene, trajectory index and current frame of the window.
+    pub window: String,
+    /// Errors of the plan.
+    pub errors: TrajectoryErrors,
+    /// Spearman(deviation, cost) over the perturbed sequences (models only).
+    pub monotonicity: Option<f64>,
+    /// Whether CEM's plan costs less under the model than the recorded actions.
+    pub cem_beats_recorded: Option<bool>,
 }
 
 /// One model's figures.
@@ -71,15 +127,75 @@ pub struct ModelOffline {
     pub recipe: String,
     /// Encoder.
     pub encoder: String,
+    /// Model, control or reference.
+    pub kind: RowKind,
+    /// Whether the row reads the true state (the `pose` encoder, the end-point arc).
+    pub privileged: bool,
     /// AOE / MAOE (degrees), ADE / MADE (m), averaged over windows.
     pub errors: MeanErrors,
+    /// Their bootstrap 95 % intervals.
+    pub intervals: Intervals,
     /// Mean over windows of Spearman(deviation, cost) over the perturbed
     /// sequences (None for the random row, which has no cost).
     pub cost_monotonicity: Option<f64>,
     /// Fraction of windows where the recorded sequence gets the lowest cost of all perturbed ones.
     pub recorded_cheapest: Option<f64>,
+    /// Fraction of windows where CEM's plan costs less under the model than the recorded actions.
+    pub cem_beats_recorded: Option<f64>,
+    /// Mean over windows of the cost's standard deviation over CEM's first-iteration candidates.
+    pub cost_spread: Option<f64>,
+    /// The world-model diagnostics on fixed K = 8 windows of the split.
+    pub diagnostics: Option<Diagnostics>,
     /// Median seconds per CEM plan.
     pub seconds_per_plan: f64,
+    /// Every window's figures.
+    pub per_window: Vec<WindowFigures>,
+}
+
+/// Bootstrap resamples of the intervals.
+const RESAMPLES: usize = 2000;
+
+impl ModelOffline {
+    /// A row from per-window figures.
+    fn from_windows(
+        (model, name, recipe, encoder): (String, String, String, String),
+        (kind, privileged): (RowKind, bool),
+        per_window: Vec<WindowFigures>,
+        seed: u64,
+    ) -> Self {
+        let errs: Vec<TrajectoryErrors> = per_window.iter().map(|w| w.errors).collect();
+        let ci = |v: Vec<f64>| bootstrap_mean_ci(&v, RESAMPLES, seed);
+        let rhos: Vec<f64> = per_window.iter().filter_map(|w| w.monotonicity).collect();
+        let beats: Vec<bool> = per_window
+            .iter()
+            .filter_map(|w| w.cem_beats_recorded)
+            .collect();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        ModelOffline {
+            model,
+            name,
+            recipe,
+            encoder,
+            kind,
+            privileged,
+            errors: mean_errors(&errs),
+            intervals: Intervals {
+                aoe: ci(errs.iter().filter_map(|e| e.aoe).collect()),
+                maoe: ci(errs.iter().filter_map(|e| e.maoe).collect()),
+                ade: ci(errs.iter().map(|e| e.ade).collect()),
+                made: ci(errs.iter().map(|e| e.made).collect()),
+                cost_monotonicity: (!rhos.is_empty()).then(|| ci(rhos.clone())),
+            },
+            cost_monotonicity: (!rhos.is_empty()).then(|| mean(&rhos)),
+            recorded_cheapest: None,
+            cem_beats_recorded: (!beats.is_empty())
+                .then(|| beats.iter().filter(|b| **b).count() as f64 / beats.len() as f64),
+            cost_spread: None,
+            diagnostics: None,
+            seconds_per_plan: 0.0,
+            per_window,
+        }
+    }
 }
 
 /// The whole evaluation.
@@ -100,9 +216,6 @@ pub struct OfflineReport {
     /// One row per model.
     pub models: Vec<ModelOffline>,
 }
-
-/// A trajectory's features pooled to a grid: values `[frames][N * D]`, N, D.
-type PooledTrajectory = (Vec<f32>, usize, usize);
 
 /// A window: trajectory index and its current (last context) frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -191,36 +304,14 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     }
     all.shuffle(&mut ChaCha8Rng::seed_from_u64(opts.seed ^ 0x0ff1));
     all.truncate(opts.windows.max(1));
-    // Features per (encoder, grid), pooled once.
-    let mut feats: HashMap<(String, (usize, usize)), Vec<PooledTrajectory>> = HashMap::new();
+    // Features per (encoder, grid), pooled once, as training pools them.
+    let mut feats: HashMap<(String, (usize, usize)), PooledSplit> = HashMap::new();
     for m in &models {
         let key = (m.state.encoder.clone(), m.config().grid);
-        if feats.contains_key(&key) {
-            continue;
+        if !feats.contains_key(&key) {
+            let split = load_pooled_split(&ds, &key.0, opts.split, key.1)?;
+            feats.insert(key, split);
         }
-        let dir = cache_dir(&ds.root, &key.0);
-        let mut per = Vec::with_capacity(trajs.len());
-        for t in &manifest.trajectories {
-            let shard = dir.join(&t.file);
-            if !shard.exists() {
-                return Err(InputError(format!(
-                    "{}: no cached {} features; run `wmnav encode --encoder {} --data {}`",
-                    shard.display(),
-                    key.0,
-                    key.0,
-                    ds.root.display()
-                ))
-                .into());
-            }
-            let (fm, values) = read_features(&shard)?;
-            let n_src = fm.grid.0 * fm.grid.1 * fm.dim;
-            let pooled: Vec<f32> = values
-                .chunks(n_src)
-                .flat_map(|f| pool_grid(f, fm.grid, fm.dim, key.1))
-                .collect();
-            per.push((pooled, key.1 .0 * key.1 .1, fm.dim));
-        }
-        feats.insert(key, per);
     }
     let plotted = opts.plot.min(all.len());
     let mut plot_windows: Vec<PlotWindow> = all[..plotted]
@@ -228,7 +319,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         .map(|w| {
             let t = &trajs[w.traj];
             PlotWindow {
-                caption: format!("{} #{} frame {}", t.meta.scene, t.meta.index, w.current),
+                caption: window_label(t, w),
                 start: frame_of(t, w.current),
                 goal: frame_of(t, w.current + k),
                 truth: truth_waypoints(t, w.current, k),
@@ -257,42 +348,36 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
                 .expect("template"),
         );
         bar.set_message(name.clone());
-        let mut errs = Vec::with_capacity(all.len());
-        let mut rhos = Vec::with_capacity(all.len());
+        let mut per_window = Vec::with_capacity(all.len());
         let mut cheapest = 0usize;
+        let mut spreads = Vec::with_capacity(all.len());
         let mut times = Vec::with_capacity(all.len());
         let mut landscape = Landscape::new();
         for (wi, w) in all.iter().enumerate() {
             let t = &trajs[w.traj];
-            let (values, n, d) = &per[w.traj];
-            let frame = |i: usize| -> candle_core::Result<Tensor> {
-                Tensor::from_vec(
-                    values[i * n * d..(i + 1) * n * d].to_vec(),
-                    (*n, *d),
-                    &device,
-                )
-            };
-            let ctx_frames: Vec<Tensor> = (w.current + 1 - mc..=w.current)
-                .map(frame)
+            let win = per
+                .window_at(w.traj, w.current, mc, k)
+                .expect("window fits");
+            // The context as the agent builds it: frames and the actions between them.
+            let nd = per.frame_len();
+            let frames: Vec<Tensor> = win
+                .context
+                .chunks(nd)
+                .map(|f| Tensor::from_vec(f.to_vec(), (per.n, per.d), &device))
                 .collect::<candle_core::Result<_>>()?;
-            let ctx = Tensor::stack(&ctx_frames, 0)?.unsqueeze(0)?;
-            let past: Vec<f32> = (w.current + 1 - mc..w.current)
-                .flat_map(|i| t.actions[i])
-                .collect();
-            let past = Tensor::from_vec(past, (1, mc - 1, 4), &device)?;
-            let goal = frame(w.current + k)?;
+            let past: Vec<Action> = win.past.iter().map(|a| action_of(*a)).collect();
+            let (ctx, past) = context_tensors(&frames, &past, mc)?;
+            let goal = per.frame(w.traj, w.current + k)?;
             let mut planner = LatentPlanner::new(opts.cem)?;
             let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
             let t0 = Instant::now();
             let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
             times.push(t0.elapsed().as_secs_f64());
+            spreads.push(plan.first_spread);
             let pred = dead_reckon(&plan.actions);
             let truth = truth_waypoints(t, w.current, k);
-            errs.push(trajectory_errors(&pred, &truth));
             // Cost monotonicity over perturbations of the recorded sequence.
-            let gt: Vec<Action> = (w.current..w.current + k)
-                .map(|i| action_of(t.actions[i]))
-                .collect();
+            let gt: Vec<Action> = win.plan.iter().map(|a| action_of(*a)).collect();
             let mut seqs = vec![gt.clone()];
             for &s in &MONOTONICITY_SIGMAS {
                 for _ in 0..2 {
@@ -301,10 +386,15 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
             }
             let dev: Vec<f64> = seqs.iter().map(|p| trajectory_distance(p, &gt)).collect();
             let cost = plan_costs(m.predictor.as_ref(), &ctx, &past, &goal, &seqs)?;
-            rhos.push(spearman(&dev, &cost));
             if cost[1..].iter().all(|&x| x > cost[0]) {
                 cheapest += 1;
             }
+            per_window.push(WindowFigures {
+                window: window_label(t, w),
+                errors: trajectory_errors(&pred, &truth),
+                monotonicity: Some(spearman(&dev, &cost)),
+                cem_beats_recorded: Some(plan.cost < cost[0]),
+            });
             if wi < plotted {
                 plot_windows[wi].plans.push(pred);
                 landscape.extend(dev.iter().copied().zip(cost.iter().map(|c| c - cost[0])));
@@ -313,39 +403,30 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         }
         bar.finish_and_clear();
         landscapes.push(landscape);
-        rows.push(ModelOffline {
-            model: opts.models[mi].display().to_string(),
-            name,
-            recipe: m.state.recipe.to_string(),
-            encoder: m.state.encoder.clone(),
-            errors: mean_errors(&errs),
-            cost_monotonicity: Some(rhos.iter().sum::<f64>() / rhos.len() as f64),
-            recorded_cheapest: Some(cheapest as f64 / all.len() as f64),
-            seconds_per_plan: crate::bench::stats::median(times),
-        });
+        let diagnostics =
+            FeatureWindows::load(&ds, &m.state.encoder, opts.split, m.config().grid, mc)?
+                .fixed_windows(opts.windows.max(1), VAL_K)?
+                .map(|b| diagnose(m.predictor.as_ref(), &b, opts.cem.prior.dt))
+                .transpose()?;
+        let mut row = ModelOffline::from_windows(
+            (
+                opts.models[mi].display().to_string(),
+                name,
+                m.state.recipe.to_string(),
+                m.state.encoder.clone(),
+            ),
+            (RowKind::Model, m.state.encoder == "pose"),
+            per_window,
+            opts.seed,
+        );
+        row.recorded_cheapest = Some(cheapest as f64 / all.len() as f64);
+        row.cost_spread = Some(spreads.iter().sum::<f64>() / spreads.len() as f64);
+        row.diagnostics = diagnostics;
+        row.seconds_per_plan = crate::bench::stats::median(times);
+        rows.push(row);
     }
-    if opts.random_row {
-        let prior = opts.cem.prior;
-        let errs: Vec<_> = all
-            .iter()
-            .enumerate()
-            .map(|(wi, w)| {
-                let mut rng =
-                    ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
-                let pred = dead_reckon(&prior.sample(&mut rng, k));
-                trajectory_errors(&pred, &truth_waypoints(&trajs[w.traj], w.current, k))
-            })
-            .collect();
-        rows.push(ModelOffline {
-            model: "-".into(),
-            name: "random".into(),
-            recipe: "-".into(),
-            encoder: "-".into(),
-            errors: mean_errors(&errs),
-            cost_monotonicity: None,
-            recorded_cheapest: None,
-            seconds_per_plan: 0.0,
-        });
+    if opts.controls {
+        rows.extend(control_rows(opts, &trajs, &all));
     }
     let report = OfflineReport {
         machine: MachineInfo::detect(),
@@ -389,6 +470,84 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     Ok(report)
 }
 
+fn window_label(t: &Trajectory, w: &WindowRef) -> String {
+    format!("{} #{} frame {}", t.meta.scene, t.meta.index, w.current)
+}
+
+/// The rows that use no model: one draw from CEM's prior (`random`), the
+/// prior's mean motion (`straight`), CEM on a null cost (a fixed random
+/// linear function of the candidates' actions, drawn per window), and the
+/// privileged `end-point arc`: the one constant-speed arc that ends at the
+/// recorded end point after K steps.
+fn control_rows(
+    opts: &OfflineOptions,
+    trajs: &[Trajectory],
+    all: &[WindowRef],
+) -> Vec<ModelOffline> {
+    let k = opts.cem.horizon;
+    let prior = opts.cem.prior;
+    let figures = |plan: &dyn Fn(usize, &WindowRef) -> Vec<Action>| -> Vec<WindowFigures> {
+        all.iter()
+            .enumerate()
+            .map(|(wi, w)| {
+                let t = &trajs[w.traj];
+                WindowFigures {
+                    window: window_label(t, w),
+                    errors: trajectory_errors(
+                        &dead_reckon(&plan(wi, w)),
+                        &truth_waypoints(t, w.current, k),
+                    ),
+                    monotonicity: None,
+                    cem_beats_recorded: None,
+                }
+            })
+            .collect()
+    };
+    let rng_of =
+        |wi: usize| ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
+    let random = figures(&|wi, _| prior.sample(&mut rng_of(wi), k));
+    let straight = figures(&|_, _| vec![Action::from_unicycle(prior.v_mean, 0.0, prior.dt); k]);
+    let null = figures(&|wi, _| {
+        let mut rng = rng_of(wi);
+        let w: Vec<f64> = (0..k * 4).map(|_| gaussian(&mut rng)).collect();
+        let mut cem = Cem::new(opts.cem).expect("validated");
+        cem.plan(&mut rng, |plans: &[Vec<Action>]| -> Result<Vec<f64>, ()> {
+            Ok(plans
+                .iter()
+                .map(|p| {
+                    p.iter()
+                        .flat_map(|a| a.to_array())
+                        .zip(&w)
+                        .map(|(x, c)| x * c)
+                        .sum()
+                })
+                .collect())
+        })
+        .expect("infallible")
+        .actions
+    });
+    let arc = figures(&|_, w| {
+        let t = &trajs[w.traj];
+        let end = relative_action(t.poses[w.current], t.poses[w.current + k]);
+        let (v, omega) = end.to_unicycle(k as f64 * prior.dt);
+        vec![Action::from_unicycle(v, omega, prior.dt); k]
+    });
+    let row = |name: &str, kind, privileged, f| {
+        ModelOffline::from_windows(
+            ("-".into(), name.into(), "-".into(), "-".into()),
+            (kind, privileged),
+            f,
+            opts.seed,
+        )
+    };
+    vec![
+        row("random", RowKind::Control, false, random),
+        row("straight", RowKind::Control, false, straight),
+        row("null-cost CEM", RowKind::Control, false, null),
+        row("end-point arc", RowKind::Reference, true, arc),
+    ]
+}
+
 /// The recorded waypoints of frames `current + 1 ..= current + k` in the robot frame at `current`.
 fn truth_waypoints(t: &Trajectory, current: usize, k: usize) -> Vec<Waypoint> {
     (1..=k)
@@ -403,29 +562,87 @@ fn truth_waypoints(t: &Trajectory, current: usize, k: usize) -> Vec<Waypoint> {
         .collect()
 }
 
-/// The table as Markdown.
+/// `value [lo, hi]` with `digits` decimals.
+pub fn with_interval(v: f64, (lo, hi): (f64, f64), digits: usize) -> String {
+    format!("{v:.digits$} [{lo:.digits$}, {hi:.digits$}]")
+}
+
+/// A row's label: its name, marked when it reads the true state.
+pub fn row_label(m: &ModelOffline) -> String {
+    if m.privileged {
+        format!("{} (privileged)", m.name)
+    } else {
+        m.name.clone()
+    }
+}
+
+/// The table as Markdown: the offline metrics with bootstrap 95 %
+/// intervals, then the world-model diagnostics of every model row.
 pub fn markdown(r: &OfflineReport) -> String {
     let mut s = format!(
-        "# Offline evaluation\n\nData `{}`, split `{}`, {} windows, K = {}, seed {}; {}.\n\n\
-         | model | recipe | AOE (deg) | MAOE (deg) | ADE (m) | MADE (m) | cost monotonicity (Spearman) | recorded cheapest | s/plan |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+        "# Offline evaluation\n\nData `{}`, split `{}`, {} windows, K = {}, seed {}; {}. \
+         Brackets: bootstrap 95 % intervals over the windows.\n\n\
+         | row | kind | recipe | encoder | AOE (deg) | MAOE (deg) | ADE (m) | MADE (m) | cost monotonicity (Spearman) | recorded cheapest | CEM plan cheaper than recorded | s/plan |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
         r.data, r.split, r.windows, r.horizon, r.seed, r.machine
     );
     for m in &r.models {
+        let kind = match m.kind {
+            RowKind::Model => "model",
+            RowKind::Control => "control",
+            RowKind::Reference => "reference",
+        };
         s += &format!(
-            "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {} | {} | {:.2} |\n",
-            m.name,
+            "| {} | {kind} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} |\n",
+            row_label(m),
             m.recipe,
-            m.errors.aoe,
-            m.errors.maoe,
-            m.errors.ade,
-            m.errors.made,
-            m.cost_monotonicity
-                .map_or("-".into(), |v| format!("{v:.3}")),
+            m.encoder,
+            with_interval(m.errors.aoe, m.intervals.aoe, 1),
+            with_interval(m.errors.maoe, m.intervals.maoe, 1),
+            with_interval(m.errors.ade, m.intervals.ade, 3),
+            with_interval(m.errors.made, m.intervals.made, 3),
+            match (m.cost_monotonicity, m.intervals.cost_monotonicity) {
+                (Some(v), Some(ci)) => with_interval(v, ci, 3),
+                _ => "-".into(),
+            },
             m.recorded_cheapest
+                .map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
+            m.cem_beats_recorded
                 .map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
             m.seconds_per_plan
         );
+    }
+    let diag: Vec<&ModelOffline> = r
+        .models
+        .iter()
+        .filter(|m| m.diagnostics.is_some())
+        .collect();
+    if !diag.is_empty() {
+        let d0 = diag[0].diagnostics.expect("filtered");
+        s += &format!(
+            "\n## World-model diagnostics\n\nRollout loss at K = {} on {} fixed windows of the split \
+             (the same windows for every model), against copying the last context frame and against \
+             the same model under actions shifted across the batch; action sensitivity: RMS change of \
+             the K-th prediction between idle, straight and turning plans over the RMS true \
+             frame-to-frame change. Cost spread: std of the cost over CEM's first-iteration candidates.\n\n\
+             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread |\n\
+             |---|---|---|---|---|---|---|---|\n",
+            d0.k, d0.windows
+        );
+        for m in diag {
+            let d = m.diagnostics.expect("filtered");
+            s += &format!(
+                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} |\n",
+                row_label(m),
+                d.loss,
+                d.copy_last_loss,
+                100.0 * d.gain_over_copy(),
+                d.shuffled_loss,
+                100.0 * d.shuffle_penalty(),
+                d.action_sensitivity,
+                m.cost_spread.map_or("-".into(), |v| format!("{v:.4}")),
+            );
+        }
     }
     s
 }

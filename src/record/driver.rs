@@ -180,6 +180,7 @@ impl<'a> NoisyDriver<'a> {
                     frame: &obs_frame,
                     goal: &obs_frame,
                     state: Some(PrivilegedState { pose, goal }),
+                    odometry: None,
                 });
                 let a = match decision {
                     Decision::Plan(p) => p.first().copied().unwrap_or(Action::IDLE),

@@ -6,55 +6,33 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use wmnav_planner::wm::config::ActionNorm;
+use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
 use wmnav_planner::wm::optim::AdamWConfig;
 use wmnav_planner::wm::recipe::{schedule_scaled, Objective, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::PredictorKind;
 
-use crate::features::{cache_dir, read_features};
 use crate::input_error::InputError;
+use crate::model_inputs::{load_pooled_split, PooledSplit};
 use crate::record::{Dataset, Split};
 
-/// Cached features of one split, pooled to a grid, with their actions.
+/// Cached features of one split, pooled to a grid, with their actions:
+/// where training windows come from ([`crate::model_inputs`] cuts them).
 pub struct FeatureWindows {
-    /// Per trajectory: features `[frames][N * D]` and actions `[frames - 1][4]`.
-    trajectories: Vec<(Vec<f32>, Vec<[f32; 4]>, usize)>,
-    n: usize,
-    d: usize,
+    split: PooledSplit,
     context: usize,
-    fingerprint: String,
 }
 
-/// Average-pools a `h x w` grid of `d`-vectors to `gh x gw` (bins by integer division).
-pub fn pool_grid(
-    src: &[f32],
-    (h, w): (usize, usize),
-    d: usize,
-    (gh, gw): (usize, usize),
-) -> Vec<f32> {
-    let mut out = vec![0f32; gh * gw * d];
-    let mut count = vec![0f32; gh * gw];
-    for y in 0..h {
-        for x in 0..w {
-            let (by, bx) = (y * gh / h, x * gw / w);
-            let o = (by * gw + bx) * d;
-            for k in 0..d {
-                out[o + k] += src[(y * w + x) * d + k];
-            }
-            count[by * gw + bx] += 1.0;
-        }
-    }
-    for (i, c) in count.iter().enumerate() {
-        for k in 0..d {
-            out[i * d + k] /= c.max(1.0);
-        }
-    }
-    out
-}
+/// Seed of the fixed validation windows: the same windows in every run, so
+/// two runs' figures are comparable.
+pub const VAL_SEED: u64 = 0x7a1;
+/// Horizon of the validation diagnostics (the K = 8, the longest of the curriculum).
+pub const VAL_K: usize = 8;
 
 impl FeatureWindows {
     /// Loads a split's cached features of `encoder`, pooled to `grid`.
@@ -65,104 +43,93 @@ impl FeatureWindows {
         grid: (usize, usize),
         context: usize,
     ) -> anyhow::Result<Self> {
-        let dir = cache_dir(&ds.root, encoder);
-        if !dir.exists() {
-            return Err(InputError(format!("{}: no feature cache for encoder {encoder:?}; run `wmnav encode --encoder {encoder} --data {}`", dir.display(), ds.root.display())).into());
-        }
-        let m = ds.manifest(split)?;
-        let mut trajectories = Vec::new();
-        let mut d = 0;
-        let mut fingerprint: Option<String> = None;
-        for t in &m.trajectories {
-            let shard = dir.join(&t.file);
-            if !shard.exists() {
-                return Err(InputError(format!("{}: missing from the cache; rerun `wmnav encode --encoder {encoder} --data {}`", shard.display(), ds.root.display())).into());
-            }
-            let (fm, values) = read_features(&shard)?;
-            anyhow::ensure!(
-                fm.encoder == encoder,
-                "{}: features of {:?}, expected {encoder:?}",
-                shard.display(),
-                fm.encoder
-            );
-            match &fingerprint {
-                None => fingerprint = Some(fm.fingerprint.clone()),
-                Some(f) if *f != fm.fingerprint => {
-                    return Err(InputError(format!(
-                        "{}: made by other {encoder} weights than the rest of the cache; rerun `wmnav encode --encoder {encoder} --data {}`",
-                        shard.display(),
-                        ds.root.display()
-                    ))
-                    .into())
-                }
-                _ => {}
-            }
-            d = fm.dim;
-            let per = fm.grid.0 * fm.grid.1 * fm.dim;
-            let pooled: Vec<f32> = values
-                .chunks(per)
-                .flat_map(|f| pool_grid(f, fm.grid, fm.dim, grid))
-                .collect();
-            let actions = ds.load(t)?.actions;
-            trajectories.push((pooled, actions, fm.frames));
-        }
         Ok(FeatureWindows {
-            trajectories,
-            n: grid.0 * grid.1,
-            d,
+            split: load_pooled_split(ds, encoder, split, grid)?,
             context,
-            fingerprint: fingerprint.unwrap_or_default(),
         })
     }
 
     /// The fingerprint of the encoder weights that made the features (empty for old caches).
     pub fn fingerprint(&self) -> &str {
-        &self.fingerprint
+        &self.split.fingerprint
     }
 
     /// Feature dimension.
     pub fn dim(&self) -> usize {
-        self.d
+        self.split.d
     }
 
     /// Trajectories loaded.
     pub fn len(&self) -> usize {
-        self.trajectories.len()
+        self.split.trajectories.len()
     }
 
     /// Whether nothing was loaded.
     pub fn is_empty(&self) -> bool {
-        self.trajectories.is_empty()
+        self.split.trajectories.is_empty()
+    }
+
+    /// Every recorded action of the split (for the action standardisation).
+    pub fn actions(&self) -> Vec<[f32; 4]> {
+        self.split
+            .trajectories
+            .iter()
+            .flat_map(|t| t.actions.iter().copied())
+            .collect()
+    }
+
+    /// A fixed set of up to `count` full-context windows at horizon `k`:
+    /// window starts every 8 frames of every trajectory, shuffled with
+    /// [`VAL_SEED`], the first `count` kept. None when no window fits.
+    pub fn fixed_windows(
+        &self,
+        count: usize,
+        k: usize,
+    ) -> candle_core::Result<Option<WindowBatch>> {
+        use rand::seq::SliceRandom;
+        let c = self.context;
+        let mut refs = Vec::new();
+        for (ti, t) in self.split.trajectories.iter().enumerate() {
+            let mut cur = c - 1;
+            while cur + k < t.frames {
+                refs.push((ti, cur));
+                cur += 8;
+            }
+        }
+        refs.shuffle(&mut ChaCha8Rng::seed_from_u64(VAL_SEED));
+        refs.truncate(count);
+        if refs.is_empty() {
+            return Ok(None);
+        }
+        let windows: Vec<_> = refs
+            .iter()
+            .filter_map(|&(ti, cur)| self.split.window_at(ti, cur, c, k))
+            .collect();
+        self.split.batch(&windows).map(Some)
     }
 }
 
 impl WindowSource for FeatureWindows {
     fn sample(&mut self, batch: usize, k: usize, seed: u64) -> candle_core::Result<WindowBatch> {
-        let (c, n, d) = (self.context, self.n, self.d);
+        let c = self.context;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let long: Vec<usize> = (0..self.trajectories.len())
-            .filter(|&i| self.trajectories[i].2 >= c + k)
+        let long: Vec<usize> = (0..self.split.trajectories.len())
+            .filter(|&i| self.split.trajectories[i].frames > c + k)
             .collect();
         if long.is_empty() {
-            candle_core::bail!("no trajectory has {} frames for context {c} and horizon {k}: record longer trajectories", c + k);
+            candle_core::bail!("no trajectory has {} frames for context {c} and horizon {k}: record longer trajectories", c + k + 1);
         }
-        let (mut ctx, mut tgt, mut past, mut plan): (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for _ in 0..batch {
-            let (feats, acts, frames) = &self.trajectories[long[rng.random_range(0..long.len())]];
-            let t = rng.random_range(0..=frames - (c + k));
-            ctx.extend_from_slice(&feats[t * n * d..(t + c) * n * d]);
-            tgt.extend_from_slice(&feats[(t + c) * n * d..(t + c + k) * n * d]);
-            past.extend(acts[t..t + c - 1].iter().flatten());
-            plan.extend(acts[t + c - 1..t + c - 1 + k].iter().flatten());
-        }
-        let dev = Device::Cpu;
-        Ok(WindowBatch {
-            context: Tensor::from_vec(ctx, (batch, c, n, d), &dev)?,
-            past: Tensor::from_vec(past, (batch, c - 1, 4), &dev)?,
-            plan: Tensor::from_vec(plan, (batch, k, 4), &dev)?,
-            targets: Tensor::from_vec(tgt, (batch, k, n, d), &dev)?,
-        })
+        let windows: Vec<_> = (0..batch)
+            .map(|_| {
+                let ti = long[rng.random_range(0..long.len())];
+                let frames = self.split.trajectories[ti].frames;
+                // Any current frame with K frames after it; the first C - 1
+                // are padded as the closed loop pads its first steps.
+                let cur = rng.random_range(0..frames - k);
+                self.split.window_at(ti, cur, c, k).expect("fits")
+            })
+            .collect();
+        self.split.batch(&windows)
     }
 }
 
@@ -197,6 +164,14 @@ pub struct TrainOptions {
     pub act_permutation: bool,
     /// Every phase's steps times this (1: the preset's schedule).
     pub schedule_scale: f64,
+    /// Every phase's learning rate times this (1: the preset's).
+    pub lr_scale: f64,
+    /// Predict the change from the last frame (AdaLN predictor).
+    pub delta: bool,
+    /// Standardise the action inputs by the training split's statistics.
+    pub action_norm: bool,
+    /// Windows of the fixed validation set.
+    pub val_windows: usize,
     /// Progress bar.
     pub progress: bool,
 }
@@ -210,8 +185,16 @@ pub struct LogLine {
     pub phase: usize,
     /// Training loss.
     pub loss: f64,
-    /// Validation rollout loss (every `val_every` steps).
+    /// Validation rollout loss at K = 8 on the fixed validation windows
+    /// (every `val_every` steps).
     pub val_loss: Option<f64>,
+    /// The diagnostics on the same windows (copy-last and shuffled-action
+    /// references, action sensitivity), with `val_loss`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
+    /// Seconds since this invocation started.
+    #[serde(default)]
+    pub elapsed_s: f64,
     /// Horizon.
     pub k: usize,
     /// Batch.
@@ -273,6 +256,11 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         };
         let mut cfg = opts.preset.predictor(kind, probe.dim(), opts.grid);
         cfg.context = context;
+        cfg.delta = opts.delta && kind == PredictorKind::AdaLn;
+        if opts.action_norm {
+            let train = FeatureWindows::load(&ds, &opts.encoder, Split::Train, opts.grid, context)?;
+            cfg.action_norm = Some(ActionNorm::measure(&train.actions()));
+        }
         let state = TrainerState {
             recipe: opts.recipe,
             preset: opts.preset,
@@ -288,6 +276,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             },
             act_permutation: opts.act_permutation,
             schedule_scale: opts.schedule_scale,
+            lr_scale: opts.lr_scale,
             encoder_fingerprint: Some(probe.fingerprint().to_string()).filter(|f| !f.is_empty()),
         };
         let mut t = Trainer::new(state, &dev)?;
@@ -321,9 +310,12 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         t
     };
     let mut train_src = FeatureWindows::load(&ds, &opts.encoder, Split::Train, opts.grid, context)?;
-    let mut val_src = FeatureWindows::load(&ds, &opts.encoder, Split::Val, opts.grid, context)
-        .ok()
-        .filter(|v| !v.is_empty());
+    let val_batch = match FeatureWindows::load(&ds, &opts.encoder, Split::Val, opts.grid, context) {
+        Ok(v) if !v.is_empty() => v.fixed_windows(opts.val_windows, VAL_K)?,
+        _ => None,
+    };
+    let dt = wmnav_planner::UnicyclePrior::default().dt;
+    let started = std::time::Instant::now();
     let total = trainer.total_steps();
     let bar = crate::progress::bar(total as u64, "steps", "", opts.progress);
     bar.set_position(trainer.state.step as u64);
@@ -338,10 +330,9 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             break;
         };
         let sps = s.batch as f64 / t0.elapsed().as_secs_f64();
-        let val_loss = match &mut val_src {
-            Some(v) if s.step % opts.val_every.max(1) == 0 || trainer.done() => {
-                let b = v.sample(16, s.k, opts.seed ^ 0x7a1 ^ s.step as u64)?;
-                Some(trainer.eval_loss(&b)?)
+        let diagnostics = match &val_batch {
+            Some(b) if s.step % opts.val_every.max(1) == 0 || trainer.done() || s.step == 1 => {
+                Some(diagnose(trainer.model(), b, dt)?)
             }
             _ => None,
         };
@@ -349,7 +340,9 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             step: s.step,
             phase: s.phase,
             loss: s.loss,
-            val_loss,
+            val_loss: diagnostics.map(|d| d.loss),
+            diagnostics,
+            elapsed_s: started.elapsed().as_secs_f64(),
             k: s.k,
             batch: s.batch,
             lr: s.lr,
@@ -358,7 +351,16 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         };
         writeln!(log, "{}", serde_json::to_string(&line)?)?;
         bar.inc(1);
-        bar.set_message(format!("loss {:.4} K {} {:.0} samples/s", s.loss, s.k, sps));
+        match diagnostics {
+            Some(d) => bar.set_message(format!(
+                "loss {:.4} K {} | val K8 {:.4} (copy {:.4}, shuffled {:.4}, sensitivity {:.2})",
+                s.loss, s.k, d.loss, d.copy_last_loss, d.shuffled_loss, d.action_sensitivity
+            )),
+            None if s.step % 10 == 0 => {
+                bar.set_message(format!("loss {:.4} K {} {:.0} samples/s", s.loss, s.k, sps))
+            }
+            None => {}
+        }
         done += 1;
         if s.step % opts.checkpoint_every.max(1) == 0 {
             trainer.save(&ckpt)?;

@@ -7,6 +7,7 @@
 
 mod bicubic;
 mod pixels;
+mod pose;
 mod vit;
 
 use std::path::{Path, PathBuf};
@@ -15,6 +16,7 @@ use candle_core::{Device, Tensor};
 
 pub use bicubic::bicubic_resize;
 pub use pixels::PixelsEncoder;
+pub use pose::{PoseEncoder, POSE_DIM, POSE_GRID, POSE_POINTS};
 pub use vit::{patchify, random_vit_weights, resize_positions, VitConfig, VitEncoder};
 
 /// A batch of RGB8 images of one size, row-major, `B * height * width * 3` bytes.
@@ -52,8 +54,11 @@ pub struct Features {
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
     /// Unknown encoder name.
-    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, dinov2-vits14")]
+    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, dinov2-vits14 (or the privileged pose)")]
     Unknown(String),
+    /// The privileged `pose` encoder reads poses, not images.
+    #[error("the pose encoder is privileged: it computes features from the true pose, not from images (`wmnav encode --encoder pose` reads the recorded poses; the wm agent reads the true state)")]
+    Privileged,
     /// The DINOv2 weights file is missing.
     #[error(
         "DINOv2 weights not found at {}: download Meta's ViT-S/14 checkpoint (dinov2_vits14_pretrain.pth from \
@@ -229,6 +234,7 @@ pub fn load_encoder(
                 Some(&path),
             )?))
         }
+        "pose" => Err(EncoderError::Privileged),
         other => Err(EncoderError::Unknown(other.to_string())),
     }
 }

@@ -34,6 +34,8 @@ pub struct AdaLnPredictor {
     fused: bool,
     /// Unit scale and zero shift of the fused layer norm `[dim]`.
     ln_affine: (Tensor, Tensor),
+    /// The action standardisation as `(mean, 1 / std)`, each `[1, 4]`.
+    act_norm: Option<(Tensor, Tensor)>,
 }
 
 /// Layer norm without affine parameters, by composition (differentiable).
@@ -93,6 +95,15 @@ impl AdaLnPredictor {
                 Tensor::ones(d, DType::F32, vb.device())?,
                 Tensor::zeros(d, DType::F32, vb.device())?,
             ),
+            act_norm: cfg
+                .action_norm
+                .map(|n| -> Result<(Tensor, Tensor)> {
+                    Ok((
+                        Tensor::from_vec(n.mean.to_vec(), (1, 4), vb.device())?,
+                        Tensor::from_vec(n.std.map(|s| 1.0 / s).to_vec(), (1, 4), vb.device())?,
+                    ))
+                })
+                .transpose()?,
             device: vb.device().clone(),
             cfg,
             fused: false,
@@ -289,15 +300,11 @@ impl AdaLnPredictor {
         // Tokens as [B * F, N, d]: one row of modulation [B * F, 1, d] per
         // frame broadcasts over its N tokens (a fast path of candle's binary ops).
         let x = lin(&self.inp, &feats.reshape((b * f, n, fd))?)?;
-        let cond = lin(
-            &self.act2,
-            &lin(
-                &self.act1,
-                &actions.to_dtype(DType::F32)?.reshape((b * f, 4))?,
-            )?
-            .silu()?,
-        )?
-        .silu()?;
+        let mut a = actions.to_dtype(DType::F32)?.reshape((b * f, 4))?;
+        if let Some((mean, inv_std)) = &self.act_norm {
+            a = a.broadcast_sub(mean)?.broadcast_mul(inv_std)?;
+        }
+        let cond = lin(&self.act2, &lin(&self.act1, &a)?.silu()?)?.silu()?;
         let per_frame = |m: &Tensor, k: usize| -> Result<Vec<Tensor>> {
             (0..k)
                 .map(|i| m.narrow(1, i * d, d)?.contiguous()?.reshape((b * f, 1, d)))
@@ -349,7 +356,13 @@ impl AdaLnPredictor {
         let h = ln(&x)?
             .broadcast_mul(&(m[1].clone() + 1.0)?)?
             .broadcast_add(&m[0])?;
-        lin(&self.out, &h)?.reshape((b, f, n, fd))
+        let y = lin(&self.out, &h)?.reshape((b, f, n, fd))?;
+        if self.cfg.delta {
+            // The change from each input frame (section 3.2 leaves it open).
+            y + feats
+        } else {
+            Ok(y)
+        }
     }
 }
 

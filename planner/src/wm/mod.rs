@@ -3,6 +3,7 @@
 
 pub mod adaln_vit;
 pub mod config;
+pub mod diagnostics;
 pub mod dinowm;
 pub mod losses;
 pub mod optim;

@@ -97,31 +97,43 @@ pub struct Phase {
     pub k: usize,
     /// Batch size.
     pub batch: usize,
-    /// Learning rate.
+    /// Learning rate at the start of the phase (after its warm-up).
     pub lr: f64,
+    /// Learning rate at its end, reached by a half cosine from `lr`
+    /// (equal to `lr`: constant, as the paper's phases).
+    #[serde(default)]
+    pub lr_end: f64,
+    /// Steps of linear warm-up from 0 to `lr` at the start of the phase.
+    #[serde(default)]
+    pub warmup: usize,
     /// Loss.
     pub objective: Objective,
 }
 
-/// A preset: predictor size and schedule scale.
+impl Phase {
+    /// The learning rate at step `s` of this phase (0-based).
+    pub fn lr_at(&self, s: usize) -> f64 {
+        if s < self.warmup {
+            return self.lr * (s + 1) as f64 / self.warmup as f64;
+        }
+        let span = self.steps.saturating_sub(self.warmup).max(1) as f64;
+        let u = ((s - self.warmup) as f64 / span).clamp(0.0, 1.0);
+        self.lr_end + (self.lr - self.lr_end) * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+    }
+}
+
+/// A preset: predictor size and schedule.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
     /// The paper's sizes and step counts.
     Paper,
-    /// Small enough for 2 CPU cores.
+    /// Small enough for 2 CPU cores, with a schedule of its own
+    /// ([`cpu_schedule`]), chosen by a measured sweep (docs/training.md).
     Cpu,
 }
 
 impl Preset {
-    /// (step scale, batch scale) applied to the paper's schedule.
-    fn scale(self) -> (f64, f64) {
-        match self {
-            Preset::Paper => (1.0, 1.0),
-            Preset::Cpu => (0.05, 0.25),
-        }
-    }
-
     /// The predictor of this preset for features of width `feat_dim` on `grid`.
     pub fn predictor(
         self,
@@ -156,35 +168,31 @@ const CURRICULUM: [(usize, usize, usize, f64); 4] = [
 
 /// The phases of a recipe under a preset.
 pub fn schedule(recipe: Recipe, preset: Preset) -> Vec<Phase> {
-    let (ss, bs) = preset.scale();
-    let steps = |n: usize| ((n as f64 * ss).round() as usize).max(1);
-    let batch = |n: usize| ((n as f64 * bs).round() as usize).max(2);
+    match preset {
+        Preset::Paper => paper_schedule(recipe),
+        Preset::Cpu => cpu_schedule(recipe),
+    }
+}
+
+/// The paper's schedules (tables 2-3, appendix B), constant learning rate per phase.
+fn paper_schedule(recipe: Recipe) -> Vec<Phase> {
+    let constant = |steps, k, batch, lr, objective| Phase {
+        steps,
+        k,
+        batch,
+        lr,
+        lr_end: lr,
+        warmup: 0,
+        objective,
+    };
     let curriculum = |objective| {
         CURRICULUM
             .iter()
-            .map(|&(n, k, b, lr)| Phase {
-                steps: steps(n),
-                k,
-                batch: batch(b),
-                lr,
-                objective,
-            })
+            .map(|&(n, k, b, lr)| constant(n, k, b, lr, objective))
             .collect::<Vec<_>>()
     };
-    let tf = vec![Phase {
-        steps: steps(20_000),
-        k: 1,
-        batch: batch(64),
-        lr: 5e-4,
-        objective: Objective::Rollout,
-    }];
-    let mcr = Phase {
-        steps: steps(1000),
-        k: 8,
-        batch: batch(8),
-        lr: 1e-5,
-        objective: Objective::Mcr,
-    };
+    let tf = vec![constant(20_000, 1, 64, 5e-4, Objective::Rollout)];
+    let mcr = constant(1000, 8, 8, 1e-5, Objective::Mcr);
     match recipe {
         Recipe::Tf => tf,
         Recipe::TfMcr => [tf, vec![mcr]].concat(),
@@ -192,13 +200,89 @@ pub fn schedule(recipe: Recipe, preset: Preset) -> Vec<Phase> {
         Recipe::Mcr => [curriculum(Objective::Rollout), vec![mcr]].concat(),
         Recipe::Act => curriculum(Objective::RolloutAct),
         Recipe::ActMcr => [curriculum(Objective::RolloutAct), vec![mcr]].concat(),
-        Recipe::DinoWm => vec![Phase {
-            steps: steps(20_000),
-            k: 1,
-            batch: batch(64),
-            lr: 5e-4,
-            objective: Objective::L2,
-        }],
+        Recipe::DinoWm => vec![constant(20_000, 1, 64, 5e-4, Objective::L2)],
+    }
+}
+
+/// Steps of the cpu preset's main phase (Base's whole curriculum, TF, DINO-WM).
+pub const CPU_STEPS: usize = 3000;
+/// Batch of the cpu preset's main phase.
+pub const CPU_BATCH: usize = 32;
+/// Peak learning rate of the cpu preset's main phase (the sweep in docs/training.md).
+pub const CPU_PEAK_LR: f64 = 1e-3;
+/// Its final learning rate, as a fraction of the peak.
+pub const CPU_FINAL_LR_FRACTION: f64 = 0.05;
+/// Linear warm-up steps at the start of the main phase.
+pub const CPU_WARMUP: usize = 150;
+/// Steps of the cpu preset's MCR phase.
+pub const CPU_MCR_STEPS: usize = 400;
+/// Batch of the MCR phase (each window rolled out under 4 plans).
+pub const CPU_MCR_BATCH: usize = 8;
+/// Learning rate of the MCR phase (constant).
+pub const CPU_MCR_LR: f64 = 1e-4;
+
+/// The cpu preset's schedules: not a scaled copy of the paper's, whose
+/// learning rates were set for 18k steps at batch 128. One cosine from
+/// [`CPU_PEAK_LR`] to 5 % of it after a linear warm-up over [`CPU_STEPS`]
+/// steps at batch [`CPU_BATCH`]; Base splits it into the paper's K 2/4/6/8
+/// counter-curriculum in the paper's proportions (2k/4k/4k/8k of 18k, one
+/// cosine segment per phase); MCR phases are [`CPU_MCR_STEPS`] steps at a
+/// constant [`CPU_MCR_LR`].
+pub fn cpu_schedule(recipe: Recipe) -> Vec<Phase> {
+    let floor = CPU_PEAK_LR * CPU_FINAL_LR_FRACTION;
+    let cosine =
+        |u: f64| floor + (CPU_PEAK_LR - floor) * 0.5 * (1.0 + (std::f64::consts::PI * u).cos());
+    let whole = |k, objective| Phase {
+        steps: CPU_STEPS,
+        k,
+        batch: CPU_BATCH,
+        lr: CPU_PEAK_LR,
+        lr_end: floor,
+        warmup: CPU_WARMUP,
+        objective,
+    };
+    let curriculum = |objective| {
+        let total: usize = CURRICULUM.iter().map(|c| c.0).sum();
+        let mut start = 0usize;
+        CURRICULUM
+            .iter()
+            .enumerate()
+            .map(|(i, &(n, k, _, _))| {
+                let steps = (CPU_STEPS * n).div_ceil(total);
+                let (u0, u1) = (
+                    start as f64 / CPU_STEPS as f64,
+                    (start + steps) as f64 / CPU_STEPS as f64,
+                );
+                start += steps;
+                Phase {
+                    steps,
+                    k,
+                    batch: CPU_BATCH,
+                    lr: if i == 0 { CPU_PEAK_LR } else { cosine(u0) },
+                    lr_end: cosine(u1.min(1.0)),
+                    warmup: if i == 0 { CPU_WARMUP } else { 0 },
+                    objective,
+                }
+            })
+            .collect::<Vec<_>>()
+    };
+    let mcr = Phase {
+        steps: CPU_MCR_STEPS,
+        k: 8,
+        batch: CPU_MCR_BATCH,
+        lr: CPU_MCR_LR,
+        lr_end: CPU_MCR_LR,
+        warmup: 0,
+        objective: Objective::Mcr,
+    };
+    match recipe {
+        Recipe::Tf => vec![whole(1, Objective::Rollout)],
+        Recipe::TfMcr => vec![whole(1, Objective::Rollout), mcr],
+        Recipe::Base => curriculum(Objective::Rollout),
+        Recipe::Mcr => [curriculum(Objective::Rollout), vec![mcr]].concat(),
+        Recipe::Act => curriculum(Objective::RolloutAct),
+        Recipe::ActMcr => [curriculum(Objective::RolloutAct), vec![mcr]].concat(),
+        Recipe::DinoWm => vec![whole(1, Objective::L2)],
     }
 }
 
@@ -209,6 +293,7 @@ pub fn schedule_scaled(recipe: Recipe, preset: Preset, scale: f64) -> Vec<Phase>
         .into_iter()
         .map(|p| Phase {
             steps: ((p.steps as f64 * scale).round() as usize).max(1),
+            warmup: (p.warmup as f64 * scale).round() as usize,
             ..p
         })
         .collect()
@@ -242,11 +327,28 @@ mod tests {
         assert_eq!(phase_at(&s, 2000).unwrap().1.k, 4);
         assert_eq!(phase_at(&s, 18_500).unwrap().1.objective, Objective::Mcr);
         assert!(phase_at(&s, 19_000).is_none());
+        assert!(s
+            .iter()
+            .all(|p| p.lr_at(0) == p.lr && p.lr_at(p.steps - 1) == p.lr));
         let cpu = schedule(Recipe::Base, Preset::Cpu);
         assert_eq!(
-            cpu.iter().map(|p| p.batch).collect::<Vec<_>>(),
-            vec![32, 16, 8, 8]
+            cpu.iter().map(|p| p.k).collect::<Vec<_>>(),
+            vec![2, 4, 6, 8]
         );
+        assert!(cpu.iter().map(|p| p.steps).sum::<usize>() >= CPU_STEPS);
+        // Warm-up, then one decreasing cosine across the curriculum's phases.
+        assert!(cpu[0].lr_at(0) < cpu[0].lr_at(CPU_WARMUP));
+        let lrs: Vec<f64> = cpu
+            .iter()
+            .flat_map(|p| (0..p.steps).map(move |s| p.lr_at(s)))
+            .skip(CPU_WARMUP)
+            .collect();
+        assert!(
+            lrs.windows(2).all(|w| w[1] <= w[0] + 1e-12),
+            "not decreasing"
+        );
+        assert!((lrs[0] - CPU_PEAK_LR).abs() < 1e-9);
+        assert!((lrs.last().unwrap() / CPU_PEAK_LR - CPU_FINAL_LR_FRACTION).abs() < 0.01);
         for r in RECIPE_NAMES {
             assert_eq!(r.parse::<Recipe>().unwrap().to_string(), r);
         }

@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::PredictorConfig;
+use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss, steps_loss};
 use super::optim::{AdamW, AdamWConfig};
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
@@ -63,6 +63,9 @@ pub struct TrainerState {
     /// Every phase's steps times this (1: the preset's schedule).
     #[serde(default = "one")]
     pub schedule_scale: f64,
+    /// Every phase's learning rate times this (1: the preset's schedule).
+    #[serde(default = "one")]
+    pub lr_scale: f64,
     /// Fingerprint of the encoder weights whose features it was trained on
     /// (`Encoder::fingerprint`); None for runs made before it was kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -108,8 +111,10 @@ fn build(cfg: PredictorConfig, varmap: &VarMap, device: &Device) -> Result<Box<d
 
 /// Re-draws every parameter from a seeded generator, as candle would draw it
 /// (its CPU generator cannot be seeded): linear weights and biases uniform in
-/// +-1/sqrt(fan_in), position tables N(0, 0.02), AdaLN-Zero layers left at zero.
-fn seeded_init(varmap: &VarMap, seed: u64) -> Result<()> {
+/// +-1/sqrt(fan_in), position tables N(0, 0.02), AdaLN-Zero layers left at
+/// zero, and, for a predictor of the change (`delta`), the output layer at
+/// zero too, so the untrained model copies the last frame.
+fn seeded_init(varmap: &VarMap, seed: u64, zero_out: bool) -> Result<()> {
     let data = varmap.data().lock().expect("varmap lock");
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
@@ -120,6 +125,10 @@ fn seeded_init(varmap: &VarMap, seed: u64) -> Result<()> {
         let n: usize = dims.iter().product();
         let is_ada = name.split('.').any(|p| p == "ada" || p == "final_ada");
         if is_ada {
+            continue;
+        }
+        if zero_out && name.starts_with("out.") {
+            var.set(&var.as_tensor().zeros_like()?)?;
             continue;
         }
         let values: Vec<f32> = if name.ends_with("pos") {
@@ -160,7 +169,8 @@ impl Trainer {
     pub fn new(state: TrainerState, device: &Device) -> Result<Self> {
         let varmap = VarMap::new();
         let model = build(state.config, &varmap, device)?;
-        seeded_init(&varmap, state.seed)?;
+        let zero_out = state.config.delta && state.config.kind == PredictorKind::AdaLn;
+        seeded_init(&varmap, state.seed, zero_out)?;
         let opt = AdamW::new(named_vars(&varmap), state.optimizer)?;
         let phases = schedule_scaled(state.recipe, state.preset, state.schedule_scale);
         Ok(Trainer {
@@ -284,6 +294,8 @@ impl Trainer {
         let Some((pi, phase)) = phase_at(&self.phases, step) else {
             return Ok(None);
         };
+        let phase_start: usize = self.phases[..pi].iter().map(|p| p.steps).sum();
+        let lr = phase.lr_at(step - phase_start) * self.state.lr_scale;
         let batch = src.sample(
             phase.batch,
             phase.k,
@@ -291,7 +303,7 @@ impl Trainer {
         )?;
         let loss = self.loss(&batch, &phase, step)?;
         let grads = loss.backward()?;
-        let grad_norm = self.opt.step(&grads, phase.lr)?;
+        let grad_norm = self.opt.step(&grads, lr)?;
         self.state.step += 1;
         Ok(Some(StepLog {
             step: self.state.step,
@@ -299,7 +311,7 @@ impl Trainer {
             loss: loss.to_scalar::<f32>()? as f64,
             k: phase.k,
             batch: phase.batch,
-            lr: phase.lr,
+            lr,
             grad_norm,
         }))
     }
