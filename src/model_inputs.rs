@@ -191,8 +191,8 @@ impl PooledSplit {
         let mut past = Vec::with_capacity(c - 1);
         for _ in 0..pad {
             context.extend_from_slice(&t.features[..nd]);
-            past.push(IDLE);
         }
+        past.extend(std::iter::repeat_n(IDLE, pad));
         context.extend_from_slice(&t.features[first * nd..(current + 1) * nd]);
         past.extend_from_slice(&t.actions[first..current]);
         Some(Window {

@@ -2,7 +2,13 @@
 //! the robot's pose on held-out frames. For pairs of frames of the same scene,
 //! the Spearman correlation between embedding cosine distance and position
 //! distance (and heading difference); and goal retrieval: is the nearest
-//! embedding's pose within 0.5 m and 30 deg of the query's.
+//! embedding's pose within 0.5 m and 30 deg of the query's. And the goal
+//! cost along the recorded trajectories (what a perfect predictor would
+//! hand CEM): for every frame t of a trajectory with 12 frames after it,
+//! the goal frame t + 6 and the frames t..=t + 12 around it, the Spearman
+//! correlation between the paper's planning cost (1 - cosine of the pooled
+//! embeddings) and the pose distance to the goal (metres + 0.5 x heading
+//! difference in radians), averaged, with a bootstrap 95 % interval.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -43,6 +49,53 @@ pub struct ProbeRow {
     /// Fraction of the queries for which any candidate has such a pose: the
     /// accuracy a perfect embedding would reach.
     pub retrieval_possible: f64,
+    /// Mean Spearman(goal cost, pose distance to the goal) along the trajectories.
+    pub goal_cost_monotonicity: f64,
+    /// Its bootstrap 95 % interval over the windows.
+    pub goal_cost_monotonicity_ci: (f64, f64),
+    /// Windows of that figure.
+    pub goal_cost_windows: usize,
+}
+
+/// Frames before and after the goal in the goal-cost windows.
+pub const GOAL_OFFSET: usize = 6;
+
+/// Spearman(cost, pose distance) of every goal-cost window (see the module doc).
+pub fn goal_cost_monotonicity(frames: &[ProbeFrame]) -> Vec<f64> {
+    use std::collections::BTreeMap;
+    let mut by_traj: BTreeMap<usize, Vec<&ProbeFrame>> = BTreeMap::new();
+    for f in frames {
+        by_traj.entry(f.trajectory).or_default().push(f);
+    }
+    let mut out = Vec::new();
+    for fs in by_traj.values_mut() {
+        fs.sort_by_key(|f| f.step);
+        // Only runs of consecutive steps.
+        for t in 0..fs.len().saturating_sub(2 * GOAL_OFFSET) {
+            let w = &fs[t..=t + 2 * GOAL_OFFSET];
+            if w[2 * GOAL_OFFSET].step != w[0].step + 2 * GOAL_OFFSET {
+                continue;
+            }
+            let g = w[GOAL_OFFSET];
+            let (mut cost, mut dist) = (Vec::new(), Vec::new());
+            for (i, f) in w.iter().enumerate() {
+                if i == GOAL_OFFSET {
+                    continue;
+                }
+                let dot: f64 = f
+                    .embedding
+                    .iter()
+                    .zip(&g.embedding)
+                    .map(|(a, b)| (a * b) as f64)
+                    .sum();
+                cost.push(1.0 - dot);
+                let dh = wmnav_sim::pose::wrap_angle(f.pose[2] - g.pose[2]).abs();
+                dist.push((f.pose[0] - g.pose[0]).hypot(f.pose[1] - g.pose[1]) + 0.5 * dh);
+            }
+            out.push(spearman(&cost, &dist));
+        }
+    }
+    out
 }
 
 /// Runs the probe on frames.
@@ -107,7 +160,11 @@ pub fn probe(
             possible += candidates().any(|f| close(q, f)) as usize;
         }
     }
+    let goal = goal_cost_monotonicity(frames);
     ProbeRow {
+        goal_cost_monotonicity: goal.iter().sum::<f64>() / goal.len().max(1) as f64,
+        goal_cost_monotonicity_ci: wmnav_planner::metrics::bootstrap_mean_ci(&goal, 2000, seed),
+        goal_cost_windows: goal.len(),
         encoder: encoder.to_string(),
         pairs: de.len(),
         spearman_position: spearman(&de, &dp),
@@ -163,6 +220,33 @@ mod tests {
         ];
         let r = probe("t", &paired, 10, 4, 0);
         assert_eq!((r.retrieval_accuracy, r.retrieval_possible), (1.0, 1.0));
+    }
+
+    #[test]
+    fn goal_cost_follows_an_embedding_that_follows_the_pose() {
+        // A robot driving along x; the embedding turns with x (monotone cost),
+        // or is constant noise-free in the second case (no ordering: 0).
+        let along = |f: &dyn Fn(f64) -> [f32; 2]| -> Vec<ProbeFrame> {
+            (0..20)
+                .map(|i| ProbeFrame {
+                    scene: 0,
+                    trajectory: 0,
+                    step: i,
+                    pose: [0.25 * i as f64, 0.0, 0.0],
+                    embedding: f(0.25 * i as f64).to_vec(),
+                })
+                .collect()
+        };
+        let turning = goal_cost_monotonicity(&along(&|x| {
+            [(0.3 * x).cos() as f32, (0.3 * x).sin() as f32]
+        }));
+        assert_eq!(turning.len(), 20 - 12);
+        assert!(
+            turning.iter().all(|r| (r - 1.0).abs() < 1e-9),
+            "{turning:?}"
+        );
+        let flat = goal_cost_monotonicity(&along(&|_| [1.0, 0.0]));
+        assert!(flat.iter().all(|r| *r == 0.0), "{flat:?}");
     }
 
     #[test]

@@ -34,6 +34,11 @@ pub struct TableOptions {
     pub jobs: usize,
     /// Leave out recipes whose run is missing instead of failing.
     pub allow_missing: bool,
+    /// More model folders to add as rows after the recipes (e.g. a
+    /// privileged `pose`-encoder run, the ceiling of perfect perception).
+    pub extra: Vec<PathBuf>,
+    /// Only the offline columns (no closed loop).
+    pub offline_only: bool,
     /// Output folder.
     pub out: PathBuf,
 }
@@ -62,8 +67,9 @@ pub struct TableRow {
     pub name: String,
     /// Offline figures (None for the oracle: it is the reference).
     pub offline: Option<ModelOffline>,
-    /// Closed-loop figures.
-    pub closed_loop: ClosedLoop,
+    /// Closed-loop figures (None where not run: `--offline-only`, or an
+    /// offline-only control such as straight ahead).
+    pub closed_loop: Option<ClosedLoop>,
 }
 
 /// The table.
@@ -121,13 +127,13 @@ fn closed_loop(
 
 /// Runs every part (the closed-loop folders resume) and writes `table1.md` and `table1.json`.
 pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
-    let mut present: Vec<(&str, PathBuf)> = Vec::new();
+    let mut present: Vec<(String, PathBuf)> = Vec::new();
     let mut missing = Vec::new();
     // RECIPE_NAMES is in the paper's row order.
     for r in RECIPE_NAMES {
         let dir = opts.runs.join(r);
         if model_dir(&dir).is_some() {
-            present.push((r, dir));
+            present.push((r.to_string(), dir));
         } else {
             missing.push(r.to_string());
         }
@@ -149,6 +155,18 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
         ))
         .into());
     }
+    for dir in &opts.extra {
+        if model_dir(dir).is_none() {
+            return Err(InputError(format!(
+                "{}: no world model here (trainer.json and weights.safetensors, or a run folder)",
+                dir.display()
+            ))
+            .into());
+        }
+        let name = wmnav_planner::latent_planner::model_name(dir)
+            .unwrap_or_else(|| dir.display().to_string());
+        present.push((name, dir.clone()));
+    }
     let suite = Suite::load(&opts.suite)?;
     std::fs::create_dir_all(&opts.out)?;
     let offline_opts = OfflineOptions {
@@ -168,6 +186,12 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
         None => offline_eval(&offline_opts)?,
     };
     let mut rows = Vec::new();
+    let run_loop = |spec: AgentSpec, name: &str| -> anyhow::Result<Option<ClosedLoop>> {
+        if opts.offline_only {
+            return Ok(None);
+        }
+        closed_loop(&suite, spec, opts, name).map(Some)
+    };
     for (i, (name, dir)) in present.iter().enumerate() {
         let mut spec = AgentSpec::named("wm");
         spec.settings.insert(
@@ -175,20 +199,28 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
             toml::Value::String(dir.display().to_string()),
         );
         rows.push(TableRow {
-            name: name.to_string(),
+            name: crate::offline::row_label(&offline.models[i]),
             offline: Some(offline.models[i].clone()),
-            closed_loop: closed_loop(&suite, spec, opts, name)?,
+            closed_loop: run_loop(spec, name)?,
+        });
+    }
+    // The controls and the reference follow the models in the offline report.
+    for m in &offline.models[present.len()..] {
+        let closed_loop = if m.name == "random" {
+            run_loop(AgentSpec::named("random"), "random")?
+        } else {
+            None
+        };
+        rows.push(TableRow {
+            name: crate::offline::row_label(m),
+            offline: Some(m.clone()),
+            closed_loop,
         });
     }
     rows.push(TableRow {
-        name: "random".into(),
-        offline: offline.models.last().cloned(),
-        closed_loop: closed_loop(&suite, AgentSpec::named("random"), opts, "random")?,
-    });
-    rows.push(TableRow {
-        name: "oracle".into(),
+        name: "oracle (privileged)".into(),
         offline: None,
-        closed_loop: closed_loop(&suite, AgentSpec::named("oracle"), opts, "oracle")?,
+        closed_loop: run_loop(AgentSpec::named("oracle"), "oracle")?,
     });
     let table = Table {
         machine: MachineInfo::detect(),
@@ -224,15 +256,17 @@ fn previous_offline(opts: &OfflineOptions) -> Option<crate::offline::OfflineRepo
         && r.windows == opts.windows
         && r.seed == opts.seed
         && r.horizon == opts.cem.horizon
-        && r.models.len() == models.len() + 1
+        && r.models.len() == models.len() + 4
         && r.models.iter().zip(&models).all(|(m, p)| &m.model == p);
     same.then_some(r)
 }
 
 /// The table as Markdown.
 pub fn markdown(t: &Table) -> String {
+    use crate::offline::with_interval;
     let mut s = format!(
-        "Offline: data `{}`, split `{}`, {} windows, K = 6, seed {}. Closed loop: suite `{}`, shard {}. {}.\n\n\
+        "Offline: data `{}`, split `{}`, {} windows, K = 6, seed {}; brackets: bootstrap 95 % intervals. \
+         Closed loop: suite `{}`, shard {}. {}.\n\n\
          | row | AOE (deg) | MAOE (deg) | ADE (m) | MADE (m) | cost monotonicity | SR [95 % CI] | SPL | SoftSPL | collisions | episodes |\n\
          |---|---|---|---|---|---|---|---|---|---|---|\n",
         t.data, t.split, t.windows, t.seed, t.suite, t.shard, t.machine
@@ -240,28 +274,32 @@ pub fn markdown(t: &Table) -> String {
     for r in &t.rows {
         let off = match &r.offline {
             Some(o) => format!(
-                "{:.1} | {:.1} | {:.3} | {:.3} | {}",
-                o.errors.aoe,
-                o.errors.maoe,
-                o.errors.ade,
-                o.errors.made,
-                o.cost_monotonicity
-                    .map_or("-".into(), |v| format!("{v:.3}"))
+                "{} | {} | {} | {} | {}",
+                with_interval(o.errors.aoe, o.intervals.aoe, 1),
+                with_interval(o.errors.maoe, o.intervals.maoe, 1),
+                with_interval(o.errors.ade, o.intervals.ade, 3),
+                with_interval(o.errors.made, o.intervals.made, 3),
+                match (o.cost_monotonicity, o.intervals.cost_monotonicity) {
+                    (Some(v), Some(ci)) => with_interval(v, ci, 3),
+                    _ => "-".into(),
+                }
             ),
             None => "0 (reference) | 0 | 0 | 0 | -".into(),
         };
-        let c = &r.closed_loop;
-        s += &format!(
-            "| {} | {off} | {:.0} % [{:.0}, {:.0}] | {:.3} | {:.3} | {:.1} % | {} |\n",
-            r.name,
-            100.0 * c.success_rate,
-            100.0 * c.success_ci.0,
-            100.0 * c.success_ci.1,
-            c.spl,
-            c.soft_spl,
-            100.0 * c.collision_rate,
-            c.episodes
-        );
+        let cl = match &r.closed_loop {
+            Some(c) => format!(
+                "{:.0} % [{:.0}, {:.0}] | {:.3} | {:.3} | {:.1} % | {}",
+                100.0 * c.success_rate,
+                100.0 * c.success_ci.0,
+                100.0 * c.success_ci.1,
+                c.spl,
+                c.soft_spl,
+                100.0 * c.collision_rate,
+                c.episodes
+            ),
+            None => "- | - | - | - | -".into(),
+        };
+        s += &format!("| {} | {off} | {cl} |\n", r.name);
     }
     if !t.missing.is_empty() {
         s += &format!("\nNot trained (left out): {}.\n", t.missing.join(", "));

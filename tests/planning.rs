@@ -61,6 +61,7 @@ fn tiny_model(name: &str) -> PathBuf {
         act_permutation: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
+        training_data: Vec::new(),
         encoder_fingerprint: None,
     };
     Trainer::new(state, &candle_core::Device::Cpu)
@@ -215,15 +216,41 @@ fn offline_eval_writes_metrics_and_plots() {
         "4",
         "--plot",
         "2",
+        "--controls",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap();
-    let models = r["models"].as_array().unwrap();
-    assert_eq!(models.len(), 2);
+    let all = r["models"].as_array().unwrap();
+    assert_eq!(all.len(), 6, "two models, three controls, one reference");
+    let names: Vec<&str> = all.iter().map(|m| m["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        &names[2..],
+        ["random", "straight", "null-cost CEM", "end-point arc"]
+    );
+    assert_eq!(all[5]["privileged"], true);
+    let ade = |m: &serde_json::Value| m["errors"]["ade"].as_f64().unwrap();
+    // The arc through the recorded end point is closer than driving straight or at random.
+    assert!(ade(&all[5]) < ade(&all[2]).max(ade(&all[3])), "{all:?}");
+    for m in all {
+        assert_eq!(
+            m["per_window"].as_array().unwrap().len(),
+            4,
+            "per-window figures kept"
+        );
+        let (lo, hi) = (
+            m["intervals"]["ade"][0].as_f64().unwrap(),
+            m["intervals"]["ade"][1].as_f64().unwrap(),
+        );
+        assert!(lo <= ade(m) && ade(m) <= hi, "{m}");
+    }
+    let models = &all[..2];
     for m in models {
+        let d = &m["diagnostics"];
+        assert!(d["copy_last_loss"].as_f64().unwrap() > 0.0, "{m}");
+        assert!(m["cost_spread"].as_f64().unwrap() >= 0.0, "{m}");
         let e = &m["errors"];
         assert_eq!(e["samples"], 4);
         let ade = e["ade"].as_f64().unwrap();
@@ -364,18 +391,42 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
         .iter()
         .map(|r| r["name"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["mcr", "random", "oracle"]);
+    assert_eq!(
+        names,
+        [
+            "mcr",
+            "random",
+            "straight",
+            "null-cost CEM",
+            "end-point arc (privileged)",
+            "oracle (privileged)"
+        ]
+    );
     assert_eq!(t["missing"].as_array().unwrap().len(), 6);
-    let oracle = &t["rows"][2]["closed_loop"];
+    // Offline-only controls have no closed loop; the random agent has both.
+    assert!(t["rows"][2]["closed_loop"].is_null());
+    assert_eq!(t["rows"][1]["closed_loop"]["episodes"], 1);
+    // Every offline column has an interval around its value.
+    let ade = &t["rows"][0]["offline"];
+    let (v, lo, hi) = (
+        ade["errors"]["ade"].as_f64().unwrap(),
+        ade["intervals"]["ade"][0].as_f64().unwrap(),
+        ade["intervals"]["ade"][1].as_f64().unwrap(),
+    );
+    assert!(lo <= v && v <= hi, "{lo} {v} {hi}");
+    let oracle = &t["rows"][5]["closed_loop"];
     assert_eq!(oracle["episodes"], 1);
     assert_eq!(
         oracle["success_rate"], 1.0,
         "the oracle reaches the goal: {oracle}"
     );
-    assert!(t["rows"][2]["offline"].is_null());
+    assert!(t["rows"][5]["offline"].is_null());
     assert!(t["rows"][0]["offline"]["errors"]["ade"].as_f64().unwrap() > 0.0);
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
-    assert!(md.contains("| mcr |") && md.contains("| oracle |"), "{md}");
+    assert!(
+        md.contains("| mcr |") && md.contains("| oracle (privileged) |"),
+        "{md}"
+    );
     // A second run reuses the offline part and the closed-loop folders.
     let o = wmnav(&a);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -245,6 +245,7 @@ fn a_trained_model_uses_its_actions() {
         act_permutation: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
+        training_data: Vec::new(),
         encoder_fingerprint: None,
     };
     let mut t = Trainer::new(state, &Device::Cpu).unwrap();

@@ -79,6 +79,7 @@ fn state(recipe: Recipe) -> TrainerState {
         act_permutation: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
+        training_data: Vec::new(),
         encoder_fingerprint: None,
     }
 }

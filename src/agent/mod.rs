@@ -14,7 +14,8 @@ pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
 pub use registry::{make_agent, AgentSpec, UnknownAgent, AGENT_NAMES};
 pub use wm::{
-    context_tensors, encode_pooled, load_model, LoadedModel, WmAgent, WmAgentError, WmConfig,
+    context_tensors, encode_pooled, encode_poses, load_model, FrameEncoder, LoadedModel, WmAgent,
+    WmAgentError, WmConfig,
 };
 
 use wmnav_planner::Action;

@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch};
+use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch, PoseEncoder, POSE_DIM, POSE_GRID};
 use wmnav_planner::latent_planner::model_name;
 use wmnav_planner::{Action, CemConfig, CemPlan, LatentPlanner, UnicyclePrior, WorldModel};
 use wmnav_renderer::RgbImage;
@@ -54,7 +54,31 @@ pub struct LoadedModel {
     /// The world model.
     pub model: WorldModel,
     /// Its frozen encoder.
-    pub encoder: Box<dyn Encoder>,
+    pub encoder: FrameEncoder,
+}
+
+/// Where the agent's features come from.
+pub enum FrameEncoder {
+    /// An image encoder (every non-privileged model).
+    Image(Box<dyn Encoder>),
+    /// The privileged `pose` encoder: features of the true pose, so the
+    /// agent is privileged (reads the true state) and reports mark it.
+    Pose(PoseEncoder),
+}
+
+impl FrameEncoder {
+    fn fingerprint(&self) -> String {
+        match self {
+            FrameEncoder::Image(e) => e.fingerprint(),
+            FrameEncoder::Pose(p) => p.fingerprint(),
+        }
+    }
+    fn dim(&self) -> usize {
+        match self {
+            FrameEncoder::Image(e) => e.dim(),
+            FrameEncoder::Pose(_) => POSE_DIM,
+        }
+    }
 }
 
 /// Why the agent cannot be built.
@@ -120,12 +144,17 @@ pub fn load_model(dir: &Path, weights: Option<&Path>) -> Result<Arc<LoadedModel>
     let device = Device::Cpu;
     let model = WorldModel::load(dir, &device).map_err(Box::new)?;
     let name = model.state.encoder.clone();
-    let encoder =
-        load_encoder(&name, weights, &device).map_err(|source| WmAgentError::Encoder {
-            model: dir.display().to_string(),
-            encoder: name.clone(),
-            source: Box::new(source),
-        })?;
+    let encoder = if name == "pose" {
+        FrameEncoder::Pose(PoseEncoder::new())
+    } else {
+        FrameEncoder::Image(load_encoder(&name, weights, &device).map_err(|source| {
+            WmAgentError::Encoder {
+                model: dir.display().to_string(),
+                encoder: name.clone(),
+                source: Box::new(source),
+            }
+        })?)
+    };
     if let Some(trained) = &model.state.encoder_fingerprint {
         if *trained != encoder.fingerprint() {
             return Err(WmAgentError::StaleEncoder {
@@ -156,6 +185,9 @@ pub fn load_model(dir: &Path, weights: Option<&Path>) -> Result<Arc<LoadedModel>
 /// `[N, D]` per image, rounded to the feature cache's precision (f16) as
 /// training saw them (`model_inputs`).
 pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Result<Vec<Tensor>> {
+    let FrameEncoder::Image(encoder) = &m.encoder else {
+        candle_core::bail!("the pose encoder reads poses, not images");
+    };
     let Some(first) = images.first() else {
         return Ok(Vec::new());
     };
@@ -165,8 +197,7 @@ pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Resu
         height: first.height,
         data: &data,
     };
-    let f = m
-        .encoder
+    let f = encoder
         .encode(&batch)
         .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
     let (b, n, d) = f.tokens.dims3()?;
@@ -177,6 +208,23 @@ pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Resu
             let mut pooled = pool_grid(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
             to_cache_precision(&mut pooled);
             Tensor::from_vec(pooled, (grid.0 * grid.1, d), &Device::Cpu)
+        })
+        .collect()
+}
+
+/// The privileged `pose` features of poses, pooled to the model's grid as
+/// `encode_pooled` pools image features.
+pub fn encode_poses(m: &LoadedModel, poses: &[[f64; 3]]) -> candle_core::Result<Vec<Tensor>> {
+    let FrameEncoder::Pose(p) = &m.encoder else {
+        candle_core::bail!("an image encoder reads images, not poses");
+    };
+    let grid = m.model.config().grid;
+    poses
+        .iter()
+        .map(|pose| {
+            let mut pooled = pool_grid(&p.features(*pose), POSE_GRID, POSE_DIM, grid);
+            to_cache_precision(&mut pooled);
+            Tensor::from_vec(pooled, (grid.0 * grid.1, POSE_DIM), &Device::Cpu)
         })
         .collect()
 }
@@ -226,13 +274,33 @@ impl WmAgent {
         if let (Some(last), Some(odo)) = (self.actions.last_mut(), obs.odometry) {
             *last = odo;
         }
+        let encode = |goal: bool| -> candle_core::Result<Vec<Tensor>> {
+            match &self.loaded.encoder {
+                FrameEncoder::Image(_) if goal => {
+                    encode_pooled(&self.loaded, &[obs.goal, obs.frame])
+                }
+                FrameEncoder::Image(_) => encode_pooled(&self.loaded, &[obs.frame]),
+                FrameEncoder::Pose(_) => {
+                    let Some(s) = obs.state else {
+                        candle_core::bail!(
+                            "a pose-encoder model needs the true state (a privileged agent)"
+                        );
+                    };
+                    let p = |q: wmnav_sim::Pose2| [q.x, q.y, q.yaw];
+                    if goal {
+                        encode_poses(&self.loaded, &[p(s.goal), p(s.pose)])
+                    } else {
+                        encode_poses(&self.loaded, &[p(s.pose)])
+                    }
+                }
+            }
+        };
         if self.goal.is_none() {
-            let mut both = encode_pooled(&self.loaded, &[obs.goal, obs.frame])?;
-            self.frames.push(both.pop().expect("two images"));
+            let mut both = encode(true)?;
+            self.frames.push(both.pop().expect("two frames"));
             self.goal = both.pop();
         } else {
-            let f = encode_pooled(&self.loaded, &[obs.frame])?;
-            self.frames.extend(f);
+            self.frames.extend(encode(false)?);
         }
         // Keep what the context needs.
         if self.frames.len() > c {
@@ -263,14 +331,16 @@ impl WmAgent {
 
 impl Agent for WmAgent {
     fn name(&self) -> String {
-        format!(
-            "wm({})",
-            model_name(&self.config.model).unwrap_or_else(|| self
-                .config
-                .model
-                .display()
-                .to_string())
-        )
+        let model = model_name(&self.config.model)
+            .unwrap_or_else(|| self.config.model.display().to_string());
+        if self.privileged() {
+            format!("wm({model}, privileged pose)")
+        } else {
+            format!("wm({model})")
+        }
+    }
+    fn privileged(&self) -> bool {
+        matches!(self.loaded.encoder, FrameEncoder::Pose(_))
     }
     fn reset(&mut self, start: &EpisodeStart<'_>) {
         self.rng = UnicyclePrior::rng(start.seed);

@@ -113,6 +113,7 @@ fn seeded_model(cfg: PredictorConfig, preset: Preset) -> anyhow::Result<WorldMod
         act_permutation: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
+        training_data: Vec::new(),
         encoder_fingerprint: None,
     };
     let dir = std::env::temp_dir().join(format!("wmnav-bench-plan-{}", std::process::id()));

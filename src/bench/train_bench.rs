@@ -108,6 +108,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     act_permutation: false,
                     schedule_scale: 1.0,
                     lr_scale: 1.0,
+                    training_data: Vec::new(),
                     encoder_fingerprint: None,
                 };
                 let mut t = Trainer::new(state, &Device::Cpu)?;

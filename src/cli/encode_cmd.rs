@@ -131,25 +131,30 @@ pub fn encoder_probe(a: ProbeArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     println!(
-        "{:<16} {:>7} {:>18} {:>17} {:>8} {:>10} {:>9}",
+        "{:<16} {:>7} {:>18} {:>17} {:>8} {:>10} {:>9} {:>28}",
         "encoder",
         "pairs",
         "spearman position",
         "spearman heading",
         "queries",
         "retrieval",
-        "possible"
+        "possible",
+        "goal-cost monotonicity [CI]"
     );
     for r in &rows {
         println!(
-            "{:<16} {:>7} {:>18.3} {:>17.3} {:>8} {:>9.1}% {:>8.1}%",
+            "{:<16} {:>7} {:>18.3} {:>17.3} {:>8} {:>9.1}% {:>8.1}% {:>12.3} [{:.3}, {:.3}] n={}",
             r.encoder,
             r.pairs,
             r.spearman_position,
             r.spearman_heading,
             r.queries,
             100.0 * r.retrieval_accuracy,
-            100.0 * r.retrieval_possible
+            100.0 * r.retrieval_possible,
+            r.goal_cost_monotonicity,
+            r.goal_cost_monotonicity_ci.0,
+            r.goal_cost_monotonicity_ci.1,
+            r.goal_cost_windows
         );
     }
     Ok(ExitCode::SUCCESS)

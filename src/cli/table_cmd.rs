@@ -37,6 +37,13 @@ pub struct TableArgs {
     /// Leave out recipes without a run instead of failing.
     #[arg(long)]
     allow_missing: bool,
+    /// Another model folder to add as a row after the recipes (repeatable),
+    /// e.g. a privileged pose-encoder run.
+    #[arg(long = "extra")]
+    extra: Vec<PathBuf>,
+    /// Only the offline columns; no closed loop.
+    #[arg(long)]
+    offline_only: bool,
     /// Output folder (table1.md, table1.json, offline/, closed-loop/); closed-loop runs resume.
     #[arg(long, default_value = "out/table1")]
     out: PathBuf,
@@ -67,6 +74,8 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
         shard: a.shard,
         jobs: a.jobs,
         allow_missing: a.allow_missing,
+        extra: a.extra,
+        offline_only: a.offline_only,
         out: a.out.clone(),
     })?;
     print!("{}", markdown(&table));

@@ -17,9 +17,13 @@ pub struct TrainArgs {
     /// Preset: cpu or paper.
     #[arg(long, default_value = "cpu")]
     preset: String,
-    /// Dataset folder with a feature cache.
+    /// Dataset folder with a feature cache (train split trains, val split validates).
     #[arg(long)]
     data: PathBuf,
+    /// Another dataset (recorded with another seed) whose every split is
+    /// added to the training windows; repeatable.
+    #[arg(long = "extra-data")]
+    extra_data: Vec<PathBuf>,
     /// Encoder whose cache to train on.
     #[arg(long, default_value = "random-vit")]
     encoder: String,
@@ -109,6 +113,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         recipe,
         preset,
         data: a.data,
+        extra_data: a.extra_data,
         encoder: a.encoder,
         out: a.out.clone(),
         resume: a.resume,

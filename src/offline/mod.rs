@@ -308,9 +308,9 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     let mut feats: HashMap<(String, (usize, usize)), PooledSplit> = HashMap::new();
     for m in &models {
         let key = (m.state.encoder.clone(), m.config().grid);
-        if !feats.contains_key(&key) {
-            let split = load_pooled_split(&ds, &key.0, opts.split, key.1)?;
-            feats.insert(key, split);
+        if let std::collections::hash_map::Entry::Vacant(e) = feats.entry(key) {
+            let split = load_pooled_split(&ds, &e.key().0, opts.split, e.key().1)?;
+            e.insert(split);
         }
     }
     let plotted = opts.plot.min(all.len());

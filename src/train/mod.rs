@@ -69,6 +69,26 @@ impl FeatureWindows {
         self.split.trajectories.is_empty()
     }
 
+    /// Adds another source's trajectories (same encoder weights and width).
+    pub fn extend(&mut self, other: FeatureWindows, what: &str) -> anyhow::Result<()> {
+        if other.split.d != self.split.d || other.split.n != self.split.n {
+            return Err(InputError(format!(
+                "{what}: features of width {} on {} tokens, but the main dataset's are {} on {}",
+                other.split.d, other.split.n, self.split.d, self.split.n
+            ))
+            .into());
+        }
+        if other.split.fingerprint != self.split.fingerprint {
+            return Err(InputError(format!(
+                "{what}: encoded by other weights ({}) than the main dataset ({}); encode both with the same encoder",
+                other.split.fingerprint, self.split.fingerprint
+            ))
+            .into());
+        }
+        self.split.trajectories.extend(other.split.trajectories);
+        Ok(())
+    }
+
     /// Every recorded action of the split (for the action standardisation).
     pub fn actions(&self) -> Vec<[f32; 4]> {
         self.split
@@ -140,8 +160,11 @@ pub struct TrainOptions {
     pub recipe: Recipe,
     /// Preset.
     pub preset: Preset,
-    /// Dataset folder.
+    /// Dataset folder: its train split trains, its val split validates.
     pub data: PathBuf,
+    /// More datasets whose every split is added to the training windows
+    /// (recorded with other seeds, so their scenes are not the main dataset's).
+    pub extra_data: Vec<PathBuf>,
     /// Encoder of the cache.
     pub encoder: String,
     /// Run folder.
@@ -211,6 +234,24 @@ fn checkpoint_dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
 
+/// The training windows: the main dataset's train split and every split of
+/// each extra dataset.
+fn training_windows(
+    ds: &Dataset,
+    opts: &TrainOptions,
+    context: usize,
+) -> anyhow::Result<FeatureWindows> {
+    let mut w = FeatureWindows::load(ds, &opts.encoder, Split::Train, opts.grid, context)?;
+    for extra in &opts.extra_data {
+        let eds = Dataset::open(extra)?;
+        for split in Split::ALL {
+            let more = FeatureWindows::load(&eds, &opts.encoder, split, opts.grid, context)?;
+            w.extend(more, &format!("{} ({})", extra.display(), split.as_str()))?;
+        }
+    }
+    Ok(w)
+}
+
 /// Trains (or resumes) a run; returns the steps done by this call.
 pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let ds = Dataset::open(&opts.data)?;
@@ -258,7 +299,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         cfg.context = context;
         cfg.delta = opts.delta && kind == PredictorKind::AdaLn;
         if opts.action_norm {
-            let train = FeatureWindows::load(&ds, &opts.encoder, Split::Train, opts.grid, context)?;
+            let train = training_windows(&ds, opts, context)?;
             cfg.action_norm = Some(ActionNorm::measure(&train.actions()));
         }
         let state = TrainerState {
@@ -277,6 +318,10 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             act_permutation: opts.act_permutation,
             schedule_scale: opts.schedule_scale,
             lr_scale: opts.lr_scale,
+            training_data: std::iter::once(&opts.data)
+                .chain(&opts.extra_data)
+                .map(|p| p.display().to_string())
+                .collect(),
             encoder_fingerprint: Some(probe.fingerprint().to_string()).filter(|f| !f.is_empty()),
         };
         let mut t = Trainer::new(state, &dev)?;
@@ -309,7 +354,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         )?;
         t
     };
-    let mut train_src = FeatureWindows::load(&ds, &opts.encoder, Split::Train, opts.grid, context)?;
+    let mut train_src = training_windows(&ds, opts, context)?;
     let val_batch = match FeatureWindows::load(&ds, &opts.encoder, Split::Val, opts.grid, context) {
         Ok(v) if !v.is_empty() => v.fixed_windows(opts.val_windows, VAL_K)?,
         _ => None,

@@ -66,6 +66,9 @@ pub struct TrainerState {
     /// Every phase's learning rate times this (1: the preset's schedule).
     #[serde(default = "one")]
     pub lr_scale: f64,
+    /// The datasets it was trained on (the main one first).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub training_data: Vec<String>,
     /// Fingerprint of the encoder weights whose features it was trained on
     /// (`Encoder::fingerprint`); None for runs made before it was kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
