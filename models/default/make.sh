@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
-# Rebuilds models/default from nothing: record the default dataset, encode it
-# with random-vit, train the cpu-preset MCR model (Base, then MCR from it),
-# seed 0. About 10 minutes on 2 CPU cores. Run from the repository root.
+# Rebuilds models/default from nothing: record the default dataset and an
+# extra training dataset of other scenes (seed 1), encode both with
+# tiny-dino (models/tiny-dino), train the cpu-preset Base run and the MCR
+# phase from it, seed 0. About 30 minutes on 2 CPU cores. Run from the
+# repository root. Figures: models/default/README.md, docs/training.md.
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
 $WMNAV record --out data/default
-$WMNAV encode --encoder random-vit --data data/default
-$WMNAV train --recipe base --preset cpu --data data/default --encoder random-vit --grid 2x2 --seed 0 --out runs/base
-$WMNAV train --recipe mcr --preset cpu --data data/default --encoder random-vit --grid 2x2 --seed 0 --from runs/base --out runs/mcr
+$WMNAV record --seed 1 --scenes 40 --out data/extra
+$WMNAV encode --encoder tiny-dino --data data/default
+$WMNAV encode --encoder tiny-dino --data data/extra
+T="$WMNAV train --preset cpu --data data/default --extra-data data/extra --encoder tiny-dino --grid 2x2 --seed 0"
+$T --recipe base --out runs/td-base
+$T --recipe mcr --from runs/td-base --out runs/td-mcr
 mkdir -p models/default
-cp runs/mcr/checkpoint/weights.safetensors runs/mcr/checkpoint/trainer.json models/default/
+cp runs/td-mcr/checkpoint/weights.safetensors runs/td-mcr/checkpoint/trainer.json models/default/
 sha256sum models/default/weights.safetensors

@@ -43,8 +43,8 @@ pub struct PredictorConfig {
     #[serde(default)]
     pub delta: bool,
     /// Per-component standardisation of the action inputs `(dx, dy, sin,
-    /// cos)`, measured on the training split (their spreads differ by two
-    /// orders of magnitude: cos dtheta stays within a few thousandths of 1).
+    /// cos)`, measured on the training split (their spreads differ by almost
+    /// an order of magnitude, and cos dtheta sits near a constant 1).
     /// None: raw actions, as runs made before it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub action_norm: Option<ActionNorm>,
