@@ -115,37 +115,8 @@ pub fn encode_dataset(
     batch: usize,
     progress: bool,
 ) -> anyhow::Result<EncodeSummary> {
-    let dir = cache_dir(&ds.root, &encoder.name());
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let metas: Vec<TrajectoryMeta> = Split::ALL
-        .iter()
-        .map(|s| ds.manifest(*s))
-        .collect::<anyhow::Result<Vec<_>>>()?
-        .into_iter()
-        .flat_map(|m| m.trajectories)
-        .collect();
-    let bar = crate::progress::bar(metas.len() as u64, "trajectories", "", progress);
-    let t0 = std::time::Instant::now();
-    let mut s = EncodeSummary {
-        written: 0,
-        skipped: 0,
-        replaced: 0,
-        frames: 0,
-        seconds: 0.0,
-    };
-    for m in &metas {
-        let path = dir.join(&m.file);
-        if path.exists() {
-            let same = read_meta(&path).is_ok_and(|meta| meta.fingerprint == encoder.fingerprint());
-            if same {
-                s.skipped += 1;
-                bar.inc(1);
-                continue;
-            }
-            // Made by other weights under the same name: encode again.
-            s.replaced += 1;
-        }
-        let t = ds.load(m)?;
+    let id = (encoder.name(), encoder.fingerprint());
+    fill_cache(ds, &id, progress, |m, t| {
         let per = t.frame_len();
         let mut values = Vec::new();
         let mut grid = (0, 0);
@@ -158,23 +129,8 @@ pub fn encode_dataset(
             grid = f.grid;
             values.extend(f.tokens.flatten_all()?.to_vec1::<f32>()?);
         }
-        let meta = FeatureMeta {
-            encoder: encoder.name(),
-            trajectory: m.file.clone(),
-            frames: t.poses.len(),
-            grid,
-            dim: encoder.dim(),
-            fingerprint: encoder.fingerprint(),
-        };
-        write_features(&path, &meta, &values)?;
-        s.written += 1;
-        s.frames += t.poses.len();
-        bar.inc(1);
-        bar.set_message(m.scene.clone());
-    }
-    bar.finish_and_clear();
-    s.seconds = t0.elapsed().as_secs_f64();
-    Ok(s)
+        Ok((values, grid, encoder.dim()))
+    })
 }
 
 /// Writes the privileged `pose` features of every frame of the dataset
@@ -183,7 +139,29 @@ pub fn encode_dataset(
 pub fn encode_poses(ds: &Dataset, progress: bool) -> anyhow::Result<EncodeSummary> {
     use wmnav_planner::encoder::{PoseEncoder, POSE_DIM, POSE_GRID};
     let enc = PoseEncoder::new();
-    let dir = cache_dir(&ds.root, enc.name());
+    let id = (enc.name().to_string(), enc.fingerprint());
+    fill_cache(ds, &id, progress, |_, t| {
+        let values = t.poses.iter().flat_map(|p| enc.features(*p)).collect();
+        Ok((values, POSE_GRID, POSE_DIM))
+    })
+}
+
+/// Features `(values, grid, dim)` of one trajectory.
+type TrajectoryFeatures = (Vec<f32>, (usize, usize), usize);
+
+/// The cache of `(name, fingerprint)` for every trajectory of every split:
+/// a shard with the same fingerprint is kept, one made by other weights is
+/// computed again by `features`.
+fn fill_cache(
+    ds: &Dataset,
+    (name, fingerprint): &(String, String),
+    progress: bool,
+    mut features: impl FnMut(
+        &TrajectoryMeta,
+        &crate::record::Trajectory,
+    ) -> anyhow::Result<TrajectoryFeatures>,
+) -> anyhow::Result<EncodeSummary> {
+    let dir = cache_dir(&ds.root, name);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let metas: Vec<TrajectoryMeta> = Split::ALL
         .iter()
@@ -204,27 +182,29 @@ pub fn encode_poses(ds: &Dataset, progress: bool) -> anyhow::Result<EncodeSummar
     for m in &metas {
         let path = dir.join(&m.file);
         if path.exists() {
-            if read_meta(&path).is_ok_and(|meta| meta.fingerprint == enc.fingerprint()) {
+            if read_meta(&path).is_ok_and(|meta| meta.fingerprint == *fingerprint) {
                 s.skipped += 1;
                 bar.inc(1);
                 continue;
             }
+            // Made by other weights under the same name: encode again.
             s.replaced += 1;
         }
         let t = ds.load(m)?;
-        let values: Vec<f32> = t.poses.iter().flat_map(|p| enc.features(*p)).collect();
+        let (values, grid, dim) = features(m, &t)?;
         let meta = FeatureMeta {
-            encoder: enc.name().into(),
+            encoder: name.clone(),
             trajectory: m.file.clone(),
             frames: t.poses.len(),
-            grid: POSE_GRID,
-            dim: POSE_DIM,
-            fingerprint: enc.fingerprint(),
+            grid,
+            dim,
+            fingerprint: fingerprint.clone(),
         };
         write_features(&path, &meta, &values)?;
         s.written += 1;
         s.frames += t.poses.len();
         bar.inc(1);
+        bar.set_message(m.scene.clone());
     }
     bar.finish_and_clear();
     s.seconds = t0.elapsed().as_secs_f64();

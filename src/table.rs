@@ -279,10 +279,7 @@ pub fn markdown(t: &Table) -> String {
                 with_interval(o.errors.maoe, o.intervals.maoe, 1),
                 with_interval(o.errors.ade, o.intervals.ade, 3),
                 with_interval(o.errors.made, o.intervals.made, 3),
-                match (o.cost_monotonicity, o.intervals.cost_monotonicity) {
-                    (Some(v), Some(ci)) => with_interval(v, ci, 3),
-                    _ => "-".into(),
-                }
+                crate::offline::monotonicity_cell(o)
             ),
             None => "0 (reference) | 0 | 0 | 0 | -".into(),
         };

@@ -403,11 +403,10 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         }
         bar.finish_and_clear();
         landscapes.push(landscape);
-        let diagnostics =
-            FeatureWindows::load(&ds, &m.state.encoder, opts.split, m.config().grid, mc)?
-                .fixed_windows(opts.windows.max(1), VAL_K)?
-                .map(|b| diagnose(m.predictor.as_ref(), &b, opts.cem.prior.dt))
-                .transpose()?;
+        let diagnostics = FeatureWindows::from_split(per.clone(), mc)
+            .fixed_windows(opts.windows.max(1), VAL_K)?
+            .map(|b| diagnose(m.predictor.as_ref(), &b, opts.cem.prior.dt))
+            .transpose()?;
         let mut row = ModelOffline::from_windows(
             (
                 opts.models[mi].display().to_string(),
@@ -567,6 +566,14 @@ pub fn with_interval(v: f64, (lo, hi): (f64, f64), digits: usize) -> String {
     format!("{v:.digits$} [{lo:.digits$}, {hi:.digits$}]")
 }
 
+/// A row's cost monotonicity with its interval, or `-` for rows without a cost.
+pub fn monotonicity_cell(m: &ModelOffline) -> String {
+    match (m.cost_monotonicity, m.intervals.cost_monotonicity) {
+        (Some(v), Some(ci)) => with_interval(v, ci, 3),
+        _ => "-".into(),
+    }
+}
+
 /// A row's label: its name, marked when it reads the true state.
 pub fn row_label(m: &ModelOffline) -> String {
     if m.privileged {
@@ -601,10 +608,7 @@ pub fn markdown(r: &OfflineReport) -> String {
             with_interval(m.errors.maoe, m.intervals.maoe, 1),
             with_interval(m.errors.ade, m.intervals.ade, 3),
             with_interval(m.errors.made, m.intervals.made, 3),
-            match (m.cost_monotonicity, m.intervals.cost_monotonicity) {
-                (Some(v), Some(ci)) => with_interval(v, ci, 3),
-                _ => "-".into(),
-            },
+            monotonicity_cell(m),
             m.recorded_cheapest
                 .map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
             m.cem_beats_recorded

@@ -49,6 +49,11 @@ impl FeatureWindows {
         })
     }
 
+    /// Windows of an already loaded split.
+    pub fn from_split(split: PooledSplit, context: usize) -> Self {
+        FeatureWindows { split, context }
+    }
+
     /// The fingerprint of the encoder weights that made the features (empty for old caches).
     pub fn fingerprint(&self) -> &str {
         &self.split.fingerprint
@@ -258,6 +263,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let dev = Device::Cpu;
     let ckpt = checkpoint_dir(&opts.out);
     let context = 4;
+    let mut train_src = training_windows(&ds, opts, context)?;
     let mut trainer = if opts.resume {
         anyhow::ensure!(
             ckpt.join("trainer.json").exists(),
@@ -299,8 +305,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         cfg.context = context;
         cfg.delta = opts.delta && kind == PredictorKind::AdaLn;
         if opts.action_norm {
-            let train = training_windows(&ds, opts, context)?;
-            cfg.action_norm = Some(ActionNorm::measure(&train.actions()));
+            cfg.action_norm = Some(ActionNorm::measure(&train_src.actions()));
         }
         let state = TrainerState {
             recipe: opts.recipe,
@@ -354,7 +359,6 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         )?;
         t
     };
-    let mut train_src = training_windows(&ds, opts, context)?;
     let val_batch = match FeatureWindows::load(&ds, &opts.encoder, Split::Val, opts.grid, context) {
         Ok(v) if !v.is_empty() => v.fixed_windows(opts.val_windows, VAL_K)?,
         _ => None,
