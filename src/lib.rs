@@ -19,6 +19,7 @@ pub mod progress;
 pub mod record;
 pub mod report;
 pub mod scoring;
+pub mod stop_calibration;
 pub mod suite;
 pub mod table;
 pub mod train;

@@ -62,6 +62,9 @@ pub struct PooledTrajectory {
     pub features: Vec<f32>,
     /// Actions `[frames - 1]`.
     pub actions: Vec<[f32; 4]>,
+    /// The recorded world poses (x, y, yaw rad), one per frame: for
+    /// calibrations that need ground truth (STOP), never a model input.
+    pub poses: Vec<[f64; 3]>,
     /// Frames.
     pub frames: usize,
 }
@@ -135,10 +138,11 @@ pub fn load_pooled_split(
             .chunks(per)
             .flat_map(|f| pool_grid(f, fm.grid, fm.dim, grid))
             .collect();
-        let actions = ds.load(t)?.actions;
+        let recorded = ds.load(t)?;
         trajectories.push(PooledTrajectory {
             features,
-            actions,
+            actions: recorded.actions,
+            poses: recorded.poses,
             frames: fm.frames,
         });
     }

@@ -56,6 +56,8 @@ pub struct TaskOverrides {
     pub success_heading_deg: Option<f64>,
     /// End on the first collision.
     pub end_on_collision: Option<bool>,
+    /// End on reaching the goal region (false: only STOP succeeds).
+    pub end_on_success: Option<bool>,
 }
 
 /// How `wmnav regress` judges a drop.
@@ -213,6 +215,9 @@ impl Suite {
             }
             if let Some(c) = file.task.end_on_collision {
                 scene.task.end_on_collision = c;
+            }
+            if let Some(c) = file.task.end_on_success {
+                scene.task.end_on_success = c;
             }
             if scenes.iter().any(|s: &Scene| s.name == scene.name) {
                 return Err(invalid(

@@ -151,6 +151,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
     let mut agent = WmAgent::new(WmConfig {
         model: dir,
         cem: CemConfig::default(),
+        stop: false,
         stop_cost: None,
         encoder_weights: None,
     })

@@ -231,6 +231,15 @@ pub struct TaskThresholds {
     /// Whether the first collision ends the episode.
     #[serde(default = "default_end_on_collision")]
     pub end_on_collision: bool,
+    /// Whether reaching the goal region ends the episode (DESIGN.md). With
+    /// `false` only STOP, a collision or the step limit end it, and success
+    /// asks the agent to STOP inside the region: a test of its STOP.
+    #[serde(default = "default_end_on_success")]
+    pub end_on_success: bool,
+}
+
+fn default_end_on_success() -> bool {
+    true
 }
 
 fn default_success_distance() -> f64 {
@@ -249,6 +258,7 @@ impl Default for TaskThresholds {
             success_distance: default_success_distance(),
             success_heading_deg: default_success_heading_deg(),
             end_on_collision: default_end_on_collision(),
+            end_on_success: default_end_on_success(),
         }
     }
 }
@@ -414,14 +424,69 @@ pub enum Tier {
     Short,
     /// Goal 6-25 m away.
     Long,
+    /// Goal 1-3 m away in plain view: the straight segment from start to
+    /// goal is clear and the goal's view overlaps the start view
+    /// ([`near_view_problem`]); the regime of the paper's robot trials, where
+    /// the goal image shares what the robot sees.
+    Near,
+}
+
+/// Largest bearing of the goal position off the start heading for a near
+/// episode (degrees): inside the 90 deg camera's field of view with a
+/// 5 deg margin, so the goal spot is in the first frame.
+pub const NEAR_MAX_BEARING_DEG: f64 = 40.0;
+/// Largest difference between the start and goal headings of a near episode
+/// (degrees): the two views look the same way, so they overlap.
+pub const NEAR_MAX_HEADING_DIFF_DEG: f64 = 90.0;
+
+/// Clearance the straight start-goal segment of a near episode keeps from
+/// every obstacle (m): the oracle's planning clearance, wider than the
+/// validation grid's 0.45 m, so the drive is straight for every planner.
+pub const NEAR_SEGMENT_CLEARANCE: f64 = 0.6;
+
+/// Why a start/goal pair is not a near episode's, if it is not: the goal
+/// position must lie within [`NEAR_MAX_BEARING_DEG`] of the start heading
+/// and the goal heading within [`NEAR_MAX_HEADING_DIFF_DEG`] of it. (The
+/// clear straight segment, [`NEAR_SEGMENT_CLEARANCE`] from every obstacle,
+/// is checked on an occupancy grid by the validator and the sampler; the
+/// distance by the tier's range.)
+pub fn near_view_problem(start: Pose, goal: Pose) -> Option<String> {
+    let bearing = (goal.y - start.y).atan2(goal.x - start.x).to_degrees();
+    let off = wrap_deg(bearing - start.yaw_deg).abs();
+    if off > NEAR_MAX_BEARING_DEG {
+        return Some(format!(
+            "the goal lies {off:.0} deg off the start heading (a near goal must be within {NEAR_MAX_BEARING_DEG} deg, in the first view)"
+        ));
+    }
+    let turn = wrap_deg(goal.yaw_deg - start.yaw_deg).abs();
+    if turn > NEAR_MAX_HEADING_DIFF_DEG {
+        return Some(format!(
+            "the goal heading differs from the start heading by {turn:.0} deg (at most {NEAR_MAX_HEADING_DIFF_DEG} deg for a near goal, so the views overlap)"
+        ));
+    }
+    None
+}
+
+/// An angle in degrees wrapped to (-180, 180].
+pub fn wrap_deg(d: f64) -> f64 {
+    let w = (d + 180.0).rem_euclid(360.0) - 180.0;
+    if w == -180.0 {
+        180.0
+    } else {
+        w
+    }
 }
 
 impl Tier {
+    /// Every tier, in file order (near last: it was added after the others).
+    pub const ALL: [Tier; 3] = [Tier::Short, Tier::Long, Tier::Near];
+
     /// Geodesic distance range, metres, inclusive.
     pub fn distance_range(self) -> (f64, f64) {
         match self {
             Tier::Short => (2.0, 6.0),
             Tier::Long => (6.0, 25.0),
+            Tier::Near => (1.0, 3.0),
         }
     }
     /// Step limit used when an episode gives none: room for detours and turns at 0.5 s per step.
@@ -429,6 +494,7 @@ impl Tier {
         match self {
             Tier::Short => 60,
             Tier::Long => 200,
+            Tier::Near => 30,
         }
     }
     /// The lowercase name used in files.
@@ -436,11 +502,13 @@ impl Tier {
         match self {
             Tier::Short => "short",
             Tier::Long => "long",
+            Tier::Near => "near",
         }
     }
-    /// The tier a geodesic distance falls in, if any.
+    /// The tier a geodesic distance falls in, if any (short or long first; near
+    /// only below 2 m, since near also asks for a clear view).
     pub fn for_distance(d: f64) -> Option<Tier> {
-        [Tier::Short, Tier::Long].into_iter().find(|t| {
+        Tier::ALL.into_iter().find(|t| {
             let (lo, hi) = t.distance_range();
             d >= lo && d <= hi
         })

@@ -345,6 +345,11 @@ fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>)
     }
     let obs = obstacles(s);
     let grid = OccupancyGrid::build(s, &cfg.occupancy);
+    let near_grid = s
+        .episodes
+        .iter()
+        .any(|e| e.tier == crate::scene::Tier::Near)
+        .then(|| near_grid(s, &cfg.occupancy));
     for (i, e) in s.episodes.iter().enumerate() {
         let at = ItemPath::item("episodes", i);
         let mut placed = true;
@@ -358,6 +363,27 @@ fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>)
         }
         if !placed {
             continue;
+        }
+        if e.tier == crate::scene::Tier::Near {
+            if let Some(why) = crate::scene::near_view_problem(e.start, e.goal) {
+                p.push(Problem::new(
+                    at.clone().field("goal"),
+                    why,
+                    "move the goal into the start view, or set tier = \"short\"",
+                ));
+            } else if !near_grid
+                .as_ref()
+                .is_some_and(|g| g.segment_free(e.start.xy(), e.goal.xy()))
+            {
+                p.push(Problem::new(
+                    at.clone().field("goal"),
+                    format!(
+                        "the straight segment from start to goal passes within {} m of an obstacle",
+                        crate::scene::NEAR_SEGMENT_CLEARANCE.max(cfg.occupancy.inflation)
+                    ),
+                    "a near goal needs a clear straight drive: move it, or set tier = \"short\"",
+                ));
+            }
         }
         match shortest_path(&grid, e.start.xy(), e.goal.xy()) {
             Ok(path) => {
@@ -395,6 +421,19 @@ fn check_episode_geometry(s: &Scene, cfg: &ValidateConfig, p: &mut Vec<Problem>)
             }
         }
     }
+}
+
+/// The grid a near episode's straight segment must be free on: obstacles
+/// grown by [`crate::scene::NEAR_SEGMENT_CLEARANCE`] (or more, if the
+/// validation grid grows them more).
+pub fn near_grid(s: &Scene, occupancy: &crate::occupancy::OccupancyConfig) -> OccupancyGrid {
+    let cfg = crate::occupancy::OccupancyConfig {
+        inflation: occupancy
+            .inflation
+            .max(crate::scene::NEAR_SEGMENT_CLEARANCE),
+        ..*occupancy
+    };
+    OccupancyGrid::build(s, &cfg)
 }
 
 /// Why the robot cannot stand at `pose`, if it cannot: outside the bounds or overlapping an obstacle.

@@ -86,4 +86,48 @@ proptest! {
         }
         prop_assert!(scene.episodes.iter().any(|e| e.tier == Tier::Short), "seed {seed}: no short episode");
     }
+
+    /// Near episodes meet their criterion, recomputed here from the poses
+    /// and the grid rather than through the sampler's own check.
+    #[test]
+    fn near_episodes_have_the_goal_in_plain_view(seed in 0u64..1_000_000, kind in kind_strategy(), density in 0.0f64..1.0) {
+        let mut cfg = GenConfig::new(kind, seed);
+        cfg.density = density;
+        cfg.episodes.near = 6;
+        let scene = generate(&cfg).unwrap();
+        let grid = OccupancyGrid::build(&scene, &wmnav_scenes::OccupancyConfig { inflation: 0.6, ..Default::default() });
+        let near: Vec<_> = scene.episodes.iter().filter(|e| e.tier == Tier::Near).collect();
+        prop_assert!(!near.is_empty(), "seed {seed}: no near episode");
+        for e in near {
+            let (s, g) = (e.start, e.goal);
+            let bearing = (g.y - s.y).atan2(g.x - s.x).to_degrees() - s.yaw_deg;
+            let bearing = (bearing + 540.0).rem_euclid(360.0) - 180.0;
+            prop_assert!(bearing.abs() <= 40.0, "{}: goal {bearing:.1} deg off the start heading", e.id);
+            let turn = (g.yaw_deg - s.yaw_deg + 540.0).rem_euclid(360.0) - 180.0;
+            prop_assert!(turn.abs() <= 90.0, "{}: heading change {turn:.1} deg", e.id);
+            prop_assert!(grid.segment_free(s.xy(), g.xy()), "{}: straight drive blocked", e.id);
+            let euclid = (g.x - s.x).hypot(g.y - s.y);
+            prop_assert!((1.0..=3.0).contains(&euclid), "{}: {euclid:.2} m away", e.id);
+        }
+    }
+}
+
+#[test]
+fn a_near_episode_out_of_view_is_rejected_with_its_rule() {
+    let mut scene = generate(&GenConfig::new(SceneKind::Outdoor, 3)).unwrap();
+    let i = scene
+        .episodes
+        .iter()
+        .position(|e| e.tier == Tier::Near)
+        .expect("a near episode");
+    // Turn the start around: the goal is now behind the robot.
+    scene.episodes[i].start.yaw_deg =
+        wmnav_scenes::wrap_deg(scene.episodes[i].start.yaw_deg + 180.0);
+    let problems = validate(&scene, &ValidateConfig::default());
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.message.contains("off the start heading")),
+        "{problems:?}"
+    );
 }

@@ -2,8 +2,9 @@
 //! model's frozen encoder, keeps the last C frames and the actions it issued
 //! as context, plans with CEM over latent rollouts against the goal image's
 //! features every step (receding horizon), and hands the first action of the
-//! plan to the executor. It may STOP when the plan's cost falls below
-//! `stop_cost`.
+//! plan to the executor. It says STOP when the current frame's cost to the
+//! goal falls below the model's calibrated threshold (`stop.json`, see
+//! `stop_calibration`) or the suite's `stop_cost`.
 //!
 //! Before C frames have been seen, the context repeats the first frame with
 //! idle actions between the copies (the robot stood still before the
@@ -28,6 +29,7 @@ use wmnav_renderer::RgbImage;
 
 use super::{Agent, Decision, EpisodeStart, Observation};
 use crate::model_inputs::{pool_grid, to_cache_precision};
+use crate::stop_calibration::{frame_goal_costs, StopCalibration};
 
 /// Settings of the `wm` agent.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,14 +40,23 @@ pub struct WmConfig {
     /// CEM settings (defaults: the paper's).
     #[serde(default)]
     pub cem: CemConfig,
-    /// STOP when the best plan's cost is below this (None: never stop; the
-    /// episode still ends when the robot reaches the goal region).
+    /// Whether the agent may say STOP (the episode still ends when the
+    /// robot reaches the goal region, unless the task says otherwise).
+    #[serde(default = "default_stop")]
+    pub stop: bool,
+    /// STOP when the current frame's cost to the goal is below this; None:
+    /// the threshold calibrated with the model (`stop.json`), or never
+    /// when the model has none.
     #[serde(default)]
     pub stop_cost: Option<f64>,
     /// The encoder's weights file, for models trained on `tiny-dino` or
     /// `dinov2-vits14` features (default: where `load_encoder` looks).
     #[serde(default)]
     pub encoder_weights: Option<PathBuf>,
+}
+
+fn default_stop() -> bool {
+    true
 }
 
 /// A model and its encoder, loaded once per process and shared by every
@@ -55,6 +66,8 @@ pub struct LoadedModel {
     pub model: WorldModel,
     /// Its frozen encoder.
     pub encoder: FrameEncoder,
+    /// Its STOP calibration, if the folder has one.
+    pub stop: Option<StopCalibration>,
 }
 
 /// Where the agent's features come from.
@@ -112,6 +125,9 @@ pub enum WmAgentError {
         /// Fingerprint of the encoder loaded now.
         now: String,
     },
+    /// The folder's stop.json cannot be read.
+    #[error("{0}")]
+    Stop(String),
     /// The encoder's width does not match the model's.
     #[error(
         "{model}: the model predicts {want}-d features but its encoder {encoder:?} gives {got}-d"
@@ -173,7 +189,13 @@ pub fn load_model(dir: &Path, weights: Option<&Path>) -> Result<Arc<LoadedModel>
             got: encoder.dim(),
         });
     }
-    let loaded = Arc::new(LoadedModel { model, encoder });
+    let stop = crate::stop_calibration::load(dir, model.state.step)
+        .map_err(|e| WmAgentError::Stop(e.to_string()))?;
+    let loaded = Arc::new(LoadedModel {
+        model,
+        encoder,
+        stop,
+    });
     cache
         .lock()
         .expect("model cache")
@@ -308,8 +330,15 @@ impl WmAgent {
             self.frames.drain(..drop);
             self.actions.drain(..drop);
         }
-        let (ctx, past) = context_tensors(&self.frames, &self.actions, c)?;
         let goal = self.goal.as_ref().expect("goal encoded");
+        if let Some(threshold) = self.stop_threshold() {
+            let now = self.frames.last().expect("a frame").unsqueeze(0)?;
+            let cost = frame_goal_costs(&now, &goal.unsqueeze(0)?)?[0];
+            if cost < threshold {
+                return Ok(Decision::Stop);
+            }
+        }
+        let (ctx, past) = context_tensors(&self.frames, &self.actions, c)?;
         let plan = self.planner.plan(
             self.loaded.model.predictor.as_ref(),
             &mut self.rng,
@@ -317,15 +346,21 @@ impl WmAgent {
             &past,
             goal,
         )?;
-        let stop = self.config.stop_cost.is_some_and(|s| plan.cost < s);
         self.actions.push(plan.actions[0]);
         let actions = plan.actions.clone();
         self.last_plan = Some(plan);
-        Ok(if stop {
-            Decision::Stop
-        } else {
-            Decision::Plan(actions)
-        })
+        Ok(Decision::Plan(actions))
+    }
+
+    /// The STOP threshold in force: the suite's `stop_cost`, else the
+    /// model's calibration; none when STOP is off.
+    pub fn stop_threshold(&self) -> Option<f64> {
+        if !self.config.stop {
+            return None;
+        }
+        self.config
+            .stop_cost
+            .or_else(|| self.loaded.stop.as_ref().and_then(|s| s.threshold))
     }
 }
 

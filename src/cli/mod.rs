@@ -9,6 +9,7 @@ mod pretrain_cmd;
 mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
+mod stop_cmd;
 mod table_cmd;
 mod train_cmd;
 
@@ -51,6 +52,8 @@ enum Command {
     EncoderProbe(encode_cmd::ProbeArgs),
     /// Train a world model on a feature cache with a recipe (tf, tf+mcr, base, mcr, act, act+mcr, dinowm).
     Train(train_cmd::TrainArgs),
+    /// Calibrate a world model's STOP threshold on recorded trajectories (writes stop.json into the model folder).
+    CalibrateStop(stop_cmd::StopArgs),
     /// Plan on recorded test windows and compare with the recorded trajectory: AOE, MAOE, ADE, MADE, cost monotonicity.
     OfflineEval(offline_cmd::OfflineArgs),
     /// The paper's Table 1 on the testbed: offline metrics and closed-loop success for every recipe, random and oracle.
@@ -79,6 +82,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),
         Command::OfflineEval(a) => offline_cmd::run(a),
+        Command::CalibrateStop(a) => stop_cmd::run(a),
         Command::Table1(a) => table_cmd::run(a),
     }
 }

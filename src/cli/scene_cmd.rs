@@ -61,6 +61,9 @@ pub struct GenArgs {
     /// Long-tier episodes to sample.
     #[arg(long, default_value_t = 4)]
     long: usize,
+    /// Near-tier episodes to sample (1-3 m, goal in plain view).
+    #[arg(long, default_value_t = 4)]
+    near: usize,
     /// Output file.
     #[arg(short, long)]
     output: PathBuf,
@@ -89,6 +92,10 @@ pub struct EpisodesArgs {
     /// Long-tier episodes to sample.
     #[arg(long, default_value_t = 4)]
     long: usize,
+    /// Near-tier episodes to sample (1-3 m, the goal in the start view and
+    /// reachable by a clear straight drive; docs/scene-format.md).
+    #[arg(long, default_value_t = 0)]
+    near: usize,
     /// Seed of the sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -122,6 +129,7 @@ fn gen(a: GenArgs) -> anyhow::Result<ExitCode> {
     cfg.density = a.density;
     cfg.episodes.short = a.short;
     cfg.episodes.long = a.long;
+    cfg.episodes.near = a.near;
     let scene = generate(&cfg)?;
     let problems = wmnav_scenes::validate(&scene, &ValidateConfig::default());
     anyhow::ensure!(
@@ -162,7 +170,7 @@ fn summary(scene: &Scene) -> String {
         format!("geodesic {lo:.1}-{hi:.1} m")
     };
     format!(
-        "{} {}, {:.0} x {:.0} m, {} obstacles, {} landmarks, {} episodes ({} short, {} long), {range}",
+        "{} {}, {:.0} x {:.0} m, {} obstacles, {} landmarks, {} episodes ({} short, {} long, {} near), {range}",
         scene.name,
         scene.kind.as_str(),
         scene.bounds.width(),
@@ -172,6 +180,7 @@ fn summary(scene: &Scene) -> String {
         scene.episodes.len(),
         count(Tier::Short),
         count(Tier::Long),
+        count(Tier::Near),
     )
 }
 
@@ -254,11 +263,12 @@ fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
     let cfg = EpisodeConfig {
         short: a.short,
         long: a.long,
+        near: a.near,
         ..EpisodeConfig::default()
     };
     let mut eps = sample_episodes(&scene, &cfg, a.seed);
     // Number new episodes after the ones the file already has.
-    for tier in [Tier::Short, Tier::Long] {
+    for tier in Tier::ALL {
         let mut n = 0;
         for e in eps.iter_mut().filter(|e| e.tier == tier) {
             while scene
@@ -271,11 +281,11 @@ fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
             n += 1;
         }
     }
-    if eps.len() < a.short + a.long {
+    if eps.len() < a.short + a.long + a.near {
         eprintln!(
             "warning: sampled {} of {} episodes: the scene has too little free space for the rest",
             eps.len(),
-            a.short + a.long
+            a.short + a.long + a.near
         );
     }
     let text = wmnav_scenes::scene::episodes_to_toml(&eps);

@@ -1,7 +1,9 @@
 //! One closed-loop episode: its settings, its per-step log and its scored result.
 
+mod failure;
 mod runner;
 
+pub use failure::{classify, EpisodeEnd, FailureClass, StopTiming};
 pub use runner::{run_episode, EpisodeRun, EpisodeSettings};
 
 use serde::{Deserialize, Serialize};
@@ -71,6 +73,12 @@ pub struct EpisodeResult {
     pub blocked_steps: u32,
     /// Why it ended.
     pub end_reason: EndReason,
+    /// Why it failed, from the step log (None for a success).
+    #[serde(default)]
+    pub failure: Option<FailureClass>,
+    /// When the agent said STOP, against the goal region.
+    #[serde(default)]
+    pub stop: StopTiming,
     /// Wall time of the episode, s (not part of the deterministic result).
     pub wall_time_s: f64,
     /// Time spent rendering, s.

@@ -8,7 +8,7 @@ use wmnav_renderer::{CameraConfig, RenderError, Renderer, RgbImage, SensorNoise,
 use wmnav_scenes::{shortest_path, Episode, OccupancyGrid, Scene};
 use wmnav_sim::{Pose2, SimConfig, SimWorld};
 
-use super::{EndReason, EpisodeResult, StepRecord};
+use super::{classify, EndReason, EpisodeEnd, EpisodeResult, StepRecord, StopTiming};
 use crate::agent::{Agent, Decision, EpisodeStart, Observation, PrivilegedState};
 use crate::executor::{execute, ExecutorKind};
 use crate::scoring::{soft_spl, spl};
@@ -107,6 +107,7 @@ pub fn run_episode(
     let (mut collisions, mut blocked_steps, mut path_length) = (0u32, 0u32, 0.0);
     let limit = episode.step_limit();
     let mut end = EndReason::StepLimit;
+    let mut been_in_goal = false;
     let odo_pose = |sim: &SimWorld| {
         let o = sim.odometry();
         [o.x, o.y, o.yaw]
@@ -140,6 +141,9 @@ pub fn run_episode(
         agent_s += t.elapsed().as_secs_f64();
         if keep_frames {
             frames.push(frame);
+        }
+        if in_goal(&pose) {
+            been_in_goal = true;
         }
         let Decision::Plan(plan) = decision else {
             steps.push(StepRecord {
@@ -185,7 +189,7 @@ pub fn run_episode(
             end = EndReason::Collision;
             break;
         }
-        if in_goal(&report.pose) {
+        if task.end_on_success && in_goal(&report.pose) {
             end = EndReason::Success;
             break;
         }
@@ -198,6 +202,25 @@ pub fn run_episode(
     }
     let success =
         in_goal(&last) && collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
+    let stop = match end {
+        EndReason::Stop if in_goal(&last) => StopTiming::InGoal,
+        EndReason::Stop if been_in_goal => StopTiming::Late,
+        EndReason::Stop => StopTiming::Early,
+        _ => StopTiming::Never,
+    };
+    let failure = (!success).then(|| {
+        classify(
+            &EpisodeEnd {
+                end,
+                start: [start.x, start.y, start.yaw],
+                last: [last.x, last.y, last.yaw],
+                goal: [goal.x, goal.y, goal.yaw],
+                blocked_steps,
+            },
+            &steps,
+            &task,
+        )
+    });
     let result = EpisodeResult {
         scene: scene.name.clone(),
         episode: episode.id.clone(),
@@ -217,6 +240,8 @@ pub fn run_episode(
         final_heading_error_deg: last.heading_error(&goal).to_degrees(),
         blocked_steps,
         end_reason: end,
+        failure,
+        stop,
         wall_time_s: t0.elapsed().as_secs_f64(),
         render_s,
         agent_s,

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use crate::episode::EpisodeResult;
+use crate::episode::{EpisodeResult, FailureClass, StopTiming};
 use crate::scoring::Aggregate;
 
 /// The figures of one scene.
@@ -41,6 +41,12 @@ pub struct Report {
     pub per_tier: BTreeMap<String, Aggregate>,
     /// Per scene, in suite order.
     pub per_scene: Vec<SceneRow>,
+    /// Failed episodes per failure class (`crate::episode::FailureClass`, snake_case).
+    #[serde(default)]
+    pub failures: BTreeMap<FailureClass, usize>,
+    /// Episodes per STOP timing (never, early, in goal, late).
+    #[serde(default)]
+    pub stops: BTreeMap<String, usize>,
 }
 
 impl Report {
@@ -53,7 +59,7 @@ impl Report {
         results: &[EpisodeResult],
     ) -> Report {
         let mut per_tier = BTreeMap::new();
-        for tier in [wmnav_scenes::Tier::Short, wmnav_scenes::Tier::Long] {
+        for tier in wmnav_scenes::Tier::ALL {
             let rs: Vec<&EpisodeResult> = results.iter().filter(|r| r.tier == tier).collect();
             if !rs.is_empty() {
                 per_tier.insert(tier.as_str().to_string(), Aggregate::of(rs));
@@ -80,6 +86,20 @@ impl Report {
             overall: Aggregate::of(results),
             per_tier,
             per_scene,
+            failures: results
+                .iter()
+                .filter_map(|r| r.failure)
+                .fold(BTreeMap::new(), |mut m, f| {
+                    *m.entry(f).or_insert(0) += 1;
+                    m
+                }),
+            stops: StopTiming::ALL
+                .iter()
+                .map(|t| {
+                    let n = results.iter().filter(|r| r.stop == *t).count();
+                    (t.label().to_string(), n)
+                })
+                .collect(),
         }
     }
 
@@ -118,7 +138,44 @@ impl Report {
         for (t, a) in &self.per_tier {
             md.push_str(&row(&format!("tier {t}"), a));
         }
-        md.push_str("\n## Episodes\n\n| scene | episode | seed | success | end | steps | SPL | final distance (m) | pictures |\n|---|---|---|---|---|---|---|---|---|\n");
+        let failed: usize = self.failures.values().sum();
+        md.push_str("\n## Why episodes failed\n\n");
+        if failed == 0 {
+            md.push_str("No episode failed.\n");
+        } else {
+            md.push_str("Classes from each failed episode's step log (docs/evaluation.md \"Failure classes\"); the first rule that fits names it.\n\n| failure class | episodes | share of failures | examples |\n|---|---|---|---|\n");
+            for (class, n) in &self.failures {
+                let examples: Vec<String> = results
+                    .iter()
+                    .filter(|r| r.failure == Some(*class))
+                    .take(4)
+                    .map(|r| format!("{}/{}", r.scene, r.episode))
+                    .collect();
+                let _ = writeln!(
+                    md,
+                    "| {} | {n} | {:.0} % | {} |",
+                    class.label(),
+                    100.0 * *n as f64 / failed as f64,
+                    examples.join(", ")
+                );
+            }
+        }
+        let parts: Vec<String> = StopTiming::ALL
+            .iter()
+            .map(|t| {
+                format!(
+                    "{} {}",
+                    t.label(),
+                    self.stops.get(t.label()).copied().unwrap_or(0)
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            md,
+            "\nWhen the agent said STOP (episodes): {}. Early: outside the goal region before ever reaching it; in goal / late need a task with `end_on_success = false`.",
+            parts.join(", ")
+        );
+        md.push_str("\n## Episodes\n\n| scene | episode | seed | success | end | failure | steps | SPL | final distance (m) | pictures |\n|---|---|---|---|---|---|---|---|---|---|\n");
         for r in results {
             let pics = if pictures {
                 let d = format!("episodes/{}/{}-s{}", r.scene, r.episode, r.seed);
@@ -128,12 +185,13 @@ impl Report {
             };
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {:.3} | {:.2} | {pics} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.2} | {pics} |",
                 r.scene,
                 r.episode,
                 r.seed,
                 if r.success { "yes" } else { "no" },
                 r.end_reason.as_str(),
+                r.failure.map_or("", FailureClass::label),
                 r.steps,
                 r.spl,
                 r.final_distance

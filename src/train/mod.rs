@@ -417,5 +417,9 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     }
     trainer.save(&ckpt)?;
     bar.finish_and_clear();
+    // A finished model gets its STOP threshold from the validation scenes.
+    if trainer.done() && val_batch.is_some() {
+        crate::stop_calibration::calibrate_model(&opts.out, &opts.data, Split::Val, opts.seed)?;
+    }
     Ok(done)
 }

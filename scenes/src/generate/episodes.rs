@@ -1,6 +1,6 @@
 //! Episode sampling for any scene, generated or authored: reachable start and
 //! goal poses per tier, with near-straight episodes thinned out the way
-//! Habitat's point-goal generator does.
+//! Habitat's point-goal generator does, and near-tier goals in plain view.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -10,7 +10,7 @@ use crate::footprint::Footprint;
 use crate::geometry::obstacles;
 use crate::occupancy::{OccupancyConfig, OccupancyGrid};
 use crate::problem::ItemPath;
-use crate::scene::{Episode, Pose, Scene, Tier};
+use crate::scene::{near_view_problem, wrap_deg, Episode, Pose, Scene, Tier, NEAR_MAX_BEARING_DEG};
 use crate::shortest_path::shortest_path;
 use crate::validate::pose_problem;
 
@@ -22,6 +22,10 @@ pub struct EpisodeConfig {
     pub short: usize,
     /// Episodes of the long tier (6-25 m).
     pub long: usize,
+    /// Episodes of the near tier (1-3 m, goal in plain view; sampled after
+    /// the other tiers, so adding them leaves those unchanged).
+    #[serde(default)]
+    pub near: usize,
     /// Episodes whose geodesic / Euclidean distance ratio is below this are "near straight".
     pub straight_ratio: f64,
     /// Probability of keeping a near-straight episode (Habitat keeps few).
@@ -38,6 +42,7 @@ impl Default for EpisodeConfig {
         EpisodeConfig {
             short: 8,
             long: 4,
+            near: 4,
             straight_ratio: 1.1,
             keep_straight: 0.3,
             clearance: 0.15,
@@ -47,7 +52,7 @@ impl Default for EpisodeConfig {
 }
 
 /// Samples episodes; fewer than asked when the scene has too little room for a tier.
-/// Ids are `short-NN` and `long-NN`, numbered from `first_index` upwards per tier.
+/// Ids are `short-NN`, `long-NN` and `near-NN`, numbered from 0 per tier.
 pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Episode> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe915_0de5);
     let grid = OccupancyGrid::build(scene, &OccupancyConfig::default());
@@ -132,14 +137,54 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             got += 1;
         }
     }
-    out
-}
-
-fn wrap_deg(d: f64) -> f64 {
-    let w = (d + 180.0).rem_euclid(360.0) - 180.0;
-    if w == -180.0 {
-        180.0
-    } else {
-        w
+    // Near: the goal straight ahead within the start view, reached by a clear
+    // straight drive, facing roughly the way the robot drives there.
+    let (lo, hi) = Tier::Near.distance_range();
+    let clear = crate::validate::near_grid(scene, &OccupancyConfig::default());
+    let mut got = 0;
+    for _ in 0..cfg.near * 400 {
+        if got >= cfg.near {
+            break;
+        }
+        let start = random_pose(&mut rng);
+        let bearing = start.yaw_deg
+            + rng.random_range(-NEAR_MAX_BEARING_DEG + 2.0..NEAR_MAX_BEARING_DEG - 2.0);
+        let r = rng.random_range(lo + 0.1..hi - 0.1);
+        let turn = rng.random_range(-30.0..30.0f64);
+        let (bx, by) = (bearing.to_radians().cos(), bearing.to_radians().sin());
+        let goal = Pose::new(
+            super::cm(start.x + r * bx),
+            super::cm(start.y + r * by),
+            wrap_deg((bearing + turn).round()),
+        );
+        if near_view_problem(start, goal).is_some()
+            || !clear.segment_free(start.xy(), goal.xy())
+            || !fits(start)
+            || !fits(goal)
+        {
+            continue;
+        }
+        let Ok(path) = shortest_path(&grid, start.xy(), goal.xy()) else {
+            continue;
+        };
+        if path.length < lo + 0.05 || path.length > hi - 0.05 {
+            continue;
+        }
+        let ahead = [
+            goal.x + cfg.goal_view_clearance * goal.yaw().cos(),
+            goal.y + cfg.goal_view_clearance * goal.yaw().sin(),
+        ];
+        if !grid.segment_free(goal.xy(), ahead) {
+            continue;
+        }
+        out.push(Episode {
+            id: format!("near-{got:02}"),
+            tier: Tier::Near,
+            start,
+            goal,
+            max_steps: None,
+        });
+        got += 1;
     }
+    out
 }
