@@ -36,13 +36,18 @@ fn repo(p: &str) -> PathBuf {
 
 /// A tiny AdaLN model (width 16, one block) of the pixels encoder's features, saved as a run.
 fn tiny_model(name: &str) -> PathBuf {
+    tiny_model_of(name, "pixels", 3)
+}
+
+/// The same tiny model shape on `encoder`'s `feat_dim`-wide features.
+fn tiny_model_of(name: &str, encoder: &str, feat_dim: usize) -> PathBuf {
     let dir = temp(name);
     let state = TrainerState {
         recipe: Recipe::Base,
         preset: Preset::Cpu,
         config: PredictorConfig {
             kind: PredictorKind::AdaLn,
-            feat_dim: 3,
+            feat_dim,
             grid: (2, 2),
             context: 4,
             dim: 16,
@@ -56,7 +61,7 @@ fn tiny_model(name: &str) -> PathBuf {
         optimizer: AdamWConfig::default(),
         step: 0,
         seed: 7,
-        encoder: "pixels".into(),
+        encoder: encoder.into(),
         act_negatives: None,
         act_permutation: false,
         schedule_scale: 1.0,
@@ -435,4 +440,140 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
     let again: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
     assert_eq!(t["rows"], again["rows"]);
+}
+
+/// An office near episode run by a wm agent with these STOP settings, the
+/// task ending on success or not.
+fn near_run(
+    model: &Path,
+    stop_cost: Option<f64>,
+    end_on_success: bool,
+    start_in_goal: bool,
+) -> wmnav::episode::EpisodeRun {
+    let mut scene = wmnav::scenes::load_scene(
+        &repo("scenes/library/office.toml"),
+        &wmnav::scenes::ValidateConfig::default(),
+    )
+    .unwrap();
+    scene.task.end_on_success = end_on_success;
+    let mut ep = scene.episode("near-00").unwrap().clone();
+    ep.max_steps = Some(3);
+    if start_in_goal {
+        ep.start = wmnav::scenes::Pose::new(ep.goal.x + 0.1, ep.goal.y, ep.goal.yaw_deg);
+    }
+    let mut agent = WmAgent::new(WmConfig {
+        model: model.to_path_buf(),
+        cem: CemConfig {
+            samples: 8,
+            iterations: 1,
+            ..CemConfig::default()
+        },
+        stop: true,
+        stop_cost,
+        encoder_weights: None,
+    })
+    .unwrap();
+    let mut r = Renderer::new(RendererConfig::default()).unwrap();
+    r.upload_scene(&scene);
+    let grid = wmnav::scenes::OccupancyGrid::build(&scene, &Default::default());
+    wmnav::episode::run_episode(
+        &scene,
+        &grid,
+        &ep,
+        &mut agent,
+        &mut r,
+        &Default::default(),
+        0,
+        false,
+    )
+    .unwrap()
+}
+
+#[test]
+fn stop_ends_an_episode_and_its_timing_is_reported() {
+    use wmnav::episode::{EndReason, FailureClass, StopTiming};
+    let model = tiny_model("stop-model");
+    // Every cost is below 2: the agent stops at once, away from the goal.
+    let early = near_run(&model, Some(2.0), true, false).result;
+    assert_eq!(early.end_reason, EndReason::Stop, "{early:?}");
+    assert_eq!(early.steps, 1);
+    assert_eq!(early.stop, StopTiming::Early);
+    assert!(!early.success);
+    assert_eq!(early.failure, Some(FailureClass::StoppedShort));
+    // No cost is below -1: it never stops and runs out of steps.
+    let never = near_run(&model, Some(-1.0), true, false).result;
+    assert_eq!(never.end_reason, EndReason::StepLimit, "{never:?}");
+    assert_eq!((never.steps, never.stop), (3, StopTiming::Never));
+    // In the region, on a task that waits for STOP: STOP there is a success.
+    let in_goal = near_run(&model, Some(2.0), false, true).result;
+    assert_eq!(in_goal.end_reason, EndReason::Stop, "{in_goal:?}");
+    assert_eq!(in_goal.stop, StopTiming::InGoal);
+    assert!(in_goal.success && in_goal.failure.is_none(), "{in_goal:?}");
+}
+
+#[test]
+fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
+    // Pose features tell near from far, so a threshold must exist.
+    let model = tiny_model_of("stop-cal-model", "pose", 128);
+    let data = tiny_dataset("stop-cal-data", 2, 48, false);
+    let o = wmnav(&[
+        "encode",
+        "--encoder",
+        "pose",
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = wmnav(&[
+        "calibrate-stop".as_ref(),
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--data".as_ref(),
+        data.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let file = model.join("checkpoint/stop.json");
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(c["format"], "wmnav-stop/1");
+    assert!(c["pairs"].as_u64().unwrap() > 100, "{c}");
+    assert!(c["positives"].as_u64().unwrap() > 0, "{c}");
+    let t = c["threshold"]
+        .as_f64()
+        .expect("pose features give a threshold");
+    assert!(t > 0.0 && c["precision"].as_f64().unwrap() >= 0.9, "{c}");
+    let agent = WmAgent::new(WmConfig {
+        model: model.clone(),
+        cem: CemConfig::default(),
+        stop: true,
+        stop_cost: None,
+        encoder_weights: None,
+    })
+    .unwrap();
+    assert_eq!(agent.stop_threshold(), Some(t));
+    // A calibration of another training step is refused with the fix (in a
+    // copy: models are loaded once per process).
+    let copy = temp("stop-cal-stale");
+    std::fs::create_dir_all(copy.join("checkpoint")).unwrap();
+    for f in ["trainer.json", "weights.safetensors"] {
+        std::fs::copy(
+            model.join("checkpoint").join(f),
+            copy.join("checkpoint").join(f),
+        )
+        .unwrap();
+    }
+    let mut stale = c.clone();
+    stale["model_step"] = serde_json::json!(99);
+    std::fs::write(copy.join("checkpoint/stop.json"), stale.to_string()).unwrap();
+    let err = WmAgent::new(WmConfig {
+        model: copy,
+        cem: CemConfig::default(),
+        stop: true,
+        stop_cost: None,
+        encoder_weights: None,
+    })
+    .err()
+    .expect("a stale stop.json is refused")
+    .to_string();
+    assert!(err.contains("calibrate-stop"), "{err}");
 }
