@@ -489,12 +489,13 @@ impl Tier {
             Tier::Near => (1.0, 3.0),
         }
     }
-    /// Step limit used when an episode gives none: room for detours and turns at 0.5 s per step.
+    /// Step limit used when an episode gives none: room for detours and turns at 0.5 s per step
+    /// (near: 10 s for at most 3 m and a 90 deg turn; the oracle needs 2-6 steps).
     pub fn default_max_steps(self) -> u32 {
         match self {
             Tier::Short => 60,
             Tier::Long => 200,
-            Tier::Near => 30,
+            Tier::Near => 20,
         }
     }
     /// The lowercase name used in files.

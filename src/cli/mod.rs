@@ -32,7 +32,7 @@ enum Command {
     /// Generate, check and inspect scene files.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
-    /// Run the shipped world model on short episodes of a library scene and write a report with pictures.
+    /// Run the shipped world model on near episodes of a library scene and write a report with pictures.
     Demo(eval_cmd::DemoArgs),
     /// Run a suite's episodes headless and score them (results.jsonl, report.md, pictures).
     Eval(eval_cmd::EvalArgs),

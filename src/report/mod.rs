@@ -175,6 +175,28 @@ impl Report {
             "\nWhen the agent said STOP (episodes): {}. Early: outside the goal region before ever reaching it; in goal / late need a task with `end_on_success = false`.",
             parts.join(", ")
         );
+        if pictures {
+            let first_of = |ok: bool| results.iter().find(|r| r.success == ok);
+            for (title, r) in [
+                ("What a success looks like", first_of(true)),
+                ("What a failure looks like", first_of(false)),
+            ] {
+                let Some(r) = r else { continue };
+                let d = format!("episodes/{}/{}-s{}", r.scene, r.episode, r.seed);
+                let why = r
+                    .failure
+                    .map_or(String::new(), |f| format!(", {}", f.label()));
+                let _ = writeln!(
+                    md,
+                    "\n## {title}\n\n{} {} ({} steps, ended by {}{why}, final distance {:.2} m): the map (start green, goal red, trajectory blue) and the frames: start, goal image, final view.\n\n![map]({d}/map.png)\n\n![start, goal, final]({d}/frames.png)",
+                    r.scene,
+                    r.episode,
+                    r.steps,
+                    r.end_reason.as_str(),
+                    r.final_distance
+                );
+            }
+        }
         md.push_str("\n## Episodes\n\n| scene | episode | seed | success | end | failure | steps | SPL | final distance (m) | pictures |\n|---|---|---|---|---|---|---|---|---|---|\n");
         for r in results {
             let pics = if pictures {
