@@ -142,7 +142,7 @@ pub fn classify(end: &EpisodeEnd, steps: &[StepRecord], task: &TaskThresholds) -
         prev = Some(p);
     }
     let stood_still = steps.len() >= 3 && tail_path < 0.15 && tail_turn < 0.35;
-    if end.end == EndReason::Stop && !in_distance || stood_still && !in_distance {
+    if !in_distance && (end.end == EndReason::Stop || stood_still) {
         return FailureClass::StoppedShort;
     }
     if in_distance {
