@@ -5,8 +5,9 @@
 //! `stop.json`.
 //!
 //! Calibration pairs every recorded frame with the frames 1 to
-//! [`STOP_MAX_GAP`] steps after it in the same trajectory, as if the later
-//! frame were the goal image. A pair is positive when the two recorded poses
+//! [`STOP_MAX_GAP`] steps after it in the same trajectory and within
+//! [`STOP_APPROACH_RADIUS`] of it, as if the later frame were the goal
+//! image. A pair is positive when the two recorded poses
 //! satisfy the task's success test (within `success_distance` and
 //! `success_heading_deg`). The threshold is the largest cost at which the
 //! pairs below it are positive at least [`STOP_PRECISION`] of the time: a
@@ -29,9 +30,15 @@ pub const STOP_FILE: &str = "stop.json";
 /// Format tag of `stop.json`.
 pub const STOP_FORMAT: &str = "wmnav-stop/1";
 /// Precision the threshold must keep on the calibration pairs.
-pub const STOP_PRECISION: f64 = 0.9;
+pub const STOP_PRECISION: f64 = 0.95;
 /// Largest step gap of a calibration pair (20 s at 0.5 s a step).
 pub const STOP_MAX_GAP: usize = 40;
+/// Largest distance between the two poses of a calibration pair (m): STOP
+/// is decided while approaching a goal, so the pairs are those an approach
+/// meets; far pairs are easy negatives that would flatter the precision
+/// (with every pair, the threshold stopped a pose model short of the goal in
+/// 33 of 72 near episodes).
+pub const STOP_APPROACH_RADIUS: f64 = 2.0;
 /// At most this many pairs are scored (drawn with the seed).
 pub const STOP_MAX_PAIRS: usize = 20_000;
 /// Fewest pairs below the threshold for the precision to count.
@@ -82,7 +89,10 @@ pub fn calibrate(
     for (ti, t) in split.trajectories.iter().enumerate() {
         for i in 0..t.frames {
             for j in i + 1..(i + 1 + STOP_MAX_GAP).min(t.frames) {
-                pairs.push((ti, i, j));
+                let (p, q) = (t.poses[i], t.poses[j]);
+                if (p[0] - q[0]).hypot(p[1] - q[1]) <= STOP_APPROACH_RADIUS {
+                    pairs.push((ti, i, j));
+                }
             }
         }
     }
@@ -282,12 +292,12 @@ mod tests {
         let t = t.expect("a threshold");
         let below: Vec<usize> = (0..100).filter(|&i| costs[i] < t).collect();
         let hits = below.iter().filter(|&&i| positive[i]).count();
-        assert!(hits as f64 >= 0.9 * below.len() as f64);
+        assert!(hits as f64 >= STOP_PRECISION * below.len() as f64);
         assert!((p - hits as f64 / below.len() as f64).abs() < 1e-12);
         assert!(r > 0.0 && r <= 1.0);
         // One more pair below would break it.
         let next = (0..100).find(|&i| costs[i] > t).unwrap();
-        assert!(((hits + positive[next] as usize) as f64) < 0.9 * (below.len() + 1) as f64);
+        assert!(((hits + positive[next] as usize) as f64) < STOP_PRECISION * (below.len() + 1) as f64);
         // A cost that does not separate the classes gets no threshold.
         let mixed: Vec<bool> = (0..100).map(|i| i % 2 == 0).collect();
         assert_eq!(pick_threshold(&costs, &mixed, 50).0, None);

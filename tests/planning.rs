@@ -541,7 +541,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
     let t = c["threshold"]
         .as_f64()
         .expect("pose features give a threshold");
-    assert!(t > 0.0 && c["precision"].as_f64().unwrap() >= 0.9, "{c}");
+    assert!(t > 0.0 && c["precision"].as_f64().unwrap() >= 0.95, "{c}");
     let agent = WmAgent::new(WmConfig {
         model: model.clone(),
         cem: CemConfig::default(),

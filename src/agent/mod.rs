@@ -5,11 +5,13 @@
 //! Privileged agents may also read the true state and the scene; they say so
 //! in their name (`oracle*`) and `privileged()`, and reports mark them.
 
+mod cem_dynamics;
 mod oracle;
 mod random;
 mod registry;
 mod wm;
 
+pub use cem_dynamics::{CemDynamicsAgent, CemDynamicsConfig};
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
 pub use registry::{make_agent, AgentSpec, UnknownAgent, AGENT_NAMES};

@@ -2,10 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Agent, OracleAgent, OracleConfig, RandomAgent, RandomConfig, WmAgent, WmConfig};
+use super::{Agent, CemDynamicsAgent, CemDynamicsConfig, OracleAgent, OracleConfig, RandomAgent, RandomConfig, WmAgent, WmConfig};
 
 /// The built-in agent names.
-pub const AGENT_NAMES: [&str; 3] = ["oracle", "random", "wm"];
+pub const AGENT_NAMES: [&str; 4] = ["oracle", "random", "wm", "cem-dynamics"];
 
 /// An agent name and its settings (a TOML table whose keys depend on the agent).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -72,6 +72,14 @@ pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
                 WmAgent::new(settings::<WmConfig>(spec)?).map_err(Box::new)?,
             ))
         }
+        "cem-dynamics" => Ok(Box::new(
+            CemDynamicsAgent::new(settings::<CemDynamicsConfig>(spec)?).map_err(|e| {
+                UnknownAgent::Settings {
+                    agent: spec.name.clone(),
+                    message: e.to_string(),
+                }
+            })?,
+        )),
         other => Err(UnknownAgent::Name(other.to_string())),
     }
 }

@@ -1,0 +1,97 @@
+//! The `cem-dynamics` agent, for diagnosis only: CEM exactly as the `wm`
+//! agent runs it (same prior, budget, warm start, cost), but each candidate
+//! is scored by dead-reckoning it from the true pose (perfect dynamics) and
+//! comparing the privileged `pose` features of where it ends with the
+//! goal's: `1 - cos(pool(features(end)), pool(features(goal)))`. It is the
+//! `wm` agent with a perfect predictor and a perfect `pose` encoder, so it
+//! separates what the cost and the search can reach from what the learned
+//! predictor loses. Privileged (reads the true pose and the goal pose).
+
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use wmnav_planner::encoder::{PoseEncoder, POSE_DIM};
+use wmnav_planner::se2::dead_reckon;
+use wmnav_planner::{Cem, CemConfig, UnicyclePrior};
+
+use super::{Agent, Decision, EpisodeStart, Observation};
+
+/// Settings of the `cem-dynamics` agent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CemDynamicsConfig {
+    /// CEM settings (defaults: the paper's, as for `wm`).
+    pub cem: CemConfig,
+}
+
+/// CEM on the true dynamics with the pose-feature cost.
+pub struct CemDynamicsAgent {
+    cem: Cem,
+    encoder: PoseEncoder,
+    rng: ChaCha8Rng,
+}
+
+impl CemDynamicsAgent {
+    /// The agent; bad CEM counts are an error.
+    pub fn new(config: CemDynamicsConfig) -> Result<Self, wmnav_planner::cem::CemConfigError> {
+        Ok(CemDynamicsAgent {
+            cem: Cem::new(config.cem)?,
+            encoder: PoseEncoder::new(),
+            rng: UnicyclePrior::rng(0),
+        })
+    }
+}
+
+/// The pooled, unit-norm pose features of a pose (the planning cost's `pool`).
+fn pooled(encoder: &PoseEncoder, pose: [f64; 3]) -> Vec<f64> {
+    let f = encoder.features(pose);
+    let tokens = f.len() / POSE_DIM;
+    let mut m: Vec<f64> = (0..POSE_DIM)
+        .map(|k| (0..tokens).map(|t| f64::from(f[t * POSE_DIM + k])).sum::<f64>() / tokens as f64)
+        .collect();
+    let n = m.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-8;
+    m.iter_mut().for_each(|x| *x /= n);
+    m
+}
+
+impl Agent for CemDynamicsAgent {
+    fn name(&self) -> String {
+        "cem-dynamics (privileged: true pose, perfect dynamics)".to_string()
+    }
+    fn privileged(&self) -> bool {
+        true
+    }
+    fn reset(&mut self, start: &EpisodeStart<'_>) {
+        self.rng = UnicyclePrior::rng(start.seed);
+        self.cem.reset();
+    }
+    fn act(&mut self, obs: &Observation<'_>) -> Decision {
+        let Some(s) = obs.state else {
+            return Decision::Stop;
+        };
+        let here = [s.pose.x, s.pose.y, s.pose.yaw];
+        let encoder = &self.encoder;
+        let goal = pooled(encoder, [s.goal.x, s.goal.y, s.goal.yaw]);
+        let (sn, cs) = here[2].sin_cos();
+        let score = |plans: &[Vec<wmnav_planner::Action>]| {
+            Ok::<_, std::convert::Infallible>(
+                plans
+                    .iter()
+                    .map(|p| {
+                        let w = *dead_reckon(p).last().expect("non-empty plan");
+                        let end = [
+                            here[0] + cs * w.x - sn * w.y,
+                            here[1] + sn * w.x + cs * w.y,
+                            here[2] + w.theta,
+                        ];
+                        let e = pooled(encoder, end);
+                        1.0 - e.iter().zip(&goal).map(|(a, b)| a * b).sum::<f64>()
+                    })
+                    .collect(),
+            )
+        };
+        match self.cem.plan(&mut self.rng, score) {
+            Ok(plan) => Decision::Plan(plan.actions),
+            Err(never) => match never {},
+        }
+    }
+}
