@@ -577,3 +577,76 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
     .to_string();
     assert!(err.contains("calibrate-stop"), "{err}");
 }
+
+/// A 6 x 6 m walled room, empty.
+fn empty_room() -> wmnav::scenes::Scene {
+    use wmnav::scenes::{Bounds, Colour, Material, Scene, SceneKind, Wall};
+    let mut s = Scene::new(
+        "empty_room",
+        SceneKind::Indoor,
+        Bounds {
+            min: [0.0, 0.0],
+            max: [6.0, 6.0],
+        },
+    );
+    s.materials
+        .insert("paint".into(), Material::solid(Colour::rgb(170, 150, 120)));
+    let w = |from: [f64; 2], to: [f64; 2]| Wall {
+        from,
+        to,
+        thickness: 0.15,
+        height: 2.5,
+        material: "paint".into(),
+        back_material: None,
+    };
+    s.walls = vec![
+        w([0.0, 0.0], [6.0, 0.0]),
+        w([6.0, 0.0], [6.0, 6.0]),
+        w([6.0, 6.0], [0.0, 6.0]),
+        w([0.0, 6.0], [0.0, 0.0]),
+    ];
+    s
+}
+
+#[test]
+fn the_shipped_pose_model_reaches_a_near_goal_in_the_loop() {
+    use wmnav::scenes::{Episode, Pose, Tier};
+    let mut scene = empty_room();
+    // Chosen before running: 1.8 m ahead and 20 deg to the left, facing 30 deg left.
+    scene.episodes.push(Episode {
+        id: "near-00".into(),
+        tier: Tier::Near,
+        start: Pose::new(1.5, 2.5, 0.0),
+        goal: Pose::new(1.5 + 1.8 * 20f64.to_radians().cos(), 2.5 + 1.8 * 20f64.to_radians().sin(), 30.0),
+        max_steps: None,
+    });
+    let problems = wmnav::scenes::validate(&scene, &Default::default());
+    assert!(problems.is_empty(), "{problems:?}");
+    let mut agent = WmAgent::new(WmConfig {
+        model: repo("models/pose"),
+        cem: CemConfig::default(),
+        stop: false,
+        stop_cost: None,
+        encoder_weights: None,
+    })
+    .unwrap();
+    assert!(agent.privileged());
+    let mut r = Renderer::new(RendererConfig::default()).unwrap();
+    r.upload_scene(&scene);
+    let grid = wmnav::scenes::OccupancyGrid::build(&scene, &Default::default());
+    let run = wmnav::episode::run_episode(
+        &scene,
+        &grid,
+        &scene.episodes[0],
+        &mut agent,
+        &mut r,
+        &Default::default(),
+        0,
+        false,
+    )
+    .unwrap();
+    let res = &run.result;
+    assert!(res.success, "{res:?}");
+    assert_eq!(res.collisions, 0);
+    assert!(res.steps >= 2, "a 1.8 m goal takes more than one step: {res:?}");
+}

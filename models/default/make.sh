@@ -16,4 +16,5 @@ $T --recipe base --out runs/td-base
 $T --recipe mcr --from runs/td-base --out runs/td-mcr
 mkdir -p models/default
 cp runs/td-mcr/checkpoint/weights.safetensors runs/td-mcr/checkpoint/trainer.json models/default/
+$WMNAV calibrate-stop --model models/default --data data/default
 sha256sum models/default/weights.safetensors
