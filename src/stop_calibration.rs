@@ -297,7 +297,9 @@ mod tests {
         assert!(r > 0.0 && r <= 1.0);
         // One more pair below would break it.
         let next = (0..100).find(|&i| costs[i] > t).unwrap();
-        assert!(((hits + positive[next] as usize) as f64) < STOP_PRECISION * (below.len() + 1) as f64);
+        assert!(
+            ((hits + positive[next] as usize) as f64) < STOP_PRECISION * (below.len() + 1) as f64
+        );
         // A cost that does not separate the classes gets no threshold.
         let mixed: Vec<bool> = (0..100).map(|i| i % 2 == 0).collect();
         assert_eq!(pick_threshold(&costs, &mixed, 50).0, None);

@@ -2,7 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Agent, CemDynamicsAgent, CemDynamicsConfig, OracleAgent, OracleConfig, RandomAgent, RandomConfig, WmAgent, WmConfig};
+use super::{
+    Agent, CemDynamicsAgent, CemDynamicsConfig, OracleAgent, OracleConfig, RandomAgent,
+    RandomConfig, WmAgent, WmConfig,
+};
 
 /// The built-in agent names.
 pub const AGENT_NAMES: [&str; 4] = ["oracle", "random", "wm", "cem-dynamics"];
