@@ -49,7 +49,7 @@ pub struct DemoArgs {
     /// World model (default: the one shipped in the repository).
     #[arg(long, default_value = "models/default")]
     model: PathBuf,
-    /// Suite to run (default: the twelve near episodes of the office).
+    /// Suite to run (default: the six shortest near episodes of the office).
     #[arg(long, default_value = "scenes/suites/demo.toml")]
     suite: PathBuf,
     /// Parallel workers.
