@@ -250,3 +250,24 @@ fn episodes_append_keeps_comments_and_validates() {
     assert_eq!(s.episodes.len(), 6);
     assert!(s.episode("short-03").is_some());
 }
+
+#[test]
+fn every_library_scene_has_ten_near_episodes_and_every_shipped_suite_loads() {
+    for f in library() {
+        let s = load_scene(&f, &ValidateConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        let near = s.episodes.iter().filter(|e| e.tier == Tier::Near).count();
+        assert!(near >= 10, "{}: {near} near episodes", f.display());
+    }
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/suites");
+    let mut suites = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s =
+                wmnav::suite::Suite::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(!s.runs.is_empty(), "{}", p.display());
+            suites += 1;
+        }
+    }
+    assert!(suites >= 6, "{suites} suites");
+}
