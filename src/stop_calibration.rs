@@ -115,7 +115,7 @@ pub fn calibrate(
         a.extend_from_slice(&t.features[i * nd..(i + 1) * nd]);
         b.extend_from_slice(&t.features[j * nd..(j + 1) * nd]);
         let (p, q) = (t.poses[i], t.poses[j]);
-        let heading = wrap(p[2] - q[2]).abs().to_degrees();
+        let heading = wmnav_scenes::wrap_deg((p[2] - q[2]).to_degrees()).abs();
         positive.push(
             (p[0] - q[0]).hypot(p[1] - q[1]) <= success_distance && heading <= success_heading_deg,
         );
@@ -182,10 +182,6 @@ fn pick_threshold(costs: &[f64], positive: &[bool], positives: usize) -> (Option
         Some((t, p, r)) => (Some(t), p, r),
         None => (None, 0.0, 0.0),
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 /// Calibrates the model in `model` on `data`'s `split` with the task's

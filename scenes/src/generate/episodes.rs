@@ -85,6 +85,14 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             rng.random_range(-179..=180) as f64,
         )
     };
+    // The goal looks out on free floor, so its image shows a place, not a wall.
+    let looks_out = |goal: Pose| {
+        let ahead = [
+            goal.x + cfg.goal_view_clearance * goal.yaw().cos(),
+            goal.y + cfg.goal_view_clearance * goal.yaw().sin(),
+        ];
+        grid.segment_free(goal.xy(), ahead)
+    };
     let mut out = Vec::new();
     for (tier, want) in [(Tier::Short, cfg.short), (Tier::Long, cfg.long)] {
         let (lo, hi) = tier.distance_range();
@@ -117,14 +125,7 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             let arrive = (b[1] - a[1]).atan2(b[0] - a[0]).to_degrees();
             let yaw = (arrive + rng.random_range(-30.0..30.0f64)).round();
             let goal = Pose::new(goal_xy.x, goal_xy.y, wrap_deg(yaw));
-            if !fits(start) || !fits(goal) {
-                continue;
-            }
-            let ahead = [
-                goal.x + cfg.goal_view_clearance * goal.yaw().cos(),
-                goal.y + cfg.goal_view_clearance * goal.yaw().sin(),
-            ];
-            if !grid.segment_free(goal.xy(), ahead) {
+            if !fits(start) || !fits(goal) || !looks_out(goal) {
                 continue;
             }
             out.push(Episode {
@@ -170,11 +171,7 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
         if path.length < lo + 0.05 || path.length > hi - 0.05 {
             continue;
         }
-        let ahead = [
-            goal.x + cfg.goal_view_clearance * goal.yaw().cos(),
-            goal.y + cfg.goal_view_clearance * goal.yaw().sin(),
-        ];
-        if !grid.segment_free(goal.xy(), ahead) {
+        if !looks_out(goal) {
             continue;
         }
         out.push(Episode {
