@@ -144,50 +144,105 @@ impl Cem {
         rng: &mut ChaCha8Rng,
         mut cost: impl FnMut(&[Vec<Action>]) -> Result<Vec<f64>, E>,
     ) -> Result<CemPlan, E> {
+        let mut search = self.begin();
+        while !search.done() {
+            let candidates = search.candidates(rng);
+            let costs = cost(&candidates)?;
+            search.update(&costs);
+        }
+        Ok(self.finish(search))
+    }
+
+    /// Starts a search (what `plan` does step by step, so that several
+    /// searches can run in lockstep and score their candidates together).
+    pub fn begin(&self) -> CemSearch {
         let c = self.config;
         let p = c.prior;
         let h = c.horizon;
-        let mut mean: Vec<(f64, f64)> = match (&self.previous, c.warm_start) {
+        let mean: Vec<(f64, f64)> = match (&self.previous, c.warm_start) {
             (Some(prev), true) => {
                 let last = *prev.last().expect("plans are non-empty");
                 prev.iter().skip(1).copied().chain([last]).take(h).collect()
             }
             _ => vec![(p.v_mean, 0.0); h],
         };
-        let mut std = vec![(p.v_std, p.omega_std); h];
-        let mut elite_costs = Vec::with_capacity(c.iterations);
-        let mut best: (f64, Vec<(f64, f64)>) = (f64::INFINITY, mean.clone());
-        let mut first_spread = 0.0;
-        for it in 0..c.iterations {
-            let seqs: Vec<Vec<(f64, f64)>> = (0..c.samples)
-                .map(|_| p.sample_around(rng, &mean, &std))
-                .collect();
-            let actions: Vec<Vec<Action>> = seqs.iter().map(|s| to_actions(s, p.dt)).collect();
-            let costs = cost(&actions)?;
-            assert_eq!(costs.len(), seqs.len(), "one cost per candidate");
-            if it == 0 {
-                first_spread = mean_std(costs.iter().copied()).1;
-            }
-            let mut order: Vec<usize> = (0..seqs.len()).collect();
-            order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
-            let elites = &order[..c.elites];
-            elite_costs.push(elites.iter().map(|&i| costs[i]).sum::<f64>() / c.elites as f64);
-            best = (costs[order[0]], seqs[order[0]].clone());
-            for t in 0..h {
-                let (mv, sv) = mean_std(elites.iter().map(|&i| seqs[i][t].0));
-                let (mw, sw) = mean_std(elites.iter().map(|&i| seqs[i][t].1));
-                mean[t] = (mv, mw);
-                std[t] = (sv.max(c.min_std), sw.max(c.min_std));
-            }
+        CemSearch {
+            config: c,
+            std: vec![(p.v_std, p.omega_std); h],
+            best: (f64::INFINITY, mean.clone()),
+            mean,
+            elite_costs: Vec::with_capacity(c.iterations),
+            first_spread: 0.0,
+            iteration: 0,
+            seqs: Vec::new(),
         }
-        self.previous = Some(mean);
-        Ok(CemPlan {
-            actions: to_actions(&best.1, p.dt),
-            velocities: best.1,
-            cost: best.0,
-            elite_costs,
-            first_spread,
-        })
+    }
+
+    /// The plan of a finished search; remembers it for the warm start.
+    pub fn finish(&mut self, search: CemSearch) -> CemPlan {
+        assert!(search.done(), "finish a search after its last iteration");
+        let dt = search.config.prior.dt;
+        self.previous = Some(search.mean);
+        CemPlan {
+            actions: to_actions(&search.best.1, dt),
+            velocities: search.best.1,
+            cost: search.best.0,
+            elite_costs: search.elite_costs,
+            first_spread: search.first_spread,
+        }
+    }
+}
+
+/// One CEM search in progress: draw candidates, score them, update, until done.
+#[derive(Clone, Debug)]
+pub struct CemSearch {
+    config: CemConfig,
+    mean: Vec<(f64, f64)>,
+    std: Vec<(f64, f64)>,
+    best: (f64, Vec<(f64, f64)>),
+    elite_costs: Vec<f64>,
+    first_spread: f64,
+    iteration: usize,
+    seqs: Vec<Vec<(f64, f64)>>,
+}
+
+impl CemSearch {
+    /// Whether every iteration has been scored.
+    pub fn done(&self) -> bool {
+        self.iteration >= self.config.iterations
+    }
+
+    /// This iteration's candidates: `samples` sequences drawn around the
+    /// current mean and std (AR(1) noise, clamped), as actions.
+    pub fn candidates(&mut self, rng: &mut ChaCha8Rng) -> Vec<Vec<Action>> {
+        let p = self.config.prior;
+        self.seqs = (0..self.config.samples)
+            .map(|_| p.sample_around(rng, &self.mean, &self.std))
+            .collect();
+        self.seqs.iter().map(|s| to_actions(s, p.dt)).collect()
+    }
+
+    /// Refits mean and std to the elites of the candidates' `costs`.
+    pub fn update(&mut self, costs: &[f64]) {
+        let c = self.config;
+        let seqs = std::mem::take(&mut self.seqs);
+        assert_eq!(costs.len(), seqs.len(), "one cost per candidate");
+        if self.iteration == 0 {
+            self.first_spread = mean_std(costs.iter().copied()).1;
+        }
+        let mut order: Vec<usize> = (0..seqs.len()).collect();
+        order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+        let elites = &order[..c.elites];
+        self.elite_costs
+            .push(elites.iter().map(|&i| costs[i]).sum::<f64>() / c.elites as f64);
+        self.best = (costs[order[0]], seqs[order[0]].clone());
+        for t in 0..c.horizon {
+            let (mv, sv) = mean_std(elites.iter().map(|&i| seqs[i][t].0));
+            let (mw, sw) = mean_std(elites.iter().map(|&i| seqs[i][t].1));
+            self.mean[t] = (mv, mw);
+            self.std[t] = (sv.max(c.min_std), sw.max(c.min_std));
+        }
+        self.iteration += 1;
     }
 }
 

@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::cem::{Cem, CemConfig, CemConfigError, CemPlan};
 use crate::se2::Action;
+use crate::wm::fast_adaln::Query;
 use crate::wm::losses::planning_cost;
 use crate::wm::trainer::TrainerState;
 use crate::wm::{AdaLnPredictor, DinoWmPredictor, Predictor, PredictorConfig, PredictorKind};
@@ -53,8 +54,14 @@ pub struct WorldModel {
 
 impl WorldModel {
     /// Reads `dir/trainer.json` and `dir/weights.safetensors`, or the same
-    /// under `dir/checkpoint/` (a `wmnav train` run folder).
+    /// under `dir/checkpoint/` (a `wmnav train` run folder), for planning
+    /// on the packed rollout.
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        Self::load_with(dir, device, InferencePath::Packed)
+    }
+
+    /// [`load`](Self::load) with a choice of inference path.
+    pub fn load_with(dir: &Path, device: &Device, path: InferencePath) -> Result<Self, ModelError> {
         let dir = model_dir(dir).ok_or_else(|| ModelError::Missing(dir.to_path_buf()))?;
         let file = dir.join("trainer.json");
         let text = std::fs::read_to_string(&file).map_err(|e| ModelError::Config {
@@ -72,7 +79,7 @@ impl WorldModel {
         };
         let tensors = candle_core::safetensors::load(&wfile, device).map_err(werr)?;
         let vb = VarBuilder::from_tensors(tensors, DType::F32, device);
-        let predictor = build_for_inference(state.config, vb).map_err(werr)?;
+        let predictor = build_for_inference(state.config, vb, path).map_err(werr)?;
         Ok(WorldModel {
             predictor,
             state,
@@ -107,13 +114,32 @@ pub fn build(cfg: PredictorConfig, vb: VarBuilder) -> candle_core::Result<Box<dy
     })
 }
 
-/// A predictor for planning: the AdaLN predictor with its fused inference kernels.
+/// How a loaded model computes its planning rollouts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InferencePath {
+    /// The AdaLN predictor's packed rollout on CPU buffers (`wm::fast_adaln`)
+    /// where it applies (AdaLN, CPU), candle's fused kernels elsewhere.
+    Packed,
+    /// Candle with its fused inference kernels only (the reference the
+    /// packed rollout is tested and benchmarked against).
+    Candle,
+}
+
+/// A predictor for planning: the AdaLN predictor with its fused inference
+/// kernels and, on [`InferencePath::Packed`], its packed rollout.
 pub fn build_for_inference(
     cfg: PredictorConfig,
     vb: VarBuilder,
+    path: InferencePath,
 ) -> candle_core::Result<Box<dyn Predictor>> {
     Ok(match cfg.kind {
-        PredictorKind::AdaLn => Box::new(AdaLnPredictor::new(cfg, vb)?.with_fused_kernels(true)),
+        PredictorKind::AdaLn => {
+            let p = AdaLnPredictor::new(cfg, vb)?.with_fused_kernels(true);
+            match path {
+                InferencePath::Packed => Box::new(p.with_packed_rollout()?),
+                InferencePath::Candle => Box::new(p),
+            }
+        }
         PredictorKind::DinoWm => Box::new(DinoWmPredictor::new(cfg, vb)?),
     })
 }
@@ -138,16 +164,84 @@ pub fn plan_costs(
     goal: &Tensor,
     plans: &[Vec<Action>],
 ) -> candle_core::Result<Vec<f64>> {
-    let plan = actions_tensor(plans, context.device())?;
-    let h = plan.dim(1)?;
-    let pred = model.rollout_shared(context, past, &plan)?;
-    let last = pred.narrow(1, h - 1, 1)?.squeeze(1)?;
-    let goal = goal.unsqueeze(0)?.broadcast_as(last.dims())?;
-    Ok(planning_cost(&last, &goal)?
-        .to_vec1::<f32>()?
-        .into_iter()
-        .map(f64::from)
-        .collect())
+    Ok(plan_costs_batch(
+        model,
+        &[PlanRequest {
+            context,
+            past,
+            goal,
+            plans,
+        }],
+    )?
+    .remove(0))
+}
+
+/// One episode's candidates to score: its context (`[1, C, N, D]`), past
+/// actions (`[1, C - 1, 4]`), goal (`[N, D]`) and plans (one horizon).
+#[derive(Clone, Copy)]
+pub struct PlanRequest<'a> {
+    /// Context features.
+    pub context: &'a Tensor,
+    /// Actions between the context frames.
+    pub past: &'a Tensor,
+    /// Goal features.
+    pub goal: &'a Tensor,
+    /// Candidate plans.
+    pub plans: &'a [Vec<Action>],
+}
+
+/// [`plan_costs`] of several episodes at once: with the packed rollout all
+/// their candidates go through one batched rollout (each with its own
+/// shared context and goal); otherwise one candle rollout per request.
+/// A request's costs do not depend on what it is batched with.
+pub fn plan_costs_batch(
+    model: &dyn Predictor,
+    requests: &[PlanRequest<'_>],
+) -> candle_core::Result<Vec<Vec<f64>>> {
+    if requests.is_empty() {
+        return Ok(Vec::new());
+    }
+    if let Some(fast) = model.packed() {
+        let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
+        let data: Vec<(Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>)> = requests
+            .iter()
+            .map(|r| -> candle_core::Result<_> {
+                let plan: Vec<f32> = r
+                    .plans
+                    .iter()
+                    .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
+                    .collect();
+                Ok((flat(r.context)?, flat(r.past)?, plan, flat(r.goal)?))
+            })
+            .collect::<candle_core::Result<_>>()?;
+        let queries: Vec<Query<'_>> = data
+            .iter()
+            .zip(requests)
+            .map(|(d, r)| Query {
+                context: &d.0,
+                past: &d.1,
+                plans: &d.2,
+                horizon: r.plans.first().map_or(1, Vec::len),
+            })
+            .collect();
+        let goals: Vec<&[f32]> = data.iter().map(|d| d.3.as_slice()).collect();
+        return Ok(fast.costs(&queries, &goals));
+    }
+    requests
+        .iter()
+        .map(|r| {
+            let plan = actions_tensor(r.plans, r.context.device())?;
+            let h = plan.dim(1)?;
+            let pred = model.rollout_shared(r.context, r.past, &plan)?;
+            let last = pred.narrow(1, h - 1, 1)?.squeeze(1)?;
+            let goal = r.goal.unsqueeze(0)?.broadcast_as(last.dims())?;
+            Ok(planning_cost(&last, &goal)?
+                .to_vec1::<f32>()?
+                .into_iter()
+                .map(f64::from)
+                .collect())
+        })
+        .collect()
 }
 
 /// CEM over a world model's rollouts.
@@ -185,4 +279,61 @@ impl LatentPlanner {
         self.cem
             .plan(rng, |plans| plan_costs(model, context, past, goal, plans))
     }
+}
+
+/// One episode of a lockstep plan: its planner, its random stream and what it plans from.
+pub struct PlanJob<'a> {
+    /// The episode's planner (its warm start).
+    pub planner: &'a mut LatentPlanner,
+    /// The episode's random stream.
+    pub rng: &'a mut ChaCha8Rng,
+    /// Context features `[1, C, N, D]`.
+    pub context: &'a Tensor,
+    /// Actions between the context frames `[1, C - 1, 4]`.
+    pub past: &'a Tensor,
+    /// Goal features `[N, D]`.
+    pub goal: &'a Tensor,
+}
+
+/// Plans for several episodes in lockstep: every CEM iteration scores all
+/// their candidates in one [`plan_costs_batch`]. Each episode's plan is the
+/// one [`LatentPlanner::plan`] gives it alone (same draws, same costs).
+/// The planners must share one horizon.
+pub fn plan_lockstep(
+    model: &dyn Predictor,
+    jobs: &mut [PlanJob<'_>],
+) -> candle_core::Result<Vec<CemPlan>> {
+    let mut searches: Vec<_> = jobs.iter().map(|j| j.planner.cem.begin()).collect();
+    while !searches.iter().all(|s| s.done()) {
+        let candidates: Vec<Vec<Vec<Action>>> = searches
+            .iter_mut()
+            .zip(jobs.iter_mut())
+            .map(|(s, j)| {
+                if s.done() {
+                    Vec::new()
+                } else {
+                    s.candidates(j.rng)
+                }
+            })
+            .collect();
+        let active: Vec<usize> = (0..jobs.len()).filter(|&i| !searches[i].done()).collect();
+        let requests: Vec<PlanRequest<'_>> = active
+            .iter()
+            .map(|&i| PlanRequest {
+                context: jobs[i].context,
+                past: jobs[i].past,
+                goal: jobs[i].goal,
+                plans: &candidates[i],
+            })
+            .collect();
+        let costs = plan_costs_batch(model, &requests)?;
+        for (&i, c) in active.iter().zip(costs) {
+            searches[i].update(&c);
+        }
+    }
+    Ok(searches
+        .into_iter()
+        .zip(jobs.iter_mut())
+        .map(|(s, j)| j.planner.cem.finish(s))
+        .collect())
 }

@@ -9,8 +9,11 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use serde::Serialize;
-use wmnav_planner::latent_planner::{LatentPlanner, WorldModel};
+use wmnav_planner::latent_planner::{
+    plan_lockstep, InferencePath, LatentPlanner, PlanJob, WorldModel,
+};
 use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::wm::packed_linear::kernel_isa;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
@@ -28,7 +31,11 @@ pub struct PlanRow {
     pub grid: String,
     /// Width, depth, heads.
     pub shape: String,
-    /// Median seconds per plan.
+    /// Inference path: `packed` (the planner's default) or `candle`.
+    pub path: String,
+    /// Episodes planned in lockstep per call (their candidates in one rollout).
+    pub batch: usize,
+    /// Median seconds per plan of one episode (a lockstep call's time / batch).
     pub seconds_per_plan: f64,
     /// Fastest and slowest of the timed plans.
     pub min_s: f64,
@@ -51,6 +58,8 @@ pub struct PlanBenchReport {
     pub cem: CemConfig,
     /// Measured f32 matmul peak of candle on this machine (1024^3, median), GFLOP/s.
     pub matmul_peak_gflops: f64,
+    /// The instruction set of the packed rollout's kernel here.
+    pub kernel: String,
     /// Rows.
     pub rows: Vec<PlanRow>,
 }
@@ -100,7 +109,11 @@ pub fn matmul_peak() -> anyhow::Result<f64> {
     Ok(2.0 * (n as f64).powi(3) / median(times) / 1e9)
 }
 
-fn seeded_model(cfg: PredictorConfig, preset: Preset) -> anyhow::Result<WorldModel> {
+fn seeded_model(
+    cfg: PredictorConfig,
+    preset: Preset,
+    path: InferencePath,
+) -> anyhow::Result<WorldModel> {
     let state = TrainerState {
         recipe: Recipe::Mcr,
         preset,
@@ -118,44 +131,69 @@ fn seeded_model(cfg: PredictorConfig, preset: Preset) -> anyhow::Result<WorldMod
     };
     let dir = std::env::temp_dir().join(format!("wmnav-bench-plan-{}", std::process::id()));
     Trainer::new(state, &Device::Cpu)?.save(&dir)?;
-    let m = WorldModel::load(&dir, &Device::Cpu)?;
+    let m = WorldModel::load_with(&dir, &Device::Cpu, path)?;
     std::fs::remove_dir_all(&dir).ok();
     Ok(m)
 }
 
-/// Times `plans` plans (after one warm-up) per configuration.
+/// Times `plans` plans (after one warm-up) per configuration: every grid
+/// on the packed rollout, the shipped 2x2 grid also on candle and in
+/// lockstep batches of 4 and 8 episodes.
 pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
     let cem = CemConfig::default();
     let d = 384;
+    let packed = InferencePath::Packed;
     let mut configs = vec![
-        (Preset::Cpu, (4, 4)),
-        (Preset::Cpu, (2, 2)),
-        (Preset::Cpu, (1, 2)),
-        (Preset::Cpu, (1, 1)),
+        (Preset::Cpu, (4, 4), packed, 1),
+        (Preset::Cpu, (2, 2), packed, 1),
+        (Preset::Cpu, (2, 2), InferencePath::Candle, 1),
+        (Preset::Cpu, (2, 2), packed, 4),
+        (Preset::Cpu, (2, 2), packed, 8),
+        (Preset::Cpu, (1, 2), packed, 1),
+        (Preset::Cpu, (1, 1), packed, 1),
     ];
     if paper {
-        configs.push((Preset::Paper, (4, 4)));
+        configs.push((Preset::Paper, (4, 4), packed, 1));
     }
     let mut rows = Vec::new();
-    for (preset, grid) in configs {
+    for (preset, grid, path, batch) in configs {
         let cfg = preset.predictor(PredictorKind::AdaLn, d, grid);
-        let model = seeded_model(cfg, preset)?;
+        let model = seeded_model(cfg, preset, path)?;
         let n = cfg.tokens();
         let c = cfg.context;
-        let context = Tensor::randn(0f32, 1.0, (1, c, n, d), &Device::Cpu)?;
-        let idle: Vec<f32> = (0..c - 1)
-            .flat_map(|_| Action::IDLE.to_array().map(|v| v as f32))
-            .collect();
-        let past = Tensor::from_vec(idle, (1, c - 1, 4), &Device::Cpu)?;
-        let goal = Tensor::randn(0f32, 1.0, (n, d), &Device::Cpu)?;
-        let mut planner = LatentPlanner::new(cem)?;
-        let mut rng = UnicyclePrior::rng(0);
+        let episodes: Vec<(Tensor, Tensor, Tensor)> = (0..batch)
+            .map(|_| -> anyhow::Result<_> {
+                let context = Tensor::randn(0f32, 1.0, (1, c, n, d), &Device::Cpu)?;
+                let idle: Vec<f32> = (0..c - 1)
+                    .flat_map(|_| Action::IDLE.to_array().map(|v| v as f32))
+                    .collect();
+                let past = Tensor::from_vec(idle, (1, c - 1, 4), &Device::Cpu)?;
+                let goal = Tensor::randn(0f32, 1.0, (n, d), &Device::Cpu)?;
+                Ok((context, past, goal))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let mut planners: Vec<LatentPlanner> = (0..batch)
+            .map(|_| LatentPlanner::new(cem))
+            .collect::<Result<_, _>>()?;
+        let mut rngs: Vec<_> = (0..batch as u64).map(UnicyclePrior::rng).collect();
         let mut times = Vec::with_capacity(plans);
         for i in 0..=plans {
             let t = Instant::now();
-            planner.plan(model.predictor.as_ref(), &mut rng, &context, &past, &goal)?;
+            let mut jobs: Vec<PlanJob<'_>> = planners
+                .iter_mut()
+                .zip(rngs.iter_mut())
+                .zip(&episodes)
+                .map(|((planner, rng), (context, past, goal))| PlanJob {
+                    planner,
+                    rng,
+                    context,
+                    past,
+                    goal,
+                })
+                .collect();
+            plan_lockstep(model.predictor.as_ref(), &mut jobs)?;
             if i > 0 {
-                times.push(t.elapsed().as_secs_f64());
+                times.push(t.elapsed().as_secs_f64() / batch as f64);
             }
         }
         let flops = plan_flops(&cfg, &cem);
@@ -164,6 +202,11 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
             preset: format!("{preset:?}").to_lowercase(),
             grid: format!("{}x{}", grid.0, grid.1),
             shape: format!("{}/{}/{}", cfg.dim, cfg.depth, cfg.heads),
+            path: match path {
+                InferencePath::Packed => "packed".into(),
+                InferencePath::Candle => "candle".into(),
+            },
+            batch,
             seconds_per_plan: med,
             min_s: times.iter().copied().fold(f64::INFINITY, f64::min),
             max_s: times.iter().copied().fold(0.0, f64::max),
@@ -176,6 +219,7 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
         machine: MachineInfo::detect(),
         cem,
         matmul_peak_gflops: matmul_peak()?,
+        kernel: kernel_isa().to_string(),
         rows,
     })
 }
@@ -185,25 +229,37 @@ impl fmt::Display for PlanBenchReport {
         writeln!(f, "{}", self.machine)?;
         writeln!(
             f,
-            "CEM: {} samples x {} iterations, horizon {}, {} elites; matmul peak {:.1} GFLOP/s",
+            "CEM: {} samples x {} iterations, horizon {}, {} elites; candle matmul peak {:.1} GFLOP/s; packed kernel {}",
             self.cem.samples,
             self.cem.iterations,
             self.cem.horizon,
             self.cem.elites,
-            self.matmul_peak_gflops
+            self.matmul_peak_gflops,
+            self.kernel
         )?;
         writeln!(
             f,
-            "{:<7} {:<5} {:<11} {:>10} {:>10} {:>10} {:>10} {:>8}",
-            "preset", "grid", "d/depth/h", "ms/plan", "min ms", "max ms", "GFLOP", "GFLOP/s"
+            "{:<7} {:<5} {:<11} {:<7} {:>5} {:>10} {:>10} {:>10} {:>10} {:>8}",
+            "preset",
+            "grid",
+            "d/depth/h",
+            "path",
+            "batch",
+            "ms/plan",
+            "min ms",
+            "max ms",
+            "GFLOP",
+            "GFLOP/s"
         )?;
         for r in &self.rows {
             writeln!(
                 f,
-                "{:<7} {:<5} {:<11} {:>10.1} {:>10.1} {:>10.1} {:>10.2} {:>8.1}",
+                "{:<7} {:<5} {:<11} {:<7} {:>5} {:>10.1} {:>10.1} {:>10.1} {:>10.2} {:>8.1}",
                 r.preset,
                 r.grid,
                 r.shape,
+                r.path,
+                r.batch,
                 r.seconds_per_plan * 1e3,
                 r.min_s * 1e3,
                 r.max_s * 1e3,

@@ -9,6 +9,7 @@ use candle_core::{DType, Device, Result, Tensor, D};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 
 use super::config::PredictorConfig;
+use super::fast_adaln::FastAdaLn;
 use super::rope::Rope;
 use super::{repeat_batch, Predictor};
 
@@ -36,6 +37,8 @@ pub struct AdaLnPredictor {
     ln_affine: (Tensor, Tensor),
     /// The action standardisation as `(mean, 1 / std)`, each `[1, 4]`.
     act_norm: Option<(Tensor, Tensor)>,
+    /// The packed planning rollout, when built (inference only).
+    packed: Option<Box<FastAdaLn>>,
 }
 
 /// Layer norm without affine parameters, by composition (differentiable).
@@ -107,6 +110,7 @@ impl AdaLnPredictor {
             device: vb.device().clone(),
             cfg,
             fused: false,
+            packed: None,
         })
     }
 
@@ -118,10 +122,47 @@ impl AdaLnPredictor {
         self
     }
 
+    /// Also packs the weights for the planning rollout on CPU buffers
+    /// (`fast_adaln`), which `latent_planner::plan_costs` then uses. A
+    /// snapshot: later changes to the weights do not reach it, so only for
+    /// inference.
+    pub fn with_packed_rollout(mut self) -> Result<Self> {
+        if self.device.is_cpu() {
+            self.packed = Some(Box::new(FastAdaLn::new(&self)?));
+        }
+        Ok(self)
+    }
+
     /// The configuration.
     pub fn config(&self) -> &PredictorConfig {
         &self.cfg
     }
+
+    /// The layers, for the packed inference rollout (`fast_adaln`).
+    pub(super) fn layers(&self) -> AdaLnLayers<'_> {
+        AdaLnLayers {
+            inp: &self.inp,
+            act1: &self.act1,
+            act2: &self.act2,
+            blocks: self
+                .blocks
+                .iter()
+                .map(|b| [&b.ada, &b.qkv, &b.proj, &b.fc1, &b.fc2])
+                .collect(),
+            final_ada: &self.final_ada,
+            out: &self.out,
+        }
+    }
+}
+
+/// The predictor's layers by reference; per block `[ada, qkv, proj, fc1, fc2]`.
+pub(super) struct AdaLnLayers<'a> {
+    pub inp: &'a Linear,
+    pub act1: &'a Linear,
+    pub act2: &'a Linear,
+    pub blocks: Vec<[&'a Linear; 5]>,
+    pub final_ada: &'a Linear,
+    pub out: &'a Linear,
 }
 
 /// Multi-head self-attention of `h: [B, T, d]` through a fused q/k/v
@@ -369,6 +410,10 @@ impl AdaLnPredictor {
 impl Predictor for AdaLnPredictor {
     fn context(&self) -> usize {
         self.cfg.context
+    }
+
+    fn packed(&self) -> Option<&FastAdaLn> {
+        self.packed.as_deref()
     }
 
     fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {

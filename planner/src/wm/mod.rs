@@ -5,8 +5,10 @@ pub mod adaln_vit;
 pub mod config;
 pub mod diagnostics;
 pub mod dinowm;
+pub mod fast_adaln;
 pub mod losses;
 pub mod optim;
+pub mod packed_linear;
 pub mod perturb;
 pub mod recipe;
 mod rope;
@@ -28,6 +30,12 @@ pub trait Predictor: Send + Sync {
 
     /// Context length C.
     fn context(&self) -> usize;
+
+    /// The packed planning rollout on CPU buffers, when this predictor has
+    /// one (`AdaLnPredictor::with_packed_rollout`); planning then uses it.
+    fn packed(&self) -> Option<&fast_adaln::FastAdaLn> {
+        None
+    }
 
     /// The next frame after the last context frame, `[B, N, D]`.
     fn step(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {

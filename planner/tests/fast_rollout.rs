@@ -1,0 +1,209 @@
+//! The packed planning rollout (`wm::fast_adaln`) against the candle
+//! predictor it is packed from: the same predictions and costs to float
+//! rounding, and byte-identical costs for a query whatever it is batched with.
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use wmnav_planner::wm::config::ActionNorm;
+use wmnav_planner::wm::fast_adaln::{FastAdaLn, Query};
+use wmnav_planner::wm::losses::planning_cost;
+use wmnav_planner::wm::{AdaLnPredictor, Predictor, PredictorConfig, PredictorKind};
+
+fn values(n: usize, seed: u64, scale: f32) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0) * scale
+        })
+        .collect()
+}
+
+fn tensor(shape: &[usize], seed: u64) -> Tensor {
+    let n = shape.iter().product();
+    Tensor::from_vec(values(n, seed, 1.0), shape, &Device::Cpu).unwrap()
+}
+
+/// A predictor whose every weight (the zero-initialised AdaLN layers too)
+/// is random, so every block mixes frames and uses its action.
+fn random_model(cfg: PredictorConfig) -> AdaLnPredictor {
+    let map = VarMap::new();
+    let vb = VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu);
+    let m = AdaLnPredictor::new(cfg, vb).unwrap();
+    for (i, v) in map.all_vars().iter().enumerate() {
+        let dims = v.dims().to_vec();
+        let fan_in = *dims.last().unwrap() as f32;
+        let n = dims.iter().product();
+        let t = Tensor::from_vec(
+            values(n, 100 + i as u64, 1.5 / fan_in.sqrt()),
+            dims,
+            &Device::Cpu,
+        )
+        .unwrap();
+        v.set(&t).unwrap();
+    }
+    m
+}
+
+fn configs() -> Vec<PredictorConfig> {
+    let small = PredictorConfig {
+        kind: PredictorKind::AdaLn,
+        feat_dim: 8,
+        grid: (2, 2),
+        context: 3,
+        dim: 24,
+        depth: 2,
+        heads: 2,
+        mlp_ratio: 2,
+        action_embed: 10,
+        delta: false,
+        action_norm: None,
+    };
+    // The shipped model's shape (head width 32: RoPE parts 12, 10, 10).
+    let shipped = PredictorConfig {
+        feat_dim: 40,
+        context: 4,
+        dim: 128,
+        depth: 2,
+        heads: 4,
+        mlp_ratio: 4,
+        delta: true,
+        action_norm: Some(ActionNorm {
+            mean: [0.25, 0.0, 0.0, 0.94],
+            std: [0.2, 0.05, 0.3, 0.08],
+        }),
+        ..small
+    };
+    vec![small, shipped]
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn the_packed_rollout_equals_the_candle_rollout() {
+    for cfg in configs() {
+        let m = random_model(cfg);
+        let fast = FastAdaLn::new(&m).unwrap();
+        let (c, n, fd, h, b) = (cfg.context, cfg.tokens(), cfg.feat_dim, 5, 37);
+        let context = tensor(&[1, c, n, fd], 1);
+        let past = tensor(&[1, c - 1, 4], 2);
+        let plan = tensor(&[b, h, 4], 3);
+        let want = m.rollout_shared(&context, &past, &plan).unwrap();
+        let want_v = want.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let (cv, pv, plv) = (
+            context.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            past.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            plan.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        );
+        let q = Query {
+            context: &cv,
+            past: &pv,
+            plans: &plv,
+            horizon: h,
+        };
+        let got = fast.rollouts(&[q]).remove(0);
+        let scale = want_v.iter().map(|v| v.abs()).fold(0.0, f32::max);
+        let diff = max_diff(&got, &want_v);
+        assert!(scale > 0.5, "a degenerate model ({scale})");
+        assert!(
+            diff < 1e-4 * scale,
+            "dim {}: packed vs candle {diff} (scale {scale})",
+            cfg.dim
+        );
+        // The action matters: another plan gives other predictions.
+        let other = values(plv.len(), 9, 1.0);
+        let moved = fast
+            .rollouts(&[Query {
+                plans: &other,
+                ..Query {
+                    context: &cv,
+                    past: &pv,
+                    plans: &plv,
+                    horizon: h,
+                }
+            }])
+            .remove(0);
+        assert!(
+            max_diff(&moved, &got) > 1e-2,
+            "the rollout ignores its actions"
+        );
+
+        // Costs against a goal equal candle's planning cost of the last prediction.
+        let goal = tensor(&[n, fd], 4);
+        let gv = goal.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let last = want.narrow(1, h - 1, 1).unwrap().squeeze(1).unwrap();
+        let want_c = planning_cost(
+            &last,
+            &goal
+                .unsqueeze(0)
+                .unwrap()
+                .broadcast_as(last.dims())
+                .unwrap(),
+        )
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+        let got_c = fast
+            .costs(
+                &[Query {
+                    context: &cv,
+                    past: &pv,
+                    plans: &plv,
+                    horizon: h,
+                }],
+                &[&gv],
+            )
+            .remove(0);
+        for (g, w) in got_c.iter().zip(&want_c) {
+            assert!((g - f64::from(*w)).abs() < 1e-5, "cost {g} vs {w}");
+        }
+    }
+}
+
+#[test]
+fn a_query_costs_the_same_bits_alone_and_in_any_batch() {
+    let cfg = configs()[1];
+    let m = random_model(cfg);
+    let fast = FastAdaLn::new(&m).unwrap();
+    let (c, n, fd, h) = (cfg.context, cfg.tokens(), cfg.feat_dim, 6);
+    let ep = |seed: u64, b: usize| {
+        (
+            values(c * n * fd, seed, 1.0),
+            values((c - 1) * 4, seed + 1, 1.0),
+            values(b * h * 4, seed + 2, 1.0),
+            values(n * fd, seed + 3, 1.0),
+        )
+    };
+    let eps = [ep(10, 45), ep(20, 7), ep(30, 70)];
+    type Ep = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+    fn query(e: &Ep, h: usize) -> Query<'_> {
+        Query {
+            context: &e.0,
+            past: &e.1,
+            plans: &e.2,
+            horizon: h,
+        }
+    }
+    let q = |e| query(e, h);
+    let alone: Vec<Vec<f64>> = eps
+        .iter()
+        .map(|e| fast.costs(&[q(e)], &[&e.3]).remove(0))
+        .collect();
+    let together = fast.costs(
+        &[q(&eps[2]), q(&eps[0]), q(&eps[1])],
+        &[&eps[2].3, &eps[0].3, &eps[1].3],
+    );
+    assert_eq!(together[0], alone[2]);
+    assert_eq!(together[1], alone[0]);
+    assert_eq!(together[2], alone[1]);
+    // Distinct episodes give distinct costs (the batch does not mix them up).
+    assert_ne!(alone[0][..7], alone[1][..]);
+}
