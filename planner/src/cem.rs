@@ -236,6 +236,7 @@ impl CemSearch {
         self.elite_costs
             .push(elites.iter().map(|&i| costs[i]).sum::<f64>() / c.elites as f64);
         self.best = (costs[order[0]], seqs[order[0]].clone());
+        #[allow(clippy::needless_range_loop)]
         for t in 0..c.horizon {
             let (mv, sv) = mean_std(elites.iter().map(|&i| seqs[i][t].0));
             let (mw, sw) = mean_std(elites.iter().map(|&i| seqs[i][t].1));

@@ -203,7 +203,8 @@ pub fn plan_costs_batch(
     }
     if let Some(fast) = model.packed() {
         let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
-        let data: Vec<(Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>)> = requests
+        type Flat = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
+        let data: Vec<Flat> = requests
             .iter()
             .map(|r| -> candle_core::Result<_> {
                 let plan: Vec<f32> = r

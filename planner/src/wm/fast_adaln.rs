@@ -328,7 +328,7 @@ impl FastAdaLn {
             blocks,
             act_norm: cfg
                 .action_norm
-                .map(|n| (n.mean.map(|v| v as f32), n.std.map(|s| (1.0 / s) as f32))),
+                .map(|n| (n.mean, n.std.map(|s| (1.0 / s) as f32))),
             cfg,
         })
     }
