@@ -326,9 +326,7 @@ impl FastAdaLn {
             final_ada: pack(l.final_ada)?,
             out: pack(l.out)?,
             blocks,
-            act_norm: cfg
-                .action_norm
-                .map(|n| (n.mean, n.std.map(|s| (1.0 / s) as f32))),
+            act_norm: cfg.action_norm.map(|n| (n.mean, n.std.map(|s| 1.0 / s))),
             cfg,
         })
     }
