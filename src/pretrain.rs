@@ -189,7 +189,7 @@ pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
                 ckpt.display()
             );
         }
-        if s.step % opts.checkpoint_every.max(1) == 0 {
+        if s.step.is_multiple_of(opts.checkpoint_every.max(1)) {
             trainer.save(&ckpt)?;
             export(&trainer, &opts.out, &card(&trainer, seconds))?;
         }

@@ -120,7 +120,7 @@ fn scene_config(cfg: &RecordConfig, i: usize) -> GenConfig {
     let kind = match cfg.kind {
         RecordKind::Indoor => SceneKind::Indoor,
         RecordKind::Outdoor => SceneKind::Outdoor,
-        RecordKind::Mixed if i % 2 == 0 => SceneKind::Indoor,
+        RecordKind::Mixed if i.is_multiple_of(2) => SceneKind::Indoor,
         RecordKind::Mixed => SceneKind::Outdoor,
     };
     let mut g = GenConfig::new(kind, cfg.seed.wrapping_mul(1000).wrapping_add(i as u64));

@@ -158,7 +158,8 @@ impl DinoTrainer {
             candle_core::bail!("DINO needs a batch and a number of steps above zero");
         }
         let p = config.backbone.patch;
-        if config.crops.global_size % p != 0 || config.crops.local_size % p != 0 {
+        if !config.crops.global_size.is_multiple_of(p) || !config.crops.local_size.is_multiple_of(p)
+        {
             candle_core::bail!(
                 "crop sizes {} and {} must be multiples of the patch size {p}",
                 config.crops.global_size,
