@@ -61,6 +61,7 @@ fn main() -> anyhow::Result<()> {
         agent: AgentSpec::named("look-and-go"),
         shard: Shard::ALL,
         jobs: 2,
+        batch: 1,
         out: out.clone(),
         pictures: true,
         progress: true,

@@ -32,6 +32,8 @@ pub struct TableOptions {
     pub shard: Shard,
     /// Workers of the closed loop.
     pub jobs: usize,
+    /// Closed-loop episodes in lockstep per worker.
+    pub batch: usize,
     /// Leave out recipes whose run is missing instead of failing.
     pub allow_missing: bool,
     /// More model folders to add as rows after the recipes (e.g. a
@@ -109,6 +111,7 @@ fn closed_loop(
             agent,
             shard: opts.shard,
             jobs: opts.jobs,
+            batch: opts.batch,
             out: out.clone(),
             pictures: false,
             progress: true,

@@ -82,4 +82,30 @@ pub trait Agent: Send {
     fn reset(&mut self, start: &EpisodeStart<'_>);
     /// One decision per step.
     fn act(&mut self, obs: &Observation<'_>) -> Decision;
+
+    /// Decisions for several episodes in lockstep: `self` decides for
+    /// `obs[0]` and `peers[i]` for `obs[i + 1]` (each agent runs its own
+    /// episode). The default asks each in turn, so any agent works in a
+    /// lockstep batch; an agent that can decide together overrides it (the
+    /// `wm` agent plans every episode in one batched rollout). Each decision
+    /// must be the one `act` would give alone.
+    fn act_batch(
+        &mut self,
+        peers: &mut [&mut dyn Agent],
+        obs: &[Observation<'_>],
+    ) -> Vec<Decision> {
+        assert_eq!(peers.len() + 1, obs.len(), "one observation per agent");
+        let mut out = Vec::with_capacity(obs.len());
+        out.push(self.act(&obs[0]));
+        for (p, o) in peers.iter_mut().zip(&obs[1..]) {
+            out.push(p.act(o));
+        }
+        out
+    }
+
+    /// The agent as `Any`, so an overriding `act_batch` can recognise peers
+    /// of its own type; None (the default) for agents that do not batch.
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        None
+    }
 }

@@ -23,7 +23,7 @@ use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch, PoseEncoder, POSE_DIM, POSE_GRID};
-use wmnav_planner::latent_planner::model_name;
+use wmnav_planner::latent_planner::{model_name, plan_lockstep, PlanJob};
 use wmnav_planner::{Action, CemConfig, CemPlan, LatentPlanner, UnicyclePrior, WorldModel};
 use wmnav_renderer::RgbImage;
 
@@ -253,6 +253,12 @@ pub fn encode_poses(m: &LoadedModel, poses: &[[f64; 3]]) -> candle_core::Result<
 
 pub use crate::model_inputs::context_tensors;
 
+/// A step prepared for planning, or already decided (STOP).
+enum Prepared {
+    Decided(Decision),
+    Plan { context: Tensor, past: Tensor },
+}
+
 /// The world-model agent.
 pub struct WmAgent {
     config: WmConfig,
@@ -291,6 +297,25 @@ impl WmAgent {
     }
 
     fn decide(&mut self, obs: &Observation<'_>) -> candle_core::Result<Decision> {
+        match self.prepare(obs)? {
+            Prepared::Decided(d) => Ok(d),
+            Prepared::Plan { context, past } => {
+                let goal = self.goal.as_ref().expect("goal encoded");
+                let plan = self.planner.plan(
+                    self.loaded.model.predictor.as_ref(),
+                    &mut self.rng,
+                    &context,
+                    &past,
+                    goal,
+                )?;
+                Ok(self.commit(plan))
+            }
+        }
+    }
+
+    /// Everything of a step before the plan: encode the frame (and the goal
+    /// at the first step), update the context, check STOP.
+    fn prepare(&mut self, obs: &Observation<'_>) -> candle_core::Result<Prepared> {
         let c = self.loaded.model.config().context;
         // What the previous step actually did, as the training data records it.
         if let (Some(last), Some(odo)) = (self.actions.last_mut(), obs.odometry) {
@@ -335,21 +360,94 @@ impl WmAgent {
             let now = self.frames.last().expect("a frame").unsqueeze(0)?;
             let cost = frame_goal_costs(&now, &goal.unsqueeze(0)?)?[0];
             if cost < threshold {
-                return Ok(Decision::Stop);
+                return Ok(Prepared::Decided(Decision::Stop));
             }
         }
-        let (ctx, past) = context_tensors(&self.frames, &self.actions, c)?;
-        let plan = self.planner.plan(
-            self.loaded.model.predictor.as_ref(),
-            &mut self.rng,
-            &ctx,
-            &past,
-            goal,
-        )?;
+        let (context, past) = context_tensors(&self.frames, &self.actions, c)?;
+        Ok(Prepared::Plan { context, past })
+    }
+
+    /// Records the plan of this step and hands it on.
+    fn commit(&mut self, plan: CemPlan) -> Decision {
         self.actions.push(plan.actions[0]);
         let actions = plan.actions.clone();
         self.last_plan = Some(plan);
-        Ok(Decision::Plan(actions))
+        Decision::Plan(actions)
+    }
+
+    fn failed(&mut self, e: candle_core::Error) -> Decision {
+        // Tensor errors here would be a bug, not bad input; end the episode visibly.
+        if !self.error_reported {
+            eprintln!("wm agent: planning failed, stopping the episode: {e}");
+            self.error_reported = true;
+        }
+        Decision::Stop
+    }
+
+    /// Several `wm` agents of one model and horizon in lockstep: each
+    /// prepares its step, then all plans come from one `plan_lockstep`
+    /// (every candidate of every episode in one batched rollout per CEM
+    /// iteration). Each agent's decision is the one it makes alone.
+    fn decide_together(agents: &mut [&mut WmAgent], obs: &[Observation<'_>]) -> Vec<Decision> {
+        let prepared: Vec<candle_core::Result<Prepared>> = agents
+            .iter_mut()
+            .zip(obs)
+            .map(|(a, o)| a.prepare(o))
+            .collect();
+        let mut decisions: Vec<Option<Decision>> = vec![None; agents.len()];
+        let mut inputs = Vec::new();
+        for (i, p) in prepared.into_iter().enumerate() {
+            match p {
+                Ok(Prepared::Decided(d)) => decisions[i] = Some(d),
+                Ok(Prepared::Plan { context, past }) => inputs.push((i, context, past)),
+                Err(e) => decisions[i] = Some(agents[i].failed(e)),
+            }
+        }
+        if !inputs.is_empty() {
+            let model = agents[inputs[0].0].loaded.clone();
+            let plans = {
+                let mut want: Vec<bool> = vec![false; agents.len()];
+                inputs.iter().for_each(|(i, _, _)| want[*i] = true);
+                let mut jobs: Vec<PlanJob<'_>> = Vec::with_capacity(inputs.len());
+                let mut rest: &mut [&mut WmAgent] = agents;
+                let mut k = 0;
+                let mut at = 0;
+                while let Some((first, tail)) = rest.split_first_mut() {
+                    if want[at] {
+                        let (_, context, past) = &inputs[k];
+                        let a: &mut WmAgent = first;
+                        jobs.push(PlanJob {
+                            planner: &mut a.planner,
+                            rng: &mut a.rng,
+                            context,
+                            past,
+                            goal: a.goal.as_ref().expect("goal encoded"),
+                        });
+                        k += 1;
+                    }
+                    rest = tail;
+                    at += 1;
+                }
+                plan_lockstep(model.model.predictor.as_ref(), &mut jobs)
+            };
+            match plans {
+                Ok(plans) => {
+                    for ((i, _, _), plan) in inputs.iter().zip(plans) {
+                        decisions[*i] = Some(agents[*i].commit(plan));
+                    }
+                }
+                Err(e) => {
+                    for (i, _, _) in &inputs {
+                        decisions[*i] =
+                            Some(agents[*i].failed(candle_core::Error::Msg(e.to_string())));
+                    }
+                }
+            }
+        }
+        decisions
+            .into_iter()
+            .map(|d| d.expect("every agent decided"))
+            .collect()
     }
 
     /// The STOP threshold in force: the suite's `stop_cost`, else the
@@ -388,14 +486,41 @@ impl Agent for WmAgent {
     fn act(&mut self, obs: &Observation<'_>) -> Decision {
         match self.decide(obs) {
             Ok(d) => d,
-            Err(e) => {
-                // Tensor errors here would be a bug, not bad input; end the episode visibly.
-                if !self.error_reported {
-                    eprintln!("wm agent: planning failed, stopping the episode: {e}");
-                    self.error_reported = true;
+            Err(e) => self.failed(e),
+        }
+    }
+
+    fn act_batch(
+        &mut self,
+        peers: &mut [&mut dyn Agent],
+        obs: &[Observation<'_>],
+    ) -> Vec<Decision> {
+        let model = Arc::clone(&self.loaded);
+        let horizon = self.config.cem.horizon;
+        let same: Option<Vec<&mut WmAgent>> = peers
+            .iter_mut()
+            .map(|p| {
+                p.as_any_mut()
+                    .and_then(|a| a.downcast_mut::<WmAgent>())
+                    .filter(|w| Arc::ptr_eq(&w.loaded, &model) && w.config.cem.horizon == horizon)
+            })
+            .collect();
+        match same {
+            Some(rest) => {
+                let mut all: Vec<&mut WmAgent> = std::iter::once(self).chain(rest).collect();
+                WmAgent::decide_together(&mut all, obs)
+            }
+            None => {
+                let mut out = vec![self.act(&obs[0])];
+                for (p, o) in peers.iter_mut().zip(&obs[1..]) {
+                    out.push(p.act(o));
                 }
-                Decision::Stop
+                out
             }
         }
+    }
+
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        Some(self)
     }
 }

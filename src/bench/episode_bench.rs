@@ -1,5 +1,7 @@
-//! `wmnav bench episode`: closed-loop throughput of the oracle on a suite with
-//! 1 and 2 workers, and where the time goes (render, physics + executor, agent).
+//! `wmnav bench episode`: closed-loop throughput of an agent (the suite's,
+//! the oracle on the default suite, or `wm` with a model) per worker count
+//! and lockstep batch size, and where the time goes (render, physics +
+//! executor, agent).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -16,8 +18,14 @@ use crate::suite::{Shard, Suite};
 pub struct EpisodeBenchConfig {
     /// Suite to run.
     pub suite: PathBuf,
+    /// Agent instead of the suite's.
+    pub agent: Option<crate::agent::AgentSpec>,
     /// Worker counts to measure.
     pub jobs: Vec<usize>,
+    /// Lockstep batch sizes to measure.
+    pub batches: Vec<usize>,
+    /// Which shard of the suite.
+    pub shard: Shard,
     /// Timed runs per worker count (median reported).
     pub repeats: usize,
 }
@@ -27,6 +35,8 @@ pub struct EpisodeBenchConfig {
 pub struct EpisodeBenchRow {
     /// Workers.
     pub jobs: usize,
+    /// Episodes per lockstep batch.
+    pub batch: usize,
     /// Episodes run.
     pub episodes: usize,
     /// Steps run.
@@ -63,19 +73,30 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
     let suite = Suite::load(&cfg.suite)?;
     let mut rows = Vec::new();
     let mut agent = String::new();
-    for &jobs in &cfg.jobs {
+    let spec = cfg
+        .agent
+        .clone()
+        .unwrap_or_else(|| suite.file.agent.clone());
+    crate::agent::make_agent(&spec).map_err(|e| crate::input_error::InputError(e.to_string()))?;
+    let configs: Vec<(usize, usize)> = cfg
+        .jobs
+        .iter()
+        .flat_map(|&j| cfg.batches.iter().map(move |&b| (j, b)))
+        .collect();
+    for (jobs, batch) in configs {
         let mut walls = Vec::new();
         let mut last = Vec::new();
         for rep in 0..cfg.repeats.max(1) {
             let out = std::env::temp_dir().join(format!(
-                "wmnav-bench-episode-{}-{jobs}-{rep}",
+                "wmnav-bench-episode-{}-{jobs}-{batch}-{rep}",
                 std::process::id()
             ));
             let _ = std::fs::remove_dir_all(&out);
             let opts = EvalOptions {
-                agent: suite.file.agent.clone(),
-                shard: Shard::ALL,
+                agent: spec.clone(),
+                shard: cfg.shard,
                 jobs,
+                batch,
                 out: out.clone(),
                 pictures: false,
                 progress: false,
@@ -94,6 +115,7 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
         agent = last.first().map_or_else(String::new, |r| r.agent.clone());
         rows.push(EpisodeBenchRow {
             jobs,
+            batch,
             episodes: last.len(),
             steps,
             wall_s: wall,
@@ -118,8 +140,9 @@ impl std::fmt::Display for EpisodeBenchReport {
         writeln!(f, "suite {}, agent {}", self.suite, self.agent)?;
         writeln!(
             f,
-            "{:>5} {:>9} {:>7} {:>8} {:>9} {:>12} {:>8} {:>8} {:>8}",
+            "{:>5} {:>6} {:>9} {:>7} {:>8} {:>9} {:>12} {:>8} {:>8} {:>8}",
             "jobs",
+            "batch",
             "episodes",
             "steps",
             "wall s",
@@ -132,8 +155,9 @@ impl std::fmt::Display for EpisodeBenchReport {
         for r in &self.rows {
             writeln!(
                 f,
-                "{:>5} {:>9} {:>7} {:>8.2} {:>9.0} {:>12.0} {:>7.0}% {:>7.0}% {:>7.0}%",
+                "{:>5} {:>6} {:>9} {:>7} {:>8.2} {:>9.1} {:>12.1} {:>7.0}% {:>7.0}% {:>7.0}%",
                 r.jobs,
+                r.batch,
                 r.episodes,
                 r.steps,
                 r.wall_s,

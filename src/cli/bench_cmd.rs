@@ -68,7 +68,22 @@ pub struct EpisodeArgs {
     /// Suite to run.
     #[arg(long, default_value = "scenes/suites/default.toml")]
     suite: std::path::PathBuf,
-    /// Timed runs per worker count (the median is reported).
+    /// Agent instead of the suite's (e.g. `wm` with --model).
+    #[arg(long)]
+    agent: Option<String>,
+    /// World model for `--agent wm`.
+    #[arg(long)]
+    model: Option<std::path::PathBuf>,
+    /// Lockstep batch sizes to measure (repeatable; default 1 and 8).
+    #[arg(long = "batch")]
+    batch: Vec<usize>,
+    /// Worker counts to measure (repeatable; default 1 and 2, or 1 for `wm`).
+    #[arg(long = "jobs")]
+    jobs: Vec<usize>,
+    /// Only this shard of the suite, e.g. 1/6 (a quicker world-model run).
+    #[arg(long, default_value = "1/1")]
+    shard: wmnav::suite::Shard,
+    /// Timed runs per configuration (the median is reported).
     #[arg(long, default_value_t = 3)]
     repeats: usize,
 }
@@ -158,9 +173,36 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             print_report(&report, a.json)?;
         }
         BenchCommand::Episode(a) => {
+            if a.repeats == 0 || a.batch.contains(&0) || a.jobs.contains(&0) {
+                return Err(super::InputError(
+                    "--repeats, --batch and --jobs must be at least 1".into(),
+                )
+                .into());
+            }
+            let wm = a.agent.as_deref() == Some("wm");
             let cfg = EpisodeBenchConfig {
                 suite: a.suite,
-                jobs: vec![1, 2],
+                agent: a.agent.map(|n| {
+                    super::eval_cmd::with_model(
+                        wmnav::agent::AgentSpec::named(&n),
+                        a.model.as_deref(),
+                    )
+                }),
+                jobs: if a.jobs.is_empty() {
+                    if wm {
+                        vec![1]
+                    } else {
+                        vec![1, 2]
+                    }
+                } else {
+                    a.jobs
+                },
+                batches: if a.batch.is_empty() {
+                    vec![1, 8]
+                } else {
+                    a.batch
+                },
+                shard: a.shard,
                 repeats: a.repeats,
             };
             let report = episode_bench::run(&cfg)?;

@@ -14,7 +14,7 @@ use wmnav::executor::ExecutorKind;
 use wmnav::report::pictures::{episode_map, frame_strip, write_gif};
 use wmnav::report::Report;
 use wmnav::suite::{Shard, Suite};
-use wmnav_renderer::{Renderer, RendererConfig};
+use wmnav_renderer::Renderer;
 use wmnav_scenes::{load_scene, OccupancyGrid, ValidateConfig};
 
 use super::InputError;
@@ -33,9 +33,14 @@ pub struct EvalArgs {
     /// Run only shard I of N (1-based), e.g. 2/4; shards are independent and deterministic.
     #[arg(long, default_value = "1/1")]
     shard: Shard,
-    /// Parallel workers, each with its own renderer.
-    #[arg(long, default_value_t = 2)]
-    jobs: usize,
+    /// Parallel workers, each with its own renderer (default: 2, or 1 for
+    /// `wm`, whose planner uses both cores itself).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Episodes each worker runs in lockstep: one render submission and one
+    /// agent call per step for all of them (results do not depend on it).
+    #[arg(long, default_value_t = wmnav::eval::DEFAULT_BATCH)]
+    batch: usize,
     /// Output folder; rerunning into it resumes.
     #[arg(long)]
     out: PathBuf,
@@ -53,8 +58,12 @@ pub struct DemoArgs {
     #[arg(long, default_value = "scenes/suites/demo.toml")]
     suite: PathBuf,
     /// Parallel workers.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Episodes each worker runs in lockstep: one render submission and one
+    /// agent call per step for all of them (results do not depend on it).
+    #[arg(long, default_value_t = wmnav::eval::DEFAULT_BATCH)]
+    batch: usize,
     /// Output folder (report.md, success chart, a map, frame strip per episode).
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
@@ -87,9 +96,13 @@ pub struct RegressArgs {
     /// World model for `--agent wm`.
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Parallel workers.
-    #[arg(long, default_value_t = 2)]
-    jobs: usize,
+    /// Parallel workers (default: 2, or 1 for `wm`).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Episodes each worker runs in lockstep: one render submission and one
+    /// agent call per step for all of them (results do not depend on it).
+    #[arg(long, default_value_t = wmnav::eval::DEFAULT_BATCH)]
+    batch: usize,
     /// Output folder of the run (default: out/regress-SUITE).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -158,18 +171,33 @@ fn print_summary(report: &Report, out: &std::path::Path) {
     println!("report: {}", out.join("report.md").display());
 }
 
+/// Workers: the flag, else 1 for the `wm` agent (its planner threads over
+/// both cores) and 2 for the others.
+fn default_jobs(jobs: Option<usize>, agent: &AgentSpec) -> usize {
+    jobs.unwrap_or(if agent.name == "wm" { 1 } else { 2 })
+}
+
+fn check_counts(jobs: usize, batch: usize) -> Result<(), InputError> {
+    if jobs == 0 || batch == 0 {
+        return Err(InputError(format!(
+            "--jobs and --batch must be at least 1 (got --jobs {jobs} --batch {batch})"
+        )));
+    }
+    Ok(())
+}
+
 pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     let suite = Suite::load(&a.suite)?;
-    if a.jobs == 0 {
-        return Err(InputError("--jobs must be at least 1".into()).into());
-    }
     let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
+    let jobs = default_jobs(a.jobs, &agent);
+    check_counts(jobs, a.batch)?;
     evaluate_and_summarise(
         &suite,
         EvalOptions {
             agent,
             shard: a.shard,
-            jobs: a.jobs,
+            jobs,
+            batch: a.batch,
             out: a.out.clone(),
             pictures: !a.no_pictures,
             progress: true,
@@ -214,9 +242,7 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
         .into());
     }
     let suite = Suite::load(&a.suite)?;
-    if a.jobs == 0 {
-        return Err(InputError("--jobs must be at least 1".into()).into());
-    }
+    check_counts(a.jobs, a.batch)?;
     let agent = with_model(AgentSpec::named("wm"), Some(&a.model));
     println!(
         "demo: world model {} on {} episodes of suite {} ({} workers)",
@@ -231,6 +257,7 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
             agent,
             shard: Shard::ALL,
             jobs: a.jobs,
+            batch: a.batch,
             out: a.out.clone(),
             pictures: true,
             progress: true,
@@ -273,10 +300,13 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(format!("regress-{}", suite.file.name)));
     let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
+    let jobs = default_jobs(a.jobs, &agent);
+    check_counts(jobs, a.batch)?;
     let opts = EvalOptions {
         agent,
         shard: Shard::ALL,
-        jobs: a.jobs.max(1),
+        jobs,
+        batch: a.batch,
         out: out.clone(),
         pictures: true,
         progress: true,
@@ -326,7 +356,7 @@ pub fn episode(a: EpisodeArgs) -> anyhow::Result<ExitCode> {
     })?;
     let mut agent = make_agent(&with_model(AgentSpec::named(&a.agent), a.model.as_deref()))
         .map_err(|e| InputError(e.to_string()))?;
-    let mut renderer = Renderer::new(RendererConfig::default())?;
+    let mut renderer = Renderer::new(wmnav::eval::eval_renderer_config())?;
     eprintln!("adapter: {}", renderer.adapter());
     renderer.upload_scene(&scene);
     let grid = OccupancyGrid::build(&scene, &Default::default());

@@ -32,8 +32,11 @@ pub struct TableArgs {
     #[arg(long, default_value_t = 3)]
     plot: usize,
     /// Closed-loop workers.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Closed-loop episodes each worker runs in lockstep.
+    #[arg(long, default_value_t = wmnav::eval::DEFAULT_BATCH)]
+    batch: usize,
     /// Leave out recipes without a run instead of failing.
     #[arg(long)]
     allow_missing: bool,
@@ -50,8 +53,8 @@ pub struct TableArgs {
 }
 
 pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
-    if a.jobs == 0 || a.sample.windows == 0 {
-        return Err(InputError("--jobs and --windows must be at least 1".into()).into());
+    if a.jobs == 0 || a.batch == 0 || a.sample.windows == 0 {
+        return Err(InputError("--jobs, --batch and --windows must be at least 1".into()).into());
     }
     if a.jobs > 1 {
         super::eval_cmd::single_threaded_tensors();
@@ -73,6 +76,7 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
         suite: a.suite,
         shard: a.shard,
         jobs: a.jobs,
+        batch: a.batch,
         allow_missing: a.allow_missing,
         extra: a.extra,
         offline_only: a.offline_only,

@@ -4,7 +4,9 @@ mod failure;
 mod runner;
 
 pub use failure::{classify, EpisodeEnd, FailureClass, StopTiming};
-pub use runner::{run_episode, EpisodeRun, EpisodeSettings};
+pub use runner::{
+    run_episode, run_lockstep, EpisodeRun, EpisodeSettings, EpisodeStepper, LockstepLane,
+};
 
 use serde::{Deserialize, Serialize};
 

@@ -1,5 +1,14 @@
 //! The episode runner: reset, render the goal image, then step (render, act,
 //! execute, physics, collisions, termination) until an end reason.
+//!
+//! An episode in progress is an [`EpisodeStepper`]; [`run_episode`] steps
+//! one, [`run_lockstep`] a batch of them together: each step renders every
+//! running episode's view in one submission and asks their agents in one
+//! [`Agent::act_batch`] call (the `wm` agent plans them in one rollout).
+//! An episode's result does not depend on the batch (tested): each has its
+//! own simulator, seed and agent, the renderer draws a view the same alone
+//! or in a batch (`BatchLayout::Layers`), and batched agents must decide
+//! as they would alone.
 
 use std::time::Instant;
 
@@ -12,6 +21,7 @@ use super::{classify, EndReason, EpisodeEnd, EpisodeResult, StepRecord, StopTimi
 use crate::agent::{Agent, Decision, EpisodeStart, Observation, PrivilegedState};
 use crate::executor::{execute, ExecutorKind};
 use crate::scoring::{soft_spl, spl};
+use wmnav_planner::Action;
 
 /// How episodes run.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -67,86 +77,288 @@ pub fn run_episode(
     seed: u64,
     keep_frames: bool,
 ) -> Result<EpisodeRun, RenderError> {
-    let t0 = Instant::now();
-    let start = Pose2::from_scene(&episode.start);
-    let goal = Pose2::from_scene(&episode.goal);
-    let task = scene.task;
-    let sim_cfg = SimConfig {
-        seed,
-        ..settings.sim
-    };
-    let mut sim = SimWorld::new(scene, start, sim_cfg);
-    let cam = settings.camera;
-    let (mut render_s, mut agent_s, mut physics_s) = (0.0, 0.0, 0.0);
-    let t = Instant::now();
-    let goal_image = renderer.render_goal(episode, &cam)?;
-    render_s += t.elapsed().as_secs_f64();
-    let privileged = agent.privileged();
-    agent.reset(&EpisodeStart {
+    let mut ep = EpisodeStepper::start(
+        scene,
+        grid,
         episode,
-        scene: privileged.then_some(scene),
+        agent,
+        renderer,
+        settings,
         seed,
-        step_dt: sim_cfg.step_dt,
-    });
+        keep_frames,
+    )?;
+    while let Some(view) = ep.view() {
+        let t = Instant::now();
+        let frame = renderer.render_view(view, &settings.camera)?;
+        ep.render_s += t.elapsed().as_secs_f64();
+        ep.observe(frame);
+        let t = Instant::now();
+        let decision = agent.act(&ep.observation());
+        ep.agent_s += t.elapsed().as_secs_f64();
+        ep.apply(decision);
+    }
+    ep.finish(agent, renderer)
+}
 
-    let geodesic = |p: [f64; 2]| {
-        shortest_path(grid, p, goal.xy())
-            .map(|g| g.length)
-            .unwrap_or_else(|_| (p[0] - goal.x).hypot(p[1] - goal.y))
-    };
-    let shortest = geodesic(start.xy());
-    let in_goal = |p: &Pose2| {
-        p.distance(&goal) <= task.success_distance
-            && p.heading_error(&goal).to_degrees() <= task.success_heading_deg
-    };
+/// One lane of a lockstep batch: an episode and its agent.
+pub struct LockstepLane<'a> {
+    /// The episode.
+    pub episode: &'a Episode,
+    /// Its own agent (fresh for the episode).
+    pub agent: Box<dyn Agent>,
+    /// Its per-run seed.
+    pub seed: u64,
+}
 
-    let mut steps = Vec::new();
-    let mut trajectory = vec![start];
-    let mut collision_points = Vec::new();
-    let mut frames = Vec::new();
-    let (mut collisions, mut blocked_steps, mut path_length) = (0u32, 0u32, 0.0);
-    let limit = episode.step_limit();
-    let mut end = EndReason::StepLimit;
-    let mut been_in_goal = false;
-    let odo_pose = |sim: &SimWorld| {
+/// Runs episodes of one scene in lockstep, at most `batch` at a time: when
+/// one ends, the next waiting one joins. `done(index, run)` gets each
+/// finished episode (its index in `lanes`) as soon as it ends. Every
+/// episode's result equals what [`run_episode`] gives it with a
+/// `BatchLayout::Layers` renderer.
+#[allow(clippy::too_many_arguments)]
+pub fn run_lockstep<E: From<RenderError>>(
+    scene: &Scene,
+    grid: &OccupancyGrid,
+    lanes: Vec<LockstepLane<'_>>,
+    renderer: &mut Renderer,
+    settings: &EpisodeSettings,
+    keep_frames: bool,
+    batch: usize,
+    mut done: impl FnMut(usize, EpisodeRun) -> Result<(), E>,
+) -> Result<(), E> {
+    let mut waiting = lanes.into_iter().enumerate();
+    // Parallel lanes: the episode indices, their agents, their steppers.
+    let (mut ids, mut agents, mut eps): (Vec<usize>, Vec<Box<dyn Agent>>, Vec<EpisodeStepper>) =
+        Default::default();
+    loop {
+        while eps.len() < batch.max(1) {
+            let Some((i, mut lane)) = waiting.next() else {
+                break;
+            };
+            let ep = EpisodeStepper::start(
+                scene,
+                grid,
+                lane.episode,
+                lane.agent.as_mut(),
+                renderer,
+                settings,
+                lane.seed,
+                keep_frames,
+            )?;
+            ids.push(i);
+            agents.push(lane.agent);
+            eps.push(ep);
+        }
+        if eps.is_empty() {
+            return Ok(());
+        }
+        let views: Vec<ViewPose> = eps
+            .iter()
+            .map(|ep| ep.view().expect("running episodes have a view"))
+            .collect();
+        let t = Instant::now();
+        let frames = renderer.render_views(&views, &settings.camera)?;
+        let share = t.elapsed().as_secs_f64() / eps.len() as f64;
+        for (ep, frame) in eps.iter_mut().zip(frames) {
+            ep.render_s += share;
+            ep.observe(frame);
+        }
+        let t = Instant::now();
+        let decisions = {
+            let obs: Vec<Observation<'_>> = eps.iter().map(|ep| ep.observation()).collect();
+            let (first, rest) = agents.split_first_mut().expect("non-empty");
+            let mut peers: Vec<&mut dyn Agent> = rest
+                .iter_mut()
+                .map(|a| a.as_mut() as &mut dyn Agent)
+                .collect();
+            first.act_batch(&mut peers, &obs)
+        };
+        let share = t.elapsed().as_secs_f64() / eps.len() as f64;
+        assert_eq!(decisions.len(), eps.len(), "one decision per episode");
+        for (ep, d) in eps.iter_mut().zip(decisions) {
+            ep.agent_s += share;
+            ep.apply(d);
+        }
+        let mut k = 0;
+        while k < eps.len() {
+            if eps[k].view().is_none() {
+                let (i, agent, ep) = (ids.remove(k), agents.remove(k), eps.remove(k));
+                done(i, ep.finish(agent.as_ref(), renderer)?)?;
+            } else {
+                k += 1;
+            }
+        }
+    }
+}
+
+/// An episode in progress: its simulator, log and clocks.
+pub struct EpisodeStepper<'a> {
+    scene: &'a Scene,
+    grid: &'a OccupancyGrid,
+    episode: &'a Episode,
+    settings: EpisodeSettings,
+    seed: u64,
+    keep_frames: bool,
+    privileged: bool,
+    t0: Instant,
+    sim: SimWorld,
+    start: Pose2,
+    goal: Pose2,
+    goal_image: RgbImage,
+    step: u32,
+    limit: u32,
+    finished: bool,
+    frame: Option<RgbImage>,
+    pose: Pose2,
+    odometry: Option<Action>,
+    last_odometry: [f64; 3],
+    steps: Vec<StepRecord>,
+    trajectory: Vec<Pose2>,
+    collision_points: Vec<[f64; 2]>,
+    frames: Vec<RgbImage>,
+    collisions: u32,
+    blocked_steps: u32,
+    path_length: f64,
+    end: EndReason,
+    been_in_goal: bool,
+    /// Seconds spent rendering this episode's views.
+    pub render_s: f64,
+    /// Seconds spent in its agent.
+    pub agent_s: f64,
+    physics_s: f64,
+}
+
+impl<'a> EpisodeStepper<'a> {
+    /// Resets the simulator and the agent and renders the goal image.
+    #[allow(clippy::too_many_arguments)]
+    pub fn start(
+        scene: &'a Scene,
+        grid: &'a OccupancyGrid,
+        episode: &'a Episode,
+        agent: &mut dyn Agent,
+        renderer: &mut Renderer,
+        settings: &EpisodeSettings,
+        seed: u64,
+        keep_frames: bool,
+    ) -> Result<Self, RenderError> {
+        let t0 = Instant::now();
+        let start = Pose2::from_scene(&episode.start);
+        let goal = Pose2::from_scene(&episode.goal);
+        let sim_cfg = SimConfig {
+            seed,
+            ..settings.sim
+        };
+        let sim = SimWorld::new(scene, start, sim_cfg);
+        let t = Instant::now();
+        let goal_image = renderer.render_goal(episode, &settings.camera)?;
+        let render_s = t.elapsed().as_secs_f64();
+        let privileged = agent.privileged();
+        agent.reset(&EpisodeStart {
+            episode,
+            scene: privileged.then_some(scene),
+            seed,
+            step_dt: sim_cfg.step_dt,
+        });
         let o = sim.odometry();
-        [o.x, o.y, o.yaw]
-    };
-    let mut last_odometry = odo_pose(&sim);
-    for step in 0..limit {
-        let pose = sim.pose();
-        let odometry = (step > 0).then(|| {
-            let now = odo_pose(&sim);
-            let a = wmnav_planner::se2::relative_action(last_odometry, now);
-            last_odometry = now;
+        let limit = episode.step_limit();
+        Ok(EpisodeStepper {
+            scene,
+            grid,
+            episode,
+            settings: *settings,
+            seed,
+            keep_frames,
+            privileged,
+            t0,
+            pose: start,
+            last_odometry: [o.x, o.y, o.yaw],
+            sim,
+            start,
+            goal,
+            goal_image,
+            step: 0,
+            limit,
+            finished: limit == 0,
+            frame: None,
+            odometry: None,
+            steps: Vec::new(),
+            trajectory: vec![start],
+            collision_points: Vec::new(),
+            frames: Vec::new(),
+            collisions: 0,
+            blocked_steps: 0,
+            path_length: 0.0,
+            end: EndReason::StepLimit,
+            been_in_goal: false,
+            render_s,
+            agent_s: 0.0,
+            physics_s: 0.0,
+        })
+    }
+
+    /// The pose to render this step's view from; None once the episode has ended.
+    pub fn view(&self) -> Option<ViewPose> {
+        (!self.finished).then(|| {
+            let p = self.sim.pose();
+            ViewPose::new(p.x, p.y, p.yaw)
+        })
+    }
+
+    /// Takes this step's rendered view (sensor noise is added here) and the odometry.
+    pub fn observe(&mut self, mut frame: RgbImage) {
+        self.pose = self.sim.pose();
+        self.odometry = (self.step > 0).then(|| {
+            let o = self.sim.odometry();
+            let now = [o.x, o.y, o.yaw];
+            let a = wmnav_planner::se2::relative_action(self.last_odometry, now);
+            self.last_odometry = now;
             a
         });
-        let t = Instant::now();
-        let mut frame = renderer.render_view(ViewPose::new(pose.x, pose.y, pose.yaw), &cam)?;
-        if let Some(n) = settings.noise {
+        if let Some(n) = self.settings.noise {
             n.apply(
                 &mut frame,
-                seed.wrapping_mul(1_000_003).wrapping_add(step as u64),
+                self.seed
+                    .wrapping_mul(1_000_003)
+                    .wrapping_add(self.step as u64),
             );
         }
-        render_s += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let decision = agent.act(&Observation {
-            step,
-            frame: &frame,
-            goal: &goal_image,
-            state: privileged.then_some(PrivilegedState { pose, goal }),
-            odometry,
-        });
-        agent_s += t.elapsed().as_secs_f64();
-        if keep_frames {
-            frames.push(frame);
+        self.frame = Some(frame);
+    }
+
+    /// What the agent sees this step (after [`observe`](Self::observe)).
+    pub fn observation(&self) -> Observation<'_> {
+        Observation {
+            step: self.step,
+            frame: self.frame.as_ref().expect("observe before deciding"),
+            goal: &self.goal_image,
+            state: self.privileged.then_some(PrivilegedState {
+                pose: self.pose,
+                goal: self.goal,
+            }),
+            odometry: self.odometry,
         }
-        if in_goal(&pose) {
-            been_in_goal = true;
+    }
+
+    fn in_goal(&self, p: &Pose2) -> bool {
+        let task = self.scene.task;
+        p.distance(&self.goal) <= task.success_distance
+            && p.heading_error(&self.goal).to_degrees() <= task.success_heading_deg
+    }
+
+    /// Carries out the agent's decision: executor, physics, collisions, termination.
+    pub fn apply(&mut self, decision: Decision) {
+        let (step, pose, goal) = (self.step, self.pose, self.goal);
+        let task = self.scene.task;
+        let frame = self.frame.take().expect("observe before applying");
+        if self.keep_frames {
+            self.frames.push(frame);
         }
+        if self.in_goal(&pose) {
+            self.been_in_goal = true;
+        }
+        self.step += 1;
         let Decision::Plan(plan) = decision else {
-            steps.push(StepRecord {
+            self.steps.push(StepRecord {
                 step,
                 pose: [pose.x, pose.y, pose.yaw],
                 action: None,
@@ -158,22 +370,23 @@ pub fn run_episode(
                 touched: Vec::new(),
                 distance_to_goal: pose.distance(&goal),
             });
-            end = EndReason::Stop;
-            break;
+            self.end = EndReason::Stop;
+            self.finished = true;
+            return;
         };
-        let action = plan.first().copied().unwrap_or(wmnav_planner::Action::IDLE);
+        let action = plan.first().copied().unwrap_or(Action::IDLE);
         let t = Instant::now();
-        let exec = execute(settings.executor, &sim, &action);
-        let report = sim.step(exec.command);
-        physics_s += t.elapsed().as_secs_f64();
-        path_length += report.distance;
-        blocked_steps += exec.blocked as u32;
+        let exec = execute(self.settings.executor, &self.sim, &action);
+        let report = self.sim.step(exec.command);
+        self.physics_s += t.elapsed().as_secs_f64();
+        self.path_length += report.distance;
+        self.blocked_steps += exec.blocked as u32;
         if report.collided {
-            collisions += 1;
-            collision_points.push(report.pose.xy());
+            self.collisions += 1;
+            self.collision_points.push(report.pose.xy());
         }
-        trajectory.push(report.pose);
-        steps.push(StepRecord {
+        self.trajectory.push(report.pose);
+        self.steps.push(StepRecord {
             step,
             pose: [pose.x, pose.y, pose.yaw],
             action: Some(action.to_array()),
@@ -186,73 +399,94 @@ pub fn run_episode(
             distance_to_goal: report.pose.distance(&goal),
         });
         if report.collided && task.end_on_collision {
-            end = EndReason::Collision;
-            break;
-        }
-        if task.end_on_success && in_goal(&report.pose) {
-            end = EndReason::Success;
-            break;
+            self.end = EndReason::Collision;
+            self.finished = true;
+        } else if task.end_on_success && self.in_goal(&report.pose) {
+            self.end = EndReason::Success;
+            self.finished = true;
+        } else if self.step >= self.limit {
+            self.finished = true;
         }
     }
-    let last = sim.pose();
-    if keep_frames {
-        let t = Instant::now();
-        frames.push(renderer.render_view(ViewPose::new(last.x, last.y, last.yaw), &cam)?);
-        render_s += t.elapsed().as_secs_f64();
+
+    /// Scores the ended episode (rendering its final frame when frames are kept).
+    pub fn finish(
+        mut self,
+        agent: &dyn Agent,
+        renderer: &mut Renderer,
+    ) -> Result<EpisodeRun, RenderError> {
+        let last = self.sim.pose();
+        if self.keep_frames {
+            let t = Instant::now();
+            self.frames.push(renderer.render_view(
+                ViewPose::new(last.x, last.y, last.yaw),
+                &self.settings.camera,
+            )?);
+            self.render_s += t.elapsed().as_secs_f64();
+        }
+        let (start, goal, end) = (self.start, self.goal, self.end);
+        let grid = self.grid;
+        let geodesic = |p: [f64; 2]| {
+            shortest_path(grid, p, goal.xy())
+                .map(|g| g.length)
+                .unwrap_or_else(|_| (p[0] - goal.x).hypot(p[1] - goal.y))
+        };
+        let shortest = geodesic(start.xy());
+        let in_goal = self.in_goal(&last);
+        let success =
+            in_goal && self.collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
+        let stop = match end {
+            EndReason::Stop if in_goal => StopTiming::InGoal,
+            EndReason::Stop if self.been_in_goal => StopTiming::Late,
+            EndReason::Stop => StopTiming::Early,
+            _ => StopTiming::Never,
+        };
+        let failure = (!success).then(|| {
+            classify(
+                &EpisodeEnd {
+                    end,
+                    start: [start.x, start.y, start.yaw],
+                    last: [last.x, last.y, last.yaw],
+                    goal: [goal.x, goal.y, goal.yaw],
+                    blocked_steps: self.blocked_steps,
+                },
+                &self.steps,
+                &self.scene.task,
+            )
+        });
+        let result = EpisodeResult {
+            scene: self.scene.name.clone(),
+            episode: self.episode.id.clone(),
+            tier: self.episode.tier,
+            seed: self.seed,
+            agent: agent.name(),
+            privileged: self.privileged,
+            executor: self.settings.executor,
+            success,
+            spl: spl(success, shortest, self.path_length),
+            soft_spl: soft_spl(shortest, geodesic(last.xy()), shortest, self.path_length),
+            collisions: self.collisions,
+            steps: self.steps.len() as u32,
+            path_length: self.path_length,
+            geodesic_distance: shortest,
+            final_distance: last.distance(&goal),
+            final_heading_error_deg: last.heading_error(&goal).to_degrees(),
+            blocked_steps: self.blocked_steps,
+            end_reason: end,
+            failure,
+            stop,
+            wall_time_s: self.t0.elapsed().as_secs_f64(),
+            render_s: self.render_s,
+            agent_s: self.agent_s,
+            physics_s: self.physics_s,
+        };
+        Ok(EpisodeRun {
+            result,
+            steps: self.steps,
+            trajectory: self.trajectory,
+            collision_points: self.collision_points,
+            goal_image: self.goal_image,
+            frames: self.frames,
+        })
     }
-    let success =
-        in_goal(&last) && collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
-    let stop = match end {
-        EndReason::Stop if in_goal(&last) => StopTiming::InGoal,
-        EndReason::Stop if been_in_goal => StopTiming::Late,
-        EndReason::Stop => StopTiming::Early,
-        _ => StopTiming::Never,
-    };
-    let failure = (!success).then(|| {
-        classify(
-            &EpisodeEnd {
-                end,
-                start: [start.x, start.y, start.yaw],
-                last: [last.x, last.y, last.yaw],
-                goal: [goal.x, goal.y, goal.yaw],
-                blocked_steps,
-            },
-            &steps,
-            &task,
-        )
-    });
-    let result = EpisodeResult {
-        scene: scene.name.clone(),
-        episode: episode.id.clone(),
-        tier: episode.tier,
-        seed,
-        agent: agent.name(),
-        privileged,
-        executor: settings.executor,
-        success,
-        spl: spl(success, shortest, path_length),
-        soft_spl: soft_spl(shortest, geodesic(last.xy()), shortest, path_length),
-        collisions,
-        steps: steps.len() as u32,
-        path_length,
-        geodesic_distance: shortest,
-        final_distance: last.distance(&goal),
-        final_heading_error_deg: last.heading_error(&goal).to_degrees(),
-        blocked_steps,
-        end_reason: end,
-        failure,
-        stop,
-        wall_time_s: t0.elapsed().as_secs_f64(),
-        render_s,
-        agent_s,
-        physics_s,
-    };
-    Ok(EpisodeRun {
-        result,
-        steps,
-        trajectory,
-        collision_points,
-        goal_image,
-        frames,
-    })
 }

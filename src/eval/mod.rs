@@ -19,7 +19,7 @@ use wmnav_scenes::OccupancyGrid;
 pub use results_file::{read_results, ResultsFileError};
 
 use crate::agent::{make_agent, Agent, AgentSpec};
-use crate::episode::{run_episode, EpisodeResult, EpisodeRun, EpisodeSettings};
+use crate::episode::{run_lockstep, EpisodeResult, EpisodeRun, EpisodeSettings, LockstepLane};
 use crate::report::chart::success_chart_svg;
 use crate::report::pictures::{episode_map, frame_strip};
 use crate::report::Report;
@@ -37,6 +37,9 @@ pub struct EvalOptions {
     pub shard: Shard,
     /// Parallel workers, each with its own renderer.
     pub jobs: usize,
+    /// Episodes each worker runs in lockstep (one render submission and one
+    /// agent call per step for all of them); results do not depend on it.
+    pub batch: usize,
     /// Output folder.
     pub out: PathBuf,
     /// Write a map and a frame strip per episode.
@@ -174,38 +177,89 @@ fn write_pictures(
 /// Builds a fresh agent for each episode.
 pub type AgentFactory<'a> = dyn Fn() -> anyhow::Result<Box<dyn Agent>> + Sync + 'a;
 
-/// Runs one episode of the suite on a worker.
-fn run_one(
+/// The default lockstep batch (`--batch`): eight episodes per step, about
+/// where batched rendering and planning stop gaining (docs/benchmarks.md).
+pub const DEFAULT_BATCH: usize = 8;
+
+/// The renderer of evaluation workers: one layer per view, so a view is the
+/// same bits alone or in a lockstep batch.
+pub fn eval_renderer_config() -> RendererConfig {
+    RendererConfig {
+        layout: wmnav_renderer::BatchLayout::Layers,
+        ..RendererConfig::default()
+    }
+}
+
+/// Work units: runs of one scene, in suite order; a scene's runs are split
+/// when there are fewer scenes than workers.
+fn work_units(todo: &[RunKey], jobs: usize) -> Vec<Vec<RunKey>> {
+    let mut groups: Vec<Vec<RunKey>> = Vec::new();
+    for k in todo {
+        match groups.last_mut() {
+            Some(g) if g[0].scene_index == k.scene_index => g.push(k.clone()),
+            _ => groups.push(vec![k.clone()]),
+        }
+    }
+    let parts = jobs.div_ceil(groups.len().max(1)).max(1);
+    groups
+        .into_iter()
+        .flat_map(|g| {
+            let size = g.len().div_ceil(parts).max(1);
+            g.chunks(size).map(<[RunKey]>::to_vec).collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Runs one unit (runs of one scene) in lockstep on a worker, writes each
+/// finished run's pictures, and hands it to `done`.
+fn run_unit(
     worker: &mut Worker,
     suite: &Suite,
     make: &AgentFactory<'_>,
-    key: &RunKey,
-    opts_pictures: bool,
-) -> anyhow::Result<EpisodeRun> {
-    worker.prepare(suite, key.scene_index, opts_pictures)?;
-    let scene = &suite.scenes[key.scene_index];
-    let episode = scene
-        .episode(&key.episode)
-        .expect("run keys name existing episodes");
-    let mut a = make()?;
+    unit: &[RunKey],
+    opts: &EvalOptions,
+    done: &mut dyn FnMut(EpisodeRun) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let Some(first) = unit.first() else {
+        return Ok(());
+    };
+    worker.prepare(suite, first.scene_index, opts.pictures)?;
+    let scene = &suite.scenes[first.scene_index];
     let settings = EpisodeSettings {
         executor: suite.file.executor,
         ..EpisodeSettings::default()
     };
+    let lanes = unit
+        .iter()
+        .map(|key| {
+            Ok(LockstepLane {
+                episode: scene
+                    .episode(&key.episode)
+                    .expect("run keys name existing episodes"),
+                agent: make()?,
+                seed: run_seed(&key.scene, &key.episode, key.seed),
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let grid = worker.grid.as_ref().expect("prepared");
-    let mut run = run_episode(
+    let map = worker.map.as_ref();
+    run_lockstep(
         scene,
         grid,
-        episode,
-        a.as_mut(),
+        lanes,
         &mut worker.renderer,
         &settings,
-        run_seed(&key.scene, &key.episode, key.seed),
-        opts_pictures,
-    )?;
-    // Results are keyed by the suite seed, not the derived per-run seed.
-    run.result.seed = key.seed;
-    Ok(run)
+        opts.pictures,
+        opts.batch,
+        |i, mut run: EpisodeRun| -> anyhow::Result<()> {
+            // Results are keyed by the suite seed, not the derived per-run seed.
+            run.result.seed = unit[i].seed;
+            if let Some(map) = map {
+                write_pictures(&opts.out, map, suite, &unit[i], &run)?;
+            }
+            done(run)
+        },
+    )
 }
 
 /// Runs (or resumes) a suite shard into `opts.out` with a built-in agent
@@ -266,15 +320,15 @@ pub fn evaluate_with(
     let next = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
     let (tx, rx) = mpsc::channel::<anyhow::Result<EpisodeResult>>();
-    let todo = Arc::new(todo);
+    let units = Arc::new(work_units(&todo, opts.jobs.max(1)));
     let mut writer = results_file::Appender::open(&results_path)?;
     let mut failure = None;
     std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.max(1).min(todo.len().max(1)) {
+        for _ in 0..opts.jobs.max(1).min(units.len().max(1)) {
             let tx = tx.clone();
-            let (todo, next, stop) = (Arc::clone(&todo), &next, &stop);
+            let (units, next, stop) = (Arc::clone(&units), &next, &stop);
             scope.spawn(move || {
-                let mut worker = match Renderer::new(RendererConfig::default()) {
+                let mut worker = match Renderer::new(eval_renderer_config()) {
                     Ok(renderer) => Worker {
                         renderer,
                         scene: None,
@@ -288,15 +342,17 @@ pub fn evaluate_with(
                 };
                 while !stop.load(Ordering::Relaxed) {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(key) = todo.get(i) else { break };
-                    let out =
-                        run_one(&mut worker, suite, make, key, opts.pictures).and_then(|run| {
-                            if let Some(map) = &worker.map {
-                                write_pictures(&opts.out, map, suite, key, &run)?;
-                            }
-                            Ok(run.result)
-                        });
-                    if tx.send(out).is_err() {
+                    let Some(unit) = units.get(i) else { break };
+                    let mut send = |run: EpisodeRun| -> anyhow::Result<()> {
+                        tx.send(Ok(run.result))
+                            .map_err(|_| anyhow::anyhow!("the evaluation stopped"))?;
+                        if stop.load(Ordering::Relaxed) {
+                            anyhow::bail!("the evaluation stopped");
+                        }
+                        Ok(())
+                    };
+                    if let Err(e) = run_unit(&mut worker, suite, make, unit, opts, &mut send) {
+                        let _ = tx.send(Err(e));
                         break;
                     }
                 }
@@ -320,7 +376,9 @@ pub fn evaluate_with(
                     results.push(r);
                 }
                 Err(e) => {
-                    failure.get_or_insert(e);
+                    if !stop.load(Ordering::Relaxed) {
+                        failure.get_or_insert(e);
+                    }
                     stop.store(true, Ordering::Relaxed);
                 }
             }
