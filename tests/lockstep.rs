@@ -38,7 +38,14 @@ fn eval(suite: &Path, out: &Path, batch: usize, jobs: usize) -> Vec<serde_json::
         .current_dir(root())
         .args(["eval", "--suite"])
         .arg(suite)
-        .args(["--batch", &batch.to_string(), "--jobs", &jobs.to_string(), "--no-pictures", "--out"])
+        .args([
+            "--batch",
+            &batch.to_string(),
+            "--jobs",
+            &jobs.to_string(),
+            "--no-pictures",
+            "--out",
+        ])
         .arg(out)
         .output()
         .unwrap();

@@ -152,6 +152,7 @@ fn sized(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
     &mut v[..n]
 }
 
+#[inline(always)]
 fn silu(v: f32) -> f32 {
     v / (1.0 + (-v).exp())
 }
@@ -159,11 +160,13 @@ fn silu(v: f32) -> f32 {
 /// GELU with the exact erf form, erf by the rational approximation of
 /// Eigen and XLA (`generic_fast_erf_float`, within 1e-6 of libm's `erff`,
 /// tested): branch-free, so the loop over a row vectorises.
+#[inline(always)]
 fn gelu_erf(v: f32) -> f32 {
     (erf(v * std::f32::consts::FRAC_1_SQRT_2) + 1.0) * 0.5 * v
 }
 
 /// erf of `x` (clamped to [-4, 4], beyond which it is +-1 in f32).
+#[inline(always)]
 pub fn erf(x: f32) -> f32 {
     let x = x.clamp(-4.0, 4.0);
     let x2 = x * x;
@@ -182,6 +185,7 @@ pub fn erf(x: f32) -> f32 {
 
 /// A dot product in 8 interleaved partial sums (a fixed order, so the
 /// same on every machine; it vectorises).
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
@@ -200,6 +204,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 
 /// Layer norm without affine parameters of each `d`-row of `x` into `out`,
 /// then `out * (1 + scale) + shift` with the modulation row of the row's frame.
+#[inline(always)]
 fn norm_modulate(
     x: &[f32],
     out: &mut [f32],
@@ -216,8 +221,8 @@ fn norm_modulate(
             &mrow[shift * d..(shift + 1) * d],
             &mrow[(shift + 1) * d..(shift + 2) * d],
         );
-        let mean = xr.iter().sum::<f32>() / d as f32;
-        let var = xr.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+        let mean = lane_sum(xr, |v| v) / d as f32;
+        let var = lane_sum(xr, |v| (v - mean) * (v - mean)) / d as f32;
         let inv = 1.0 / (var + 1e-6).sqrt();
         for j in 0..d {
             or[j] = (xr[j] - mean) * inv * (1.0 + sc[j]) + sh[j];
@@ -225,7 +230,27 @@ fn norm_modulate(
     }
 }
 
+/// The sum of `f(x)` over `x` in 8 interleaved partial sums (a fixed
+/// order, as [`dot`]; it vectorises).
+#[inline(always)]
+fn lane_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
+    let mut acc = [0f32; 8];
+    let c = x.chunks_exact(8);
+    let r = c.remainder();
+    for ch in c {
+        for l in 0..8 {
+            acc[l] += f(ch[l]);
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for v in r {
+        s += f(*v);
+    }
+    s
+}
+
 /// `x += t * gate` with the gate row of each row's frame.
+#[inline(always)]
 fn gated_add(x: &mut [f32], t: &[f32], d: usize, n: usize, m: &[f32], k: usize, gate: usize) {
     let md = k * d;
     for (r, (xr, tr)) in x.chunks_exact_mut(d).zip(t.chunks_exact(d)).enumerate() {
@@ -282,6 +307,7 @@ impl RopeTables {
     }
 
     /// Rotates one head vector of token `tok` (index in the tables' layout).
+    #[inline(always)]
     fn apply(&self, v: &mut [f32], tok: usize) {
         let mut off = 0;
         let mut t = tok * self.half_total;
