@@ -55,9 +55,14 @@ pub struct WorldModel {
 impl WorldModel {
     /// Reads `dir/trainer.json` and `dir/weights.safetensors`, or the same
     /// under `dir/checkpoint/` (a `wmnav train` run folder), for planning
-    /// on the packed rollout.
+    /// on the packed rollout, or on candle alone when the environment
+    /// variable `WMNAV_INFERENCE` is `candle` (to compare the two paths).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
-        Self::load_with(dir, device, InferencePath::Packed)
+        let path = match std::env::var("WMNAV_INFERENCE").as_deref() {
+            Ok("candle") => InferencePath::Candle,
+            _ => InferencePath::Packed,
+        };
+        Self::load_with(dir, device, path)
     }
 
     /// [`load`](Self::load) with a choice of inference path.

@@ -145,6 +145,7 @@ struct Scratch {
     cond: Vec<f32>,
     m: Vec<f32>,
     scores: Vec<f32>,
+    keys_t: Vec<f32>,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
@@ -183,25 +184,6 @@ pub fn erf(x: f32) -> f32 {
     x * p / q
 }
 
-/// A dot product in 8 interleaved partial sums (a fixed order, so the
-/// same on every machine; it vectorises).
-#[inline(always)]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
-}
-
 /// Layer norm without affine parameters of each `d`-row of `x` into `out`,
 /// then `out * (1 + scale) + shift` with the modulation row of the row's frame.
 #[inline(always)]
@@ -231,7 +213,7 @@ fn norm_modulate(
 }
 
 /// The sum of `f(x)` over `x` in 8 interleaved partial sums (a fixed
-/// order, as [`dot`]; it vectorises).
+/// order, the same on every machine; it vectorises).
 #[inline(always)]
 fn lane_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
     let mut acc = [0f32; 8];
@@ -483,19 +465,33 @@ impl FastAdaLn {
                     let first = (qf + 1).saturating_sub(window);
                     let slots: Vec<&[f32]> = (first..=qf).map(|kf| kv.slot(seq, bi, kf)).collect();
                     let keys = slots.len() * n;
+                    // Keys of each head transposed `[hd][keys]`, so a query's
+                    // scores are one vector FMA over the keys per head element.
+                    let kt = sized(&mut s.keys_t, heads * hd * keys);
+                    for (j, slot) in slots.iter().enumerate() {
+                        for tk in 0..n {
+                            let col = j * n + tk;
+                            for (e, v) in slot[tk * d..(tk + 1) * d].iter().enumerate() {
+                                kt[e * keys + col] = *v;
+                            }
+                        }
+                    }
                     let scores = sized(&mut s.scores, keys);
                     for t in 0..n {
                         let row = (seq * f + fi) * n + t;
                         for hh in 0..heads {
                             let q = &qkv[row * 3 * d + hh * hd..row * 3 * d + (hh + 1) * hd];
-                            let mut max = f32::NEG_INFINITY;
-                            for (j, slot) in slots.iter().enumerate() {
-                                for kt in 0..n {
-                                    let k = &slot[kt * d + hh * hd..kt * d + (hh + 1) * hd];
-                                    let sc = dot(q, k) * scale;
-                                    scores[j * n + kt] = sc;
-                                    max = max.max(sc);
+                            scores.fill(0.0);
+                            for (i, qi) in q.iter().enumerate() {
+                                let krow = &kt[(hh * hd + i) * keys..(hh * hd + i + 1) * keys];
+                                for (sc, kv) in scores.iter_mut().zip(krow) {
+                                    *sc += qi * kv;
                                 }
+                            }
+                            let mut max = f32::NEG_INFINITY;
+                            for sc in scores.iter_mut() {
+                                *sc *= scale;
+                                max = max.max(*sc);
                             }
                             let mut sum = 0.0;
                             for v in scores.iter_mut() {
@@ -505,10 +501,10 @@ impl FastAdaLn {
                             let out = &mut y[row * d + hh * hd..row * d + (hh + 1) * hd];
                             out.fill(0.0);
                             for (j, slot) in slots.iter().enumerate() {
-                                for kt in 0..n {
-                                    let w = scores[j * n + kt] / sum;
+                                for tk in 0..n {
+                                    let w = scores[j * n + tk] / sum;
                                     let v = &slot
-                                        [n * d + kt * d + hh * hd..n * d + kt * d + (hh + 1) * hd];
+                                        [n * d + tk * d + hh * hd..n * d + tk * d + (hh + 1) * hd];
                                     for (o, vv) in out.iter_mut().zip(v) {
                                         *o += w * vv;
                                     }
