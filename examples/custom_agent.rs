@@ -65,6 +65,7 @@ fn main() -> anyhow::Result<()> {
         out: out.clone(),
         pictures: true,
         progress: true,
+        rerun_stale: false,
     };
     let results = evaluate_with(&suite, &opts, &|| Ok(Box::new(LookAndGo) as Box<dyn Agent>))?;
     let wins = results.iter().filter(|r| r.success).count();

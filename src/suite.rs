@@ -194,6 +194,49 @@ impl Suite {
                 "give at least one seed, e.g. seeds = [0]",
             ));
         }
+        if let Some(s) = file
+            .seeds
+            .iter()
+            .enumerate()
+            .find_map(|(i, s)| file.seeds[..i].contains(s).then_some(s))
+        {
+            return Err(invalid(
+                format!("seed {s} is listed twice in seeds (its runs would count twice and narrow the interval)"),
+                "list each seed once",
+            ));
+        }
+        let t = &file.task;
+        if t.success_distance.is_some() || t.success_heading_deg.is_some() {
+            if let Some((field, message, fix)) = wmnav_scenes::task_problem(
+                t.success_distance.unwrap_or(0.5),
+                t.success_heading_deg.unwrap_or(30.0),
+            ) {
+                return Err(invalid(format!("[task] {field}: {message}"), &fix));
+            }
+        }
+        match crate::agent::check_agent(&file.agent) {
+            // The command line may supply the model (`--model`).
+            Ok(()) | Err(crate::agent::UnknownAgent::NoModel) => {}
+            Err(e) => {
+                return Err(invalid(
+                    format!("[agent]: {e}"),
+                    "fix the agent's name or settings (docs/evaluation.md \"Agents\")",
+                ))
+            }
+        }
+        if let Some(e) = file
+            .scenes
+            .iter()
+            .find(|e| !e.tiers.is_empty() && !e.episodes.is_empty())
+        {
+            return Err(invalid(
+                format!(
+                    "scene entry {} gives both tiers and episodes (one would be ignored)",
+                    e.file.display()
+                ),
+                "give either tiers = [...] or episodes = [...] per scene entry",
+            ));
+        }
         let base = path.parent().unwrap_or(Path::new("."));
         let mut scenes = Vec::new();
         let mut runs = Vec::new();

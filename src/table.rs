@@ -115,6 +115,7 @@ fn closed_loop(
             out: out.clone(),
             pictures: false,
             progress: true,
+            rerun_stale: true,
         },
     )?;
     let r: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;

@@ -67,11 +67,58 @@ pub enum CemConfigError {
         /// Iterations.
         iterations: usize,
     },
+    /// A setting out of its range.
+    #[error("CEM setting {field} = {value} is out of range: use a finite value in {range}")]
+    Range {
+        /// The setting.
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What is allowed.
+        range: String,
+    },
 }
 
 impl CemConfig {
-    /// Checks the counts.
+    /// Largest horizon, samples and iterations accepted (far above any
+    /// useful budget; they bound the memory of one plan).
+    pub const MAX_HORIZON: usize = 1_000;
+    /// See [`MAX_HORIZON`](Self::MAX_HORIZON).
+    pub const MAX_SAMPLES: usize = 100_000;
+    /// See [`MAX_HORIZON`](Self::MAX_HORIZON).
+    pub const MAX_ITERATIONS: usize = 1_000;
+
+    /// Checks the counts (at least 1, at most the `MAX_*` constants, elites
+    /// <= samples) and that `min_std` and the prior are finite and in range.
     pub fn validate(&self) -> Result<(), CemConfigError> {
+        let range = |(field, value, range): crate::unicycle_prior::RangeProblem, prefix: &str| {
+            CemConfigError::Range {
+                field: format!("{prefix}{field}"),
+                value,
+                range: range.to_string(),
+            }
+        };
+        for (field, v, max) in [
+            ("horizon", self.horizon, Self::MAX_HORIZON),
+            ("samples", self.samples, Self::MAX_SAMPLES),
+            ("iterations", self.iterations, Self::MAX_ITERATIONS),
+        ] {
+            if v > max {
+                return Err(CemConfigError::Range {
+                    field: field.into(),
+                    value: v as f64,
+                    range: format!("[1, {max}]"),
+                });
+            }
+        }
+        crate::unicycle_prior::check_ranges(&[(
+            "min_std",
+            self.min_std,
+            (0.0..=10.0).contains(&self.min_std),
+            "[0, 10]",
+        )])
+        .map_err(|r| range(r, ""))?;
+        self.prior.validate().map_err(|r| range(r, "prior."))?;
         if self.horizon == 0
             || self.samples == 0
             || self.elites == 0

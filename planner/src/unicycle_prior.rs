@@ -28,6 +28,59 @@ pub struct UnicyclePrior {
     pub dt: f64,
 }
 
+/// A value of a setting outside its range: `(field, value, range)`.
+pub type RangeProblem = (&'static str, f64, &'static str);
+
+/// `Err` naming the first of `checks` whose value is not finite or fails its test.
+pub fn check_ranges(
+    checks: &[(&'static str, f64, bool, &'static str)],
+) -> Result<(), RangeProblem> {
+    for &(field, v, ok, range) in checks {
+        if !(v.is_finite() && ok) {
+            return Err((field, v, range));
+        }
+    }
+    Ok(())
+}
+
+impl UnicyclePrior {
+    /// Checks every field is finite and in range (speeds and limits
+    /// positive and at most 10 m/s or rad/s, standard deviations >= 0,
+    /// `rho` in [-1, 1], `dt` in (0, 10] s).
+    pub fn validate(&self) -> Result<(), RangeProblem> {
+        let p = self;
+        check_ranges(&[
+            ("v_mean", p.v_mean, p.v_mean.abs() <= 10.0, "[-10, 10] m/s"),
+            (
+                "v_std",
+                p.v_std,
+                (0.0..=10.0).contains(&p.v_std),
+                "[0, 10] m/s",
+            ),
+            (
+                "omega_std",
+                p.omega_std,
+                (0.0..=10.0).contains(&p.omega_std),
+                "[0, 10] rad/s",
+            ),
+            ("rho", p.rho, (-1.0..=1.0).contains(&p.rho), "[-1, 1]"),
+            (
+                "v_max",
+                p.v_max,
+                p.v_max > 0.0 && p.v_max <= 10.0,
+                "(0, 10] m/s",
+            ),
+            (
+                "omega_max",
+                p.omega_max,
+                p.omega_max > 0.0 && p.omega_max <= 10.0,
+                "(0, 10] rad/s",
+            ),
+            ("dt", p.dt, p.dt > 0.0 && p.dt <= 10.0, "(0, 10] s"),
+        ])
+    }
+}
+
 impl Default for UnicyclePrior {
     fn default() -> Self {
         UnicyclePrior {

@@ -23,4 +23,4 @@ pub use occupancy::{OccupancyConfig, OccupancyGrid};
 pub use problem::{ItemPath, Problem};
 pub use scene::*;
 pub use shortest_path::{shortest_path, GeodesicPath, PathError};
-pub use validate::{validate, ValidateConfig};
+pub use validate::{name_problem, task_problem, validate, ValidateConfig};

@@ -12,6 +12,69 @@ use crate::shortest_path::{shortest_path, PathError};
 /// Largest scene side accepted, metres; keeps occupancy grids bounded.
 pub const MAX_SCENE_SIDE: f64 = 200.0;
 
+/// Most obstacles (walls, boxes, cylinders, landmarks) a scene may hold:
+/// keeps its render buffers far below any device's buffer limit (the
+/// library's largest scene has a few hundred).
+pub const MAX_OBSTACLES: usize = 20_000;
+
+/// Largest `max_steps` of an episode (a 0.5 s step: about 14 hours).
+pub const MAX_EPISODE_STEPS: u32 = 100_000;
+
+/// Longest scene name or episode id.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// Why `name` cannot name a scene or an episode, if it cannot: names become
+/// folder and file names of reports, so they are 1-64 characters of ASCII
+/// letters, digits, `_`, `-` and `.`, not starting with `.` (no `/`, no `..`).
+pub fn name_problem(name: &str) -> Option<String> {
+    if name.is_empty() {
+        return Some("is empty".into());
+    }
+    if name.len() > MAX_NAME_LEN {
+        return Some(format!(
+            "is {} characters long (at most {MAX_NAME_LEN})",
+            name.len()
+        ));
+    }
+    if name.starts_with('.') {
+        return Some(format!("{name:?} starts with '.'"));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')))
+    {
+        return Some(format!("{name:?} contains {c:?}"));
+    }
+    None
+}
+
+/// Largest success distance accepted, metres.
+pub const MAX_SUCCESS_DISTANCE: f64 = 10.0;
+
+/// The first problem of success thresholds, if any: `(field, message, fix)`.
+/// Shared by scene files and suite `[task]` overrides.
+pub fn task_problem(distance: f64, heading_deg: f64) -> Option<(&'static str, String, String)> {
+    if !(distance.is_finite() && distance > 0.0 && distance <= MAX_SUCCESS_DISTANCE) {
+        return Some((
+            "success_distance",
+            format!("success_distance is {distance}"),
+            format!("use a distance in (0, {MAX_SUCCESS_DISTANCE}] metres (default 0.5)"),
+        ));
+    }
+    if !(heading_deg.is_finite() && heading_deg > 0.0 && heading_deg <= 180.0) {
+        return Some((
+            "success_heading_deg",
+            format!("success_heading_deg is {heading_deg}"),
+            "use degrees in (0, 180] (default 30)".into(),
+        ));
+    }
+    None
+}
+
+/// The fix for a bad name.
+const NAME_FIX: &str =
+    "use 1-64 ASCII letters, digits, '_', '-' or '.', not starting with '.' (names become folder names of reports)";
+
 /// What validation checks poses against.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ValidateConfig {
@@ -47,11 +110,19 @@ fn check_header(s: &Scene, p: &mut Vec<Problem>) {
             format!("write format = \"{SCENE_FORMAT}\""),
         ));
     }
-    if s.name.trim().is_empty() {
+    if let Some(why) = name_problem(&s.name) {
         p.push(Problem::new(
             ItemPath::key("name"),
-            "the scene name is empty",
-            "give the scene a short name",
+            format!("the scene name {why}"),
+            NAME_FIX,
+        ));
+    }
+    let count = s.walls.len() + s.boxes.len() + s.cylinders.len() + s.landmarks.len();
+    if count > MAX_OBSTACLES {
+        p.push(Problem::new(
+            ItemPath::key("walls"),
+            format!("the scene holds {count} obstacles (walls, boxes, cylinders, landmarks), more than {MAX_OBSTACLES}"),
+            "split the scene or merge obstacles",
         ));
     }
     let b = &s.bounds;
@@ -83,21 +154,11 @@ fn check_header(s: &Scene, p: &mut Vec<Problem>) {
         ));
     }
     let t = &s.task;
-    if !(t.success_distance.is_finite() && t.success_distance > 0.0) {
+    if let Some((field, message, fix)) = task_problem(t.success_distance, t.success_heading_deg) {
         p.push(Problem::new(
-            ItemPath::key("task").field("success_distance"),
-            format!("success_distance is {}", t.success_distance),
-            "use a positive distance in metres (default 0.5)",
-        ));
-    }
-    if !(t.success_heading_deg.is_finite()
-        && t.success_heading_deg > 0.0
-        && t.success_heading_deg <= 180.0)
-    {
-        p.push(Problem::new(
-            ItemPath::key("task").field("success_heading_deg"),
-            format!("success_heading_deg is {}", t.success_heading_deg),
-            "use degrees in (0, 180] (default 30)",
+            ItemPath::key("task").field(field),
+            message,
+            fix,
         ));
     }
     let l = &s.lighting;
@@ -189,10 +250,57 @@ fn positive(p: &mut Vec<Problem>, path: ItemPath, what: &str, v: f64) {
             format!("{what} is {v}"),
             format!("make {what} a positive number of metres"),
         ));
+    } else if v > MAX_SCENE_SIDE {
+        p.push(Problem::new(
+            path,
+            format!("{what} is {v} m, more than the largest scene side ({MAX_SCENE_SIDE} m)"),
+            format!("make {what} at most {MAX_SCENE_SIDE} m"),
+        ));
     }
 }
 
+/// How far geometry may reach outside the bounds, metres (walls on the
+/// boundary, trees beyond a fence).
+pub const GEOMETRY_MARGIN: f64 = 10.0;
+
 fn check_geometry(s: &Scene, p: &mut Vec<Problem>) {
+    let b = &s.bounds;
+    let far = |pt: [f64; 2]| {
+        pt[0] < b.min[0] - GEOMETRY_MARGIN
+            || pt[0] > b.max[0] + GEOMETRY_MARGIN
+            || pt[1] < b.min[1] - GEOMETRY_MARGIN
+            || pt[1] > b.max[1] + GEOMETRY_MARGIN
+    };
+    let mut outside = |at: ItemPath, pt: [f64; 2]| {
+        if finite(&pt) && finite(&[b.min[0], b.min[1], b.max[0], b.max[1]]) && far(pt) {
+            p.push(Problem::new(
+                at,
+                format!(
+                    "point {pt:?} lies more than {GEOMETRY_MARGIN} m outside the bounds {:?}..{:?}",
+                    b.min, b.max
+                ),
+                "move it inside the bounds or widen them",
+            ));
+        }
+    };
+    for (i, w) in s.walls.iter().enumerate() {
+        outside(ItemPath::item("walls", i), w.from);
+        outside(ItemPath::item("walls", i), w.to);
+    }
+    for (i, x) in s.boxes.iter().enumerate() {
+        outside(ItemPath::item("boxes", i), x.center);
+    }
+    for (i, c) in s.cylinders.iter().enumerate() {
+        outside(ItemPath::item("cylinders", i), c.center);
+    }
+    for (i, l) in s.landmarks.iter().enumerate() {
+        outside(ItemPath::item("landmarks", i), l.center);
+    }
+    for (i, f) in s.floors.iter().enumerate() {
+        for v in &f.polygon {
+            outside(ItemPath::item("floors", i).field("polygon"), *v);
+        }
+    }
     for (i, w) in s.walls.iter().enumerate() {
         let at = ItemPath::item("walls", i);
         if !finite(&[w.from[0], w.from[1], w.to[0], w.to[1]]) {
@@ -307,11 +415,11 @@ fn check_episode_fields(s: &Scene, p: &mut Vec<Problem>) {
     let mut seen = HashSet::new();
     for (i, e) in s.episodes.iter().enumerate() {
         let at = ItemPath::item("episodes", i);
-        if e.id.trim().is_empty() {
+        if let Some(why) = name_problem(&e.id) {
             p.push(Problem::new(
                 at.clone().field("id"),
-                "episode id is empty",
-                "give every episode a unique id",
+                format!("episode id {why}"),
+                NAME_FIX,
             ));
         } else if !seen.insert(e.id.as_str()) {
             p.push(Problem::new(
@@ -329,12 +437,18 @@ fn check_episode_fields(s: &Scene, p: &mut Vec<Problem>) {
                 ));
             }
         }
-        if e.max_steps == Some(0) {
-            p.push(Problem::new(
+        match e.max_steps {
+            Some(0) => p.push(Problem::new(
                 at.field("max_steps"),
                 "max_steps is 0",
                 "allow at least one step, or omit it",
-            ));
+            )),
+            Some(n) if n > MAX_EPISODE_STEPS => p.push(Problem::new(
+                at.field("max_steps"),
+                format!("max_steps is {n}, more than {MAX_EPISODE_STEPS}"),
+                format!("allow at most {MAX_EPISODE_STEPS} steps"),
+            )),
+            _ => {}
         }
     }
 }

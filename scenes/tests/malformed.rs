@@ -261,3 +261,57 @@ fn every_problem_is_reported_not_just_the_first() {
     };
     assert_eq!(problems.len(), 2, "{problems:?}");
 }
+
+#[test]
+fn names_and_ids_that_would_leave_a_report_folder_are_refused() {
+    check(
+        "name = \"fixture\"",
+        "name = \"a/../escape\"",
+        2,
+        8,
+        "contains '/'",
+    );
+    check(
+        "name = \"fixture\"",
+        "name = \".hidden\"",
+        2,
+        8,
+        "starts with '.'",
+    );
+    check("id = \"a\"", "id = \"a/../../b\"", 31, 6, "contains '/'");
+    check("id = \"a\"", "id = \"a b\"", 31, 6, "contains ' '");
+    let long = format!("id = \"{}\"", "x".repeat(65));
+    check("id = \"a\"", &long, 31, 6, "at most 64");
+}
+
+#[test]
+fn absurd_values_are_refused() {
+    check(
+        "[bounds]",
+        "[task]\nsuccess_distance = 1e9\n\n[bounds]",
+        8,
+        20,
+        "success_distance is 1000000000",
+    );
+    check(
+        "tier = \"short\"\n",
+        "tier = \"short\"\nmax_steps = 4000000000\n",
+        33,
+        13,
+        "more than 100000",
+    );
+    check(
+        "center = [9.0, 6.0]",
+        "center = [9.0, 6.0e6]",
+        24,
+        1,
+        "outside the bounds",
+    );
+    check(
+        "size = [1.0, 1.0]",
+        "size = [1.0, 1e12]",
+        26,
+        8,
+        "largest scene side",
+    );
+}

@@ -41,6 +41,51 @@ impl Default for OracleConfig {
     }
 }
 
+impl OracleConfig {
+    /// Checks every setting is finite and in range.
+    pub fn validate(&self) -> Result<(), wmnav_planner::unicycle_prior::RangeProblem> {
+        let c = self;
+        wmnav_planner::unicycle_prior::check_ranges(&[
+            (
+                "lookahead",
+                c.lookahead,
+                c.lookahead > 0.0 && c.lookahead <= 10.0,
+                "(0, 10] m",
+            ),
+            (
+                "max_speed",
+                c.max_speed,
+                c.max_speed > 0.0 && c.max_speed <= 10.0,
+                "(0, 10] m/s",
+            ),
+            (
+                "max_turn",
+                c.max_turn,
+                c.max_turn > 0.0 && c.max_turn <= 10.0,
+                "(0, 10] rad/s",
+            ),
+            (
+                "turn_in_place_deg",
+                c.turn_in_place_deg,
+                (0.0..=180.0).contains(&c.turn_in_place_deg),
+                "[0, 180] degrees",
+            ),
+            (
+                "arrive_radius",
+                c.arrive_radius,
+                (0.0..=5.0).contains(&c.arrive_radius),
+                "[0, 5] m",
+            ),
+            (
+                "clearance",
+                c.clearance,
+                (0.0..=2.0).contains(&c.clearance),
+                "[0, 2] m",
+            ),
+        ])
+    }
+}
+
 /// Privileged shortest path + pure pursuit.
 pub struct OracleAgent {
     config: OracleConfig,

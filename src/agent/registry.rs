@@ -62,19 +62,65 @@ fn settings<T: for<'de> Deserialize<'de>>(spec: &AgentSpec) -> Result<T, Unknown
         })
 }
 
-/// Builds the agent a spec names.
-pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
+fn out_of_range(
+    spec: &AgentSpec,
+    (field, value, range): wmnav_planner::unicycle_prior::RangeProblem,
+) -> UnknownAgent {
+    UnknownAgent::Settings {
+        agent: spec.name.clone(),
+        message: format!("{field} = {value} is out of range: use a finite value in {range}"),
+    }
+}
+
+fn cem_problem(spec: &AgentSpec, cem: &wmnav_planner::CemConfig) -> Result<(), UnknownAgent> {
+    cem.validate().map_err(|e| UnknownAgent::Settings {
+        agent: spec.name.clone(),
+        message: format!("cem: {e}"),
+    })
+}
+
+/// Checks a spec's name and settings (types, ranges, finiteness) without
+/// building the agent: no model is loaded. `make_agent` checks the same.
+pub fn check_agent(spec: &AgentSpec) -> Result<(), UnknownAgent> {
     match spec.name.as_str() {
-        "oracle" => Ok(Box::new(OracleAgent::new(settings::<OracleConfig>(spec)?))),
-        "random" => Ok(Box::new(RandomAgent::new(settings::<RandomConfig>(spec)?))),
+        "oracle" => settings::<OracleConfig>(spec)?
+            .validate()
+            .map_err(|r| out_of_range(spec, r)),
+        "random" => settings::<RandomConfig>(spec)?
+            .prior
+            .validate()
+            .map_err(|(f, v, r)| UnknownAgent::Settings {
+                agent: spec.name.clone(),
+                message: format!("prior.{f} = {v} is out of range: use a finite value in {r}"),
+            }),
         "wm" => {
             if !spec.settings.contains_key("model") {
                 return Err(UnknownAgent::NoModel);
             }
-            Ok(Box::new(
-                WmAgent::new(settings::<WmConfig>(spec)?).map_err(Box::new)?,
-            ))
+            let c = settings::<WmConfig>(spec)?;
+            cem_problem(spec, &c.cem)?;
+            match c.stop_cost {
+                Some(v) if !(v.is_finite() && (-1.0..=3.0).contains(&v)) => Err(out_of_range(
+                    spec,
+                    ("stop_cost", v, "[-1, 3] (a cost 1 - cos lies in [0, 2])"),
+                )),
+                _ => Ok(()),
+            }
         }
+        "cem-dynamics" => cem_problem(spec, &settings::<CemDynamicsConfig>(spec)?.cem),
+        other => Err(UnknownAgent::Name(other.to_string())),
+    }
+}
+
+/// Builds the agent a spec names (after [`check_agent`]).
+pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
+    check_agent(spec)?;
+    match spec.name.as_str() {
+        "oracle" => Ok(Box::new(OracleAgent::new(settings::<OracleConfig>(spec)?))),
+        "random" => Ok(Box::new(RandomAgent::new(settings::<RandomConfig>(spec)?))),
+        "wm" => Ok(Box::new(
+            WmAgent::new(settings::<WmConfig>(spec)?).map_err(Box::new)?,
+        )),
         "cem-dynamics" => Ok(Box::new(
             CemDynamicsAgent::new(settings::<CemDynamicsConfig>(spec)?).map_err(|e| {
                 UnknownAgent::Settings {

@@ -100,6 +100,7 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
                 out: out.clone(),
                 pictures: false,
                 progress: false,
+                rerun_stale: false,
             };
             let t = Instant::now();
             last = evaluate(&suite, &opts)?;

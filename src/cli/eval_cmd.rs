@@ -47,6 +47,11 @@ pub struct EvalArgs {
     /// Skip the per-episode pictures.
     #[arg(long)]
     no_pictures: bool,
+    /// When --out holds results of other inputs (another build of wmnav, an
+    /// edited suite or scene, another model), discard them and rerun
+    /// instead of refusing.
+    #[arg(long)]
+    rerun_stale: bool,
 }
 
 #[derive(Args, Debug)]
@@ -201,6 +206,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             out: a.out.clone(),
             pictures: !a.no_pictures,
             progress: true,
+            rerun_stale: a.rerun_stale,
         },
     )
 }
@@ -261,6 +267,7 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
             out: a.out.clone(),
             pictures: true,
             progress: true,
+            rerun_stale: true,
         },
     )
 }
@@ -296,6 +303,32 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
             ))
         })?)
     };
+    if let Some(b) = &baseline {
+        if b.suite != suite.file.name {
+            return Err(InputError(format!(
+                "{}: a baseline of suite {:?}, not of {:?} ({}); pass that suite's baseline or make one with --update-baseline",
+                a.baseline.display(),
+                b.suite,
+                suite.file.name,
+                a.suite.display()
+            ))
+            .into());
+        }
+        let missing: Vec<&str> = suite
+            .scenes
+            .iter()
+            .map(|s| s.name.as_str())
+            .filter(|n| !b.per_scene.iter().any(|p| p.scene == *n))
+            .collect();
+        if !missing.is_empty() {
+            return Err(InputError(format!(
+                "{}: the baseline has no figures for scene(s) {} of the suite, which would go unchecked; remake it with --update-baseline",
+                a.baseline.display(),
+                missing.join(", ")
+            ))
+            .into());
+        }
+    }
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(format!("regress-{}", suite.file.name)));
@@ -310,6 +343,7 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
         out: out.clone(),
         pictures: true,
         progress: true,
+        rerun_stale: true,
     };
     threads_for(&opts);
     evaluate(&suite, &opts)?;

@@ -46,9 +46,13 @@ pub struct EvalOptions {
     pub pictures: bool,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// When the folder holds results of other inputs (program, suite,
+    /// scenes, agent, model), discard them and rerun instead of refusing.
+    pub rerun_stale: bool,
 }
 
-/// What a run folder was made with; a rerun into the same folder must match it.
+/// What a run folder was made with: everything its results depend on. A
+/// rerun into the same folder must match it (docs/evaluation.md "Resuming").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunManifest {
     /// Suite name.
@@ -63,12 +67,75 @@ pub struct RunManifest {
     pub suite_runs: Vec<(String, String, u64)>,
     /// The shard this folder holds.
     pub shard: Shard,
+    /// The program: version and a hash of the executable (a rebuild with
+    /// other code is another program).
+    #[serde(default)]
+    pub program: String,
+    /// Content hash of the suite file.
+    #[serde(default)]
+    pub suite_hash: String,
+    /// Content hash of each scene file, in suite order: `(scene, hash)`.
+    #[serde(default)]
+    pub scene_hashes: Vec<(String, String)>,
+    /// Content hash of the `wm` agent's model (weights, trainer.json, stop.json).
+    #[serde(default)]
+    pub model_hash: Option<String>,
+}
+
+/// A 64-bit FNV-1a hash of byte slices, in hex (identity, not security).
+pub fn content_hash<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for part in parts {
+        for b in part {
+            h ^= *b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        h = (h ^ 0xff).wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+fn file_hash(path: &Path) -> anyhow::Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(content_hash([bytes.as_slice()]))
+}
+
+/// This program: its version and a hash of its executable (computed once).
+pub fn program_identity() -> String {
+    static ID: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    ID.get_or_init(|| {
+        let exe = std::env::current_exe()
+            .ok()
+            .and_then(|p| std::fs::read(p).ok())
+            .map_or_else(|| "unknown".to_string(), |b| content_hash([b.as_slice()]));
+        format!("wmnav {} (executable {exe})", env!("CARGO_PKG_VERSION"))
+    })
+    .clone()
+}
+
+/// The content hash of a `wm` agent's model folder, if the spec names one.
+fn model_hash(agent: &AgentSpec) -> anyhow::Result<Option<String>> {
+    let Some(model) = agent.settings.get("model").and_then(|v| v.as_str()) else {
+        return Ok(None);
+    };
+    let Some(dir) = wmnav_planner::latent_planner::model_dir(Path::new(model)) else {
+        return Ok(None);
+    };
+    let mut parts = Vec::new();
+    for f in ["trainer.json", "weights.safetensors", "stop.json"] {
+        let p = dir.join(f);
+        if p.exists() {
+            parts.push(std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?);
+        }
+    }
+    Ok(Some(content_hash(parts.iter().map(Vec::as_slice))))
 }
 
 impl RunManifest {
-    /// The manifest of a suite run.
-    pub fn new(suite: &Suite, agent: &AgentSpec, shard: Shard) -> Self {
-        RunManifest {
+    /// The manifest of a suite run, with the hashes of its inputs.
+    pub fn new(suite: &Suite, agent: &AgentSpec, shard: Shard) -> anyhow::Result<Self> {
+        let base = suite.path.parent().unwrap_or(Path::new("."));
+        Ok(RunManifest {
             suite: suite.file.name.clone(),
             agent: agent.clone(),
             settings: EpisodeSettings {
@@ -82,7 +149,58 @@ impl RunManifest {
                 .map(|r| (r.scene.clone(), r.episode.clone(), r.seed))
                 .collect(),
             shard,
+            program: program_identity(),
+            suite_hash: file_hash(&suite.path)?,
+            scene_hashes: suite
+                .file
+                .scenes
+                .iter()
+                .zip(&suite.scenes)
+                .map(|(e, s)| Ok((s.name.clone(), file_hash(&base.join(&e.file))?)))
+                .collect::<anyhow::Result<_>>()?,
+            model_hash: model_hash(agent)?,
+        })
+    }
+
+    /// What differs from `other`, for people ("the program", "scene office", ...).
+    pub fn differences(&self, other: &RunManifest) -> Vec<String> {
+        let mut d = Vec::new();
+        if self.suite != other.suite {
+            d.push(format!("the suite ({:?} vs {:?})", self.suite, other.suite));
         }
+        if self.agent != other.agent {
+            d.push(format!(
+                "the agent or its settings ({:?} vs {:?})",
+                self.agent.name, other.agent.name
+            ));
+        }
+        if self.settings != other.settings {
+            d.push("the episode settings (executor, camera, simulator)".into());
+        }
+        if self.shard != other.shard {
+            d.push(format!("the shard ({} vs {})", self.shard, other.shard));
+        }
+        if self.scenes != other.scenes || self.suite_runs != other.suite_runs {
+            d.push("the suite's scenes or episodes".into());
+        }
+        if self.program != other.program {
+            d.push(format!(
+                "the program ({} vs {})",
+                self.program, other.program
+            ));
+        }
+        if self.suite_hash != other.suite_hash {
+            d.push("the suite file's contents".into());
+        }
+        for (a, b) in self.scene_hashes.iter().zip(&other.scene_hashes) {
+            if a != b {
+                d.push(format!("scene file {}", a.0));
+            }
+        }
+        if self.model_hash != other.model_hash {
+            d.push("the model (weights, trainer.json or stop.json)".into());
+        }
+        d
     }
 
     /// The runs of this manifest's shard.
@@ -163,6 +281,14 @@ fn write_pictures(
     let episode = scene
         .episode(&key.episode)
         .expect("run keys name existing episodes");
+    for name in [&key.scene, &key.episode] {
+        if let Some(why) = wmnav_scenes::name_problem(name) {
+            anyhow::bail!(
+                "cannot write pictures under {}: the name {why}",
+                out.display()
+            );
+        }
+    }
     let dir = picture_dir(out, &key.scene, &key.episode, key.seed);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     episode_map(base, episode, run)
@@ -278,22 +404,38 @@ pub fn evaluate_with(
 ) -> anyhow::Result<Vec<EpisodeResult>> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
-    let manifest = RunManifest::new(suite, &opts.agent, opts.shard);
+    let manifest = RunManifest::new(suite, &opts.agent, opts.shard)?;
+    let results_path = opts.out.join("results.jsonl");
+    let write_manifest = || -> anyhow::Result<()> {
+        let p = opts.out.join("run.json");
+        std::fs::write(&p, serde_json::to_string_pretty(&manifest)?)
+            .with_context(|| format!("cannot write {}", p.display()))
+    };
     match RunManifest::read(&opts.out)? {
         Some(old) if old != manifest => {
-            return Err(crate::input_error::InputError(format!(
-                "{} holds a run with other settings (suite {:?}, agent {:?}, shard {}); resume only with the same suite, agent and shard, or choose another --out",
-                opts.out.display(),
-                old.suite,
-                old.agent.name,
-                old.shard
-            ))
-            .into())
+            if !opts.rerun_stale {
+                return Err(crate::input_error::InputError(format!(
+                    "{} holds results of other inputs: {} changed; pass --rerun-stale to discard them and rerun, or choose another --out",
+                    opts.out.display(),
+                    old.differences(&manifest).join(", ")
+                ))
+                .into());
+            }
+            // Stale: the old results go, the run starts over.
+            if results_path.exists() {
+                std::fs::remove_file(&results_path)
+                    .with_context(|| format!("cannot remove {}", results_path.display()))?;
+            }
+            let pictures = opts.out.join("episodes");
+            if pictures.exists() {
+                std::fs::remove_dir_all(&pictures)
+                    .with_context(|| format!("cannot remove {}", pictures.display()))?;
+            }
+            write_manifest()?;
         }
         Some(_) => {}
-        None => std::fs::write(opts.out.join("run.json"), serde_json::to_string_pretty(&manifest)?)?,
+        None => write_manifest()?,
     }
-    let results_path = opts.out.join("results.jsonl");
     let mut results = results_file::recover(&results_path)?;
     let wanted: BTreeSet<(String, String, u64)> = manifest.shard_runs().into_iter().collect();
     if let Some(r) = results.iter().find(|r| !wanted.contains(&r.key())) {
