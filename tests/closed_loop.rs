@@ -395,7 +395,11 @@ fn bad_input_exits_2_and_keeps_results() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("holds a run with other settings"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("holds results of other inputs") && err.contains("the agent or its settings"),
+        "{err}"
+    );
     assert_eq!(
         std::fs::read_to_string(out.join("results.jsonl")).unwrap(),
         before
