@@ -271,3 +271,30 @@ fn every_library_scene_has_ten_near_episodes_and_every_shipped_suite_loads() {
     }
     assert!(suites >= 6, "{suites} suites");
 }
+
+#[test]
+fn an_image_that_cannot_be_written_exits_2_with_the_cause_said_once() {
+    let scene = library().into_iter().next().unwrap();
+    let dir = temp_dir("bad-image");
+    for out in [dir.join("view.xyz"), dir.clone()] {
+        let o = wmnav(&[
+            "render",
+            scene.to_str().unwrap(),
+            "--pose",
+            "3,7,90",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+        let err = text(&o.stderr);
+        let line = err.lines().find(|l| l.starts_with("error:")).unwrap();
+        assert!(
+            line.contains("cannot write the image") && line.contains(".png"),
+            "{line}"
+        );
+        // The cause appears once, not repeated by the error chain.
+        let cause = line.split("cannot write the image: ").nth(1).unwrap();
+        let cause = cause.split(" (fix").next().unwrap();
+        assert_eq!(line.matches(cause).count(), 1, "{line}");
+    }
+}

@@ -17,20 +17,20 @@ pub struct RgbImage {
 #[derive(Debug, thiserror::Error)]
 pub enum ImageFileError {
     /// Encoding or I/O failed.
-    #[error("{}: cannot write the PNG: {source}", path.display())]
+    #[error("{}: cannot write the image: {cause} (fix: a writable file name ending in .png)", path.display())]
     Write {
         /// The file.
         path: std::path::PathBuf,
-        /// The cause.
-        source: image::ImageError,
+        /// The cause (shown in the message, not repeated as a source).
+        cause: image::ImageError,
     },
     /// Decoding or I/O failed.
-    #[error("{}: cannot read the PNG: {source}", path.display())]
+    #[error("{}: cannot read the PNG: {cause}", path.display())]
     Read {
         /// The file.
         path: std::path::PathBuf,
-        /// The cause.
-        source: image::ImageError,
+        /// The cause (shown in the message, not repeated as a source).
+        cause: image::ImageError,
     },
 }
 
@@ -72,17 +72,17 @@ impl RgbImage {
             self.height,
             image::ExtendedColorType::Rgb8,
         )
-        .map_err(|source| ImageFileError::Write {
+        .map_err(|cause| ImageFileError::Write {
             path: path.to_path_buf(),
-            source,
+            cause,
         })
     }
 
     /// Reads a PNG (converted to RGB8).
     pub fn load_png(path: &Path) -> Result<Self, ImageFileError> {
-        let img = image::open(path).map_err(|source| ImageFileError::Read {
+        let img = image::open(path).map_err(|cause| ImageFileError::Read {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         let rgb = img.to_rgb8();
         Ok(RgbImage {

@@ -16,7 +16,7 @@ pub mod topdown;
 
 pub use camera::{CameraConfig, ViewPose};
 pub use gpu::{AdapterReport, BackendChoice, CreateRendererError};
-pub use image::RgbImage;
+pub use image::{ImageFileError, RgbImage};
 pub use noise::SensorNoise;
 pub use renderer::{BatchLayout, RenderError, Renderer, RendererConfig};
 pub use topdown::TopDownMap;

@@ -23,5 +23,9 @@ pub fn is_input_error(err: &anyhow::Error) -> bool {
                 e.downcast_ref::<RenderError>(),
                 Some(RenderError::Size { .. })
             )
+            // A file that cannot be read or written (missing, a directory,
+            // no permission, an image format that does not exist).
+            || e.is::<std::io::Error>()
+            || e.is::<wmnav_renderer::ImageFileError>()
     })
 }
