@@ -31,9 +31,33 @@ fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
 
 /// Values that break parsers and validators.
 const TOKENS: &[&str] = &[
-    "nan", "inf", "-inf", "-1e308", "1e309", "0", "-0.0", "4294967296", "-1", "\"\"", "[]",
-    "{}", "[[", "]]", "\"../..\"", "\"a/b\"", "=", "#", "\n", "\"\\u0000\"", "1e-320", "true",
-    "[[episodes]]", "[[walls]]", "[[boxes]]", "[task]", "yaw_deg = 1e300",
+    "nan",
+    "inf",
+    "-inf",
+    "-1e308",
+    "1e309",
+    "0",
+    "-0.0",
+    "4294967296",
+    "-1",
+    "\"\"",
+    "[]",
+    "{}",
+    "[[",
+    "]]",
+    "\"../..\"",
+    "\"a/b\"",
+    "=",
+    "#",
+    "\n",
+    "\"\\u0000\"",
+    "1e-320",
+    "true",
+    "[[episodes]]",
+    "[[walls]]",
+    "[[boxes]]",
+    "[task]",
+    "yaw_deg = 1e300",
 ];
 
 fn mutate(rng: &mut ChaCha8Rng, base: &[u8]) -> Vec<u8> {
@@ -116,7 +140,10 @@ fn mutated_and_random_scene_and_suite_files_never_panic_and_every_error_is_locat
             std::fs::read_to_string(p)
                 .unwrap()
                 .replace("\"../library/", &format!("\"{}/", library.display()))
-                .replace("\"../generated/", &format!("\"{}/", root().join("scenes/generated").display()))
+                .replace(
+                    "\"../generated/",
+                    &format!("\"{}/", root().join("scenes/generated").display()),
+                )
                 .into_bytes()
         })
         .collect();
@@ -131,7 +158,9 @@ fn mutated_and_random_scene_and_suite_files_never_panic_and_every_error_is_locat
     for case in 0..cases {
         let suite_case = case % 5 == 4;
         let input = match rng.random_range(0..20) {
-            0 => (0..rng.random_range(0..512)).map(|_| rng.random()).collect(),
+            0 => (0..rng.random_range(0..512))
+                .map(|_| rng.random())
+                .collect(),
             _ if suite_case => {
                 let i = rng.random_range(0..suites.len());
                 mutate(&mut rng, &suites[i])
@@ -146,7 +175,9 @@ fn mutated_and_random_scene_and_suite_files_never_panic_and_every_error_is_locat
             std::fs::write(&suite_path, &text).unwrap();
             let r = catch_unwind(AssertUnwindSafe(|| Suite::load(&suite_path)));
             match r {
-                Err(_) => panic!("case {case} (seed {seed}): the suite loader panicked on:\n{text}"),
+                Err(_) => {
+                    panic!("case {case} (seed {seed}): the suite loader panicked on:\n{text}")
+                }
                 Ok(Ok(_)) => suite_ok += 1,
                 Ok(Err(e)) => {
                     let shown = e.to_string();
@@ -161,7 +192,9 @@ fn mutated_and_random_scene_and_suite_files_never_panic_and_every_error_is_locat
                 parse_scene(&text, Path::new("fuzzed.toml"), &config)
             }));
             match r {
-                Err(_) => panic!("case {case} (seed {seed}): the scene parser panicked on:\n{text}"),
+                Err(_) => {
+                    panic!("case {case} (seed {seed}): the scene parser panicked on:\n{text}")
+                }
                 Ok(Ok(_)) => scene_ok += 1,
                 Ok(Err(e)) => assert!(
                     scene_error_located(&e, "fuzzed.toml"),

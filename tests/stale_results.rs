@@ -163,3 +163,36 @@ fn regress_refuses_a_baseline_of_another_suite_or_one_missing_a_scene() {
         text(&o)
     );
 }
+
+#[test]
+fn merge_refuses_to_write_over_one_of_its_inputs() {
+    let dir = temp("merge");
+    let (_, suite) = setup(&dir);
+    let out = dir.join("out");
+    let o = wmnav(&[
+        "eval",
+        "--suite",
+        suite.to_str().unwrap(),
+        "--no-pictures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let before = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    let o = wmnav(&[
+        "merge",
+        out.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("one of the folders to merge"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("results.jsonl")).unwrap(),
+        before
+    );
+}

@@ -42,7 +42,7 @@ fn bad_agent_settings_thresholds_seeds_and_entries_are_refused_with_the_file_nam
     let cases = [
         (oracle("lookahead = nan"), "", eps.to_string(), "lookahead = NaN"),
         (oracle("lookahead = -3.0"), "", eps.into(), "lookahead = -3"),
-        (oracle("max_speed = 1e9"), "", eps.into(), "max_speed = 1000000000"),
+        (oracle("max_speed = 1e9"), "", eps.into(), "max_speed = 1e9"),
         (oracle("clearance = -0.1"), "", eps.into(), "clearance"),
         (
             "name = \"random\"\nsettings = { prior = { v_mean = 0.5, v_std = nan, omega_std = 0.7, rho = 0.5, v_max = 1.0, omega_max = 1.5, dt = 0.5 } }".into(),

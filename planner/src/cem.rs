@@ -68,7 +68,7 @@ pub enum CemConfigError {
         iterations: usize,
     },
     /// A setting out of its range.
-    #[error("CEM setting {field} = {value} is out of range: use a finite value in {range}")]
+    #[error("CEM setting {field} = {} is out of range: use a finite value in {range}", crate::unicycle_prior::show_number(*.value))]
     Range {
         /// The setting.
         field: String,

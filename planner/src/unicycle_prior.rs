@@ -31,6 +31,16 @@ pub struct UnicyclePrior {
 /// A value of a setting outside its range: `(field, value, range)`.
 pub type RangeProblem = (&'static str, f64, &'static str);
 
+/// A number for a message: plain when moderate, in scientific notation when
+/// huge or tiny (so 1e300 does not print as 301 digits).
+pub fn show_number(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// `Err` naming the first of `checks` whose value is not finite or fails its test.
 pub fn check_ranges(
     checks: &[(&'static str, f64, bool, &'static str)],

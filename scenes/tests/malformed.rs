@@ -315,3 +315,18 @@ fn absurd_values_are_refused() {
         "largest scene side",
     );
 }
+
+#[test]
+fn a_scene_with_too_many_obstacles_is_refused_before_rendering() {
+    let mut extra = String::new();
+    for i in 0..20_001 {
+        let (x, y) = (0.5 + (i % 100) as f64 * 0.1, 0.5 + (i / 100) as f64 * 0.03);
+        extra.push_str(&format!(
+            "\n[[boxes]]\ncenter = [{x:.2}, {y:.2}]\nsize = [0.05, 0.05]\nheight = 0.1\nmaterial = \"red\"\n"
+        ));
+    }
+    let text = format!("{}{extra}", BASE.split("[[episodes]]").next().unwrap());
+    let err = parse_scene(&text, Path::new("fixture.toml"), &ValidateConfig::default())
+        .expect_err("a scene of 20,002 obstacles was accepted");
+    assert!(err.to_string().contains("more than 20000"), "{err}");
+}

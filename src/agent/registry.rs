@@ -68,7 +68,10 @@ fn out_of_range(
 ) -> UnknownAgent {
     UnknownAgent::Settings {
         agent: spec.name.clone(),
-        message: format!("{field} = {value} is out of range: use a finite value in {range}"),
+        message: format!(
+            "{field} = {} is out of range: use a finite value in {range}",
+            wmnav_planner::unicycle_prior::show_number(value)
+        ),
     }
 }
 
@@ -91,7 +94,10 @@ pub fn check_agent(spec: &AgentSpec) -> Result<(), UnknownAgent> {
             .validate()
             .map_err(|(f, v, r)| UnknownAgent::Settings {
                 agent: spec.name.clone(),
-                message: format!("prior.{f} = {v} is out of range: use a finite value in {r}"),
+                message: format!(
+                    "prior.{f} = {} is out of range: use a finite value in {r}",
+                    wmnav_planner::unicycle_prior::show_number(v)
+                ),
             }),
         "wm" => {
             if !spec.settings.contains_key("model") {

@@ -17,6 +17,18 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<EpisodeResult>>
     if dirs.is_empty() {
         return Err(InputError("give at least one run folder to merge".into()).into());
     }
+    let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    };
+    if let Some(d) = dirs.iter().find(|d| same(d, out)) {
+        return Err(InputError(format!(
+            "--out {} is one of the folders to merge ({}): merging would overwrite its results; choose a new folder",
+            out.display(),
+            d.display()
+        ))
+        .into());
+    }
     let mut first: Option<(PathBuf, RunManifest)> = None;
     let mut by_key: BTreeMap<(String, String, u64), (PathBuf, EpisodeResult)> = BTreeMap::new();
     let mut pictures = false;
