@@ -59,6 +59,9 @@ fn pooled(encoder: &PoseEncoder, pose: [f64; 3]) -> Vec<f64> {
 }
 
 impl Agent for CemDynamicsAgent {
+    fn reads_frames(&self) -> bool {
+        false
+    }
     fn name(&self) -> String {
         "cem-dynamics (privileged: true pose, perfect dynamics)".to_string()
     }

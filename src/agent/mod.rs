@@ -78,6 +78,13 @@ pub trait Agent: Send {
     fn privileged(&self) -> bool {
         false
     }
+    /// Whether the agent looks at the frames and the goal image. One that
+    /// does not (the oracle, `random`, `cem-dynamics`) lets the runner skip
+    /// rendering when no pictures are kept; it is then handed an empty
+    /// (0 x 0) image, so its decisions must not depend on it.
+    fn reads_frames(&self) -> bool {
+        true
+    }
     /// Called once before the first step of each episode.
     fn reset(&mut self, start: &EpisodeStart<'_>);
     /// One decision per step.

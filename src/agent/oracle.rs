@@ -248,6 +248,9 @@ fn point_along(path: &[[f64; 2]], dist: f64) -> [f64; 2] {
 }
 
 impl Agent for OracleAgent {
+    fn reads_frames(&self) -> bool {
+        false
+    }
     fn name(&self) -> String {
         "oracle (privileged: true pose, scene map)".to_string()
     }

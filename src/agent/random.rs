@@ -32,6 +32,9 @@ impl RandomAgent {
 }
 
 impl Agent for RandomAgent {
+    fn reads_frames(&self) -> bool {
+        false
+    }
     fn name(&self) -> String {
         "random".to_string()
     }

@@ -26,6 +26,9 @@ pub struct EpisodeBenchConfig {
     pub batches: Vec<usize>,
     /// Which shard of the suite.
     pub shard: Shard,
+    /// Also measure agents that do not read frames with every view rendered
+    /// anyway (the loop as an image agent sees it).
+    pub with_frames: bool,
     /// Timed runs per worker count (median reported).
     pub repeats: usize,
 }
@@ -37,6 +40,9 @@ pub struct EpisodeBenchRow {
     pub jobs: usize,
     /// Episodes per lockstep batch.
     pub batch: usize,
+    /// Whether every view was rendered (`rendered`) or skipped because the
+    /// agent does not read frames (`skipped`).
+    pub frames: String,
     /// Episodes run.
     pub episodes: usize,
     /// Steps run.
@@ -68,6 +74,24 @@ pub struct EpisodeBenchReport {
     pub rows: Vec<EpisodeBenchRow>,
 }
 
+/// An agent that says it reads frames, so every view is rendered.
+struct Looking(Box<dyn crate::agent::Agent>);
+
+impl crate::agent::Agent for Looking {
+    fn name(&self) -> String {
+        self.0.name()
+    }
+    fn privileged(&self) -> bool {
+        self.0.privileged()
+    }
+    fn reset(&mut self, start: &crate::agent::EpisodeStart<'_>) {
+        self.0.reset(start)
+    }
+    fn act(&mut self, obs: &crate::agent::Observation<'_>) -> crate::agent::Decision {
+        self.0.act(obs)
+    }
+}
+
 /// Runs the benchmark.
 pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
     let suite = Suite::load(&cfg.suite)?;
@@ -78,12 +102,24 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
         .clone()
         .unwrap_or_else(|| suite.file.agent.clone());
     crate::agent::make_agent(&spec).map_err(|e| crate::input_error::InputError(e.to_string()))?;
-    let configs: Vec<(usize, usize)> = cfg
+    let reads = crate::agent::make_agent(&spec)
+        .map_err(|e| crate::input_error::InputError(e.to_string()))?
+        .reads_frames();
+    let looks: &[bool] = if reads || !cfg.with_frames {
+        &[false]
+    } else {
+        &[false, true]
+    };
+    let configs: Vec<(usize, usize, bool)> = cfg
         .jobs
         .iter()
-        .flat_map(|&j| cfg.batches.iter().map(move |&b| (j, b)))
+        .flat_map(|&j| {
+            cfg.batches
+                .iter()
+                .flat_map(move |&b| looks.iter().map(move |&l| (j, b, l)))
+        })
         .collect();
-    for (jobs, batch) in configs {
+    for (jobs, batch, force) in configs {
         let mut walls = Vec::new();
         let mut last = Vec::new();
         for rep in 0..cfg.repeats.max(1) {
@@ -103,7 +139,14 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
                 rerun_stale: false,
             };
             let t = Instant::now();
-            last = evaluate(&suite, &opts)?;
+            last = if force {
+                crate::eval::evaluate_with(&suite, &opts, &|| {
+                    Ok(Box::new(Looking(crate::agent::make_agent(&spec)?))
+                        as Box<dyn crate::agent::Agent>)
+                })?
+            } else {
+                evaluate(&suite, &opts)?
+            };
             walls.push(t.elapsed().as_secs_f64());
             let _ = std::fs::remove_dir_all(&out);
         }
@@ -117,6 +160,12 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
         rows.push(EpisodeBenchRow {
             jobs,
             batch,
+            frames: if reads || force {
+                "rendered"
+            } else {
+                "skipped"
+            }
+            .to_string(),
             episodes: last.len(),
             steps,
             wall_s: wall,
@@ -141,9 +190,10 @@ impl std::fmt::Display for EpisodeBenchReport {
         writeln!(f, "suite {}, agent {}", self.suite, self.agent)?;
         writeln!(
             f,
-            "{:>5} {:>6} {:>9} {:>7} {:>8} {:>9} {:>12} {:>8} {:>8} {:>8}",
+            "{:>5} {:>6} {:>9} {:>9} {:>7} {:>8} {:>9} {:>12} {:>8} {:>8} {:>8}",
             "jobs",
             "batch",
+            "frames",
             "episodes",
             "steps",
             "wall s",
@@ -156,9 +206,10 @@ impl std::fmt::Display for EpisodeBenchReport {
         for r in &self.rows {
             writeln!(
                 f,
-                "{:>5} {:>6} {:>9} {:>7} {:>8.2} {:>9.1} {:>12.1} {:>7.0}% {:>7.0}% {:>7.0}%",
+                "{:>5} {:>6} {:>9} {:>9} {:>7} {:>8.2} {:>9.1} {:>12.1} {:>7.0}% {:>7.0}% {:>7.0}%",
                 r.jobs,
                 r.batch,
+                r.frames,
                 r.episodes,
                 r.steps,
                 r.wall_s,

@@ -80,6 +80,10 @@ pub struct EpisodeArgs {
     /// Worker counts to measure (repeatable; default 1 and 2, or 1 for `wm`).
     #[arg(long = "jobs")]
     jobs: Vec<usize>,
+    /// Also time agents that do not read frames (oracle, random) with every
+    /// view rendered anyway.
+    #[arg(long)]
+    with_frames: bool,
     /// Only this shard of the suite, e.g. 1/6 (a quicker world-model run).
     #[arg(long, default_value = "1/1")]
     shard: wmnav::suite::Shard,
@@ -203,6 +207,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
                     a.batch
                 },
                 shard: a.shard,
+                with_frames: a.with_frames,
                 repeats: a.repeats,
             };
             let report = episode_bench::run(&cfg)?;

@@ -88,9 +88,14 @@ pub fn run_episode(
         keep_frames,
     )?;
     while let Some(view) = ep.view() {
-        let t = Instant::now();
-        let frame = renderer.render_view(view, &settings.camera)?;
-        ep.render_s += t.elapsed().as_secs_f64();
+        let frame = if ep.renders() {
+            let t = Instant::now();
+            let f = renderer.render_view(view, &settings.camera)?;
+            ep.render_s += t.elapsed().as_secs_f64();
+            f
+        } else {
+            RgbImage::new(0, 0, [0, 0, 0])
+        };
         ep.observe(frame);
         let t = Instant::now();
         let decision = agent.act(&ep.observation());
@@ -154,14 +159,24 @@ pub fn run_lockstep<E: From<RenderError>>(
         }
         let views: Vec<ViewPose> = eps
             .iter()
+            .filter(|ep| ep.renders())
             .map(|ep| ep.view().expect("running episodes have a view"))
             .collect();
         let t = Instant::now();
-        let frames = renderer.render_views(&views, &settings.camera)?;
-        let share = t.elapsed().as_secs_f64() / eps.len() as f64;
-        for (ep, frame) in eps.iter_mut().zip(frames) {
-            ep.render_s += share;
-            ep.observe(frame);
+        let mut frames = if views.is_empty() {
+            Vec::new()
+        } else {
+            renderer.render_views(&views, &settings.camera)?
+        }
+        .into_iter();
+        let share = t.elapsed().as_secs_f64() / views.len().max(1) as f64;
+        for ep in eps.iter_mut() {
+            if ep.renders() {
+                ep.render_s += share;
+                ep.observe(frames.next().expect("one frame per rendered view"));
+            } else {
+                ep.observe(RgbImage::new(0, 0, [0, 0, 0]));
+            }
         }
         let t = Instant::now();
         let decisions = {
@@ -199,6 +214,8 @@ pub struct EpisodeStepper<'a> {
     settings: EpisodeSettings,
     seed: u64,
     keep_frames: bool,
+    /// Whether views are rendered: the agent reads frames or pictures are kept.
+    renders: bool,
     privileged: bool,
     t0: Instant,
     sim: SimWorld,
@@ -249,8 +266,13 @@ impl<'a> EpisodeStepper<'a> {
             ..settings.sim
         };
         let sim = SimWorld::new(scene, start, sim_cfg);
+        let renders = agent.reads_frames() || keep_frames;
         let t = Instant::now();
-        let goal_image = renderer.render_goal(episode, &settings.camera)?;
+        let goal_image = if renders {
+            renderer.render_goal(episode, &settings.camera)?
+        } else {
+            RgbImage::new(0, 0, [0, 0, 0])
+        };
         let render_s = t.elapsed().as_secs_f64();
         let privileged = agent.privileged();
         agent.reset(&EpisodeStart {
@@ -268,6 +290,7 @@ impl<'a> EpisodeStepper<'a> {
             settings: *settings,
             seed,
             keep_frames,
+            renders,
             privileged,
             t0,
             pose: start,
@@ -294,6 +317,12 @@ impl<'a> EpisodeStepper<'a> {
             agent_s: 0.0,
             physics_s: 0.0,
         })
+    }
+
+    /// Whether this episode's views are rendered (its agent reads frames,
+    /// or frames are kept for pictures); otherwise `observe` takes an empty image.
+    pub fn renders(&self) -> bool {
+        self.renders
     }
 
     /// The pose to render this step's view from; None once the episode has ended.
