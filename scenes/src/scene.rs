@@ -442,7 +442,14 @@ pub const NEAR_MAX_HEADING_DIFF_DEG: f64 = 90.0;
 /// Clearance the straight start-goal segment of a near episode keeps from
 /// every obstacle (m): the oracle's planning clearance, wider than the
 /// validation grid's 0.45 m, so the drive is straight for every planner.
-pub const NEAR_SEGMENT_CLEARANCE: f64 = 0.6;
+pub const NEAR_SEGMENT_CLEARANCE: f64 = PLANNING_CLEARANCE;
+
+/// The oracle's planning clearance, m: its grid grows obstacles by this, so
+/// its path keeps the body's corners off the walls, and a robot centred on
+/// a free cell can turn in place (the Husky's half diagonal is 0.598 m).
+/// Sampled episodes must be drivable at this clearance (start, goal and a
+/// path between them), so the upper-bound agent can finish every one.
+pub const PLANNING_CLEARANCE: f64 = 0.6;
 
 /// Why a start/goal pair is not a near episode's, if it is not: the goal
 /// position must lie within [`NEAR_MAX_BEARING_DEG`] of the start heading

@@ -36,7 +36,7 @@ impl Default for OracleConfig {
             max_turn: 1.5,
             turn_in_place_deg: 45.0,
             arrive_radius: 0.25,
-            clearance: 0.6,
+            clearance: wmnav_scenes::scene::PLANNING_CLEARANCE,
         }
     }
 }

@@ -35,6 +35,16 @@ pub struct EpisodeConfig {
     /// Free floor the goal pose must look out on (m): the robot could drive
     /// this far straight ahead, so the goal image shows a place, not a wall.
     pub goal_view_clearance: f64,
+    /// Short and long episodes must also be drivable with obstacles grown
+    /// by this (m): start and goal where the robot can turn in place, and a
+    /// path between them; the oracle plans at this clearance
+    /// ([`crate::scene::PLANNING_CLEARANCE`]).
+    #[serde(default = "default_planning_clearance")]
+    pub planning_clearance: f64,
+}
+
+fn default_planning_clearance() -> f64 {
+    crate::scene::PLANNING_CLEARANCE
 }
 
 impl Default for EpisodeConfig {
@@ -47,15 +57,36 @@ impl Default for EpisodeConfig {
             keep_straight: 0.3,
             clearance: 0.15,
             goal_view_clearance: 1.5,
+            planning_clearance: crate::scene::PLANNING_CLEARANCE,
         }
     }
 }
+
+/// Longest path at the planning clearance accepted, as a multiple of the
+/// geodesic distance (plus 0.5 m).
+pub const MAX_DETOUR: f64 = 1.3;
 
 /// Samples episodes; fewer than asked when the scene has too little room for a tier.
 /// Ids are `short-NN`, `long-NN` and `near-NN`, numbered from 0 per tier.
 pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Episode> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe915_0de5);
     let grid = OccupancyGrid::build(scene, &OccupancyConfig::default());
+    let planning = OccupancyGrid::build(
+        scene,
+        &OccupancyConfig {
+            inflation: cfg.planning_clearance,
+            ..OccupancyConfig::default()
+        },
+    );
+    // Drivable at the planning clearance, and not by a detour much longer
+    // than the geodesic the tier is judged by (a doorway open at 0.45 m but
+    // closed at 0.6 m would send the oracle around and past the step limit).
+    let drivable = |a: Pose, b: Pose, geodesic: f64| {
+        planning.is_free_point(a.xy())
+            && planning.is_free_point(b.xy())
+            && shortest_path(&planning, a.xy(), b.xy())
+                .is_ok_and(|p| p.length <= MAX_DETOUR * geodesic + 0.5)
+    };
     let free = grid.main_region();
     if free.is_empty() {
         return Vec::new();
@@ -125,7 +156,11 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             let arrive = (b[1] - a[1]).atan2(b[0] - a[0]).to_degrees();
             let yaw = (arrive + rng.random_range(-30.0..30.0f64)).round();
             let goal = Pose::new(goal_xy.x, goal_xy.y, wrap_deg(yaw));
-            if !fits(start) || !fits(goal) || !looks_out(goal) {
+            if !fits(start)
+                || !fits(goal)
+                || !looks_out(goal)
+                || !drivable(start, goal, path.length)
+            {
                 continue;
             }
             out.push(Episode {
