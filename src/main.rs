@@ -25,7 +25,7 @@ fn main() -> ExitCode {
     match cli::run(args) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", error_message(&err));
             if cli::is_input_error(&err) {
                 ExitCode::from(2)
             } else {
@@ -33,4 +33,21 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// The error and its causes in one line, each cause once: a cause whose text
+/// an outer message already quotes (typed errors often print their source)
+/// is not repeated.
+fn error_message(err: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if msg.is_empty() {
+            msg = text;
+        } else if !msg.contains(&text) {
+            msg.push_str(": ");
+            msg.push_str(&text);
+        }
+    }
+    msg
 }

@@ -166,6 +166,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
             print_report(&report, a.json)?;
         }
         BenchCommand::Train(a) => {
+            if a.steps == 0 {
+                return Err(super::InputError("--steps must be at least 1".into()).into());
+            }
             let report = wmnav::bench::train_bench::run(a.steps, a.paper)?;
             print_report(&report, a.json)?;
         }

@@ -27,5 +27,7 @@ pub fn is_input_error(err: &anyhow::Error) -> bool {
             // no permission, an image format that does not exist).
             || e.is::<std::io::Error>()
             || e.is::<wmnav_renderer::ImageFileError>()
+            // A model folder that is missing or malformed.
+            || e.is::<wmnav_planner::ModelError>()
     })
 }
