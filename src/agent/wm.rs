@@ -406,28 +406,22 @@ impl WmAgent {
         if !inputs.is_empty() {
             let model = agents[inputs[0].0].loaded.clone();
             let plans = {
-                let mut want: Vec<bool> = vec![false; agents.len()];
-                inputs.iter().for_each(|(i, _, _)| want[*i] = true);
-                let mut jobs: Vec<PlanJob<'_>> = Vec::with_capacity(inputs.len());
-                let mut rest: &mut [&mut WmAgent] = agents;
-                let mut k = 0;
-                let mut at = 0;
-                while let Some((first, tail)) = rest.split_first_mut() {
-                    if want[at] {
-                        let (_, context, past) = &inputs[k];
-                        let a: &mut WmAgent = first;
-                        jobs.push(PlanJob {
+                let mut jobs: Vec<PlanJob<'_>> = agents
+                    .iter_mut()
+                    .enumerate()
+                    .filter(|(i, _)| inputs.iter().any(|(k, _, _)| k == i))
+                    .zip(&inputs)
+                    .map(|((_, a), (_, context, past))| {
+                        let a: &mut WmAgent = a;
+                        PlanJob {
                             planner: &mut a.planner,
                             rng: &mut a.rng,
                             context,
                             past,
                             goal: a.goal.as_ref().expect("goal encoded"),
-                        });
-                        k += 1;
-                    }
-                    rest = tail;
-                    at += 1;
-                }
+                        }
+                    })
+                    .collect();
                 plan_lockstep(model.model.predictor.as_ref(), &mut jobs)
             };
             match plans {
