@@ -57,14 +57,14 @@ pub fn task_problem(distance: f64, heading_deg: f64) -> Option<(&'static str, St
     if !(distance.is_finite() && distance > 0.0 && distance <= MAX_SUCCESS_DISTANCE) {
         return Some((
             "success_distance",
-            format!("success_distance is {distance}"),
+            format!("success_distance is {}", show(distance)),
             format!("use a distance in (0, {MAX_SUCCESS_DISTANCE}] metres (default 0.5)"),
         ));
     }
     if !(heading_deg.is_finite() && heading_deg > 0.0 && heading_deg <= 180.0) {
         return Some((
             "success_heading_deg",
-            format!("success_heading_deg is {heading_deg}"),
+            format!("success_heading_deg is {}", show(heading_deg)),
             "use degrees in (0, 180] (default 30)".into(),
         ));
     }
@@ -96,6 +96,16 @@ pub fn validate(scene: &Scene, config: &ValidateConfig) -> Vec<Problem> {
         check_episode_geometry(scene, config, &mut p);
     }
     p
+}
+
+/// A number for a message: plain when moderate, scientific when huge or
+/// tiny (1e300 does not print as 301 digits).
+pub fn show(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 fn finite(v: &[f64]) -> bool {
@@ -173,7 +183,7 @@ fn check_header(s: &Scene, p: &mut Vec<Problem>) {
         if !(v.is_finite() && v >= 0.0) {
             p.push(Problem::new(
                 ItemPath::key("lighting").field(name),
-                format!("{name} is {v}"),
+                format!("{name} is {}", show(v)),
                 "use a non-negative number",
             ));
         }
@@ -185,7 +195,7 @@ fn check_materials(s: &Scene, p: &mut Vec<Problem>) {
         if !(m.scale.is_finite() && m.scale > 0.0) {
             p.push(Problem::new(
                 ItemPath::key("materials").field(name).field("scale"),
-                format!("material {name:?} has scale {}", m.scale),
+                format!("material {name:?} has scale {}", show(m.scale)),
                 "use a positive pattern period in metres",
             ));
         }
@@ -247,13 +257,16 @@ fn positive(p: &mut Vec<Problem>, path: ItemPath, what: &str, v: f64) {
     if !(v.is_finite() && v > 0.0) {
         p.push(Problem::new(
             path,
-            format!("{what} is {v}"),
+            format!("{what} is {}", show(v)),
             format!("make {what} a positive number of metres"),
         ));
     } else if v > MAX_SCENE_SIDE {
         p.push(Problem::new(
             path,
-            format!("{what} is {v} m, more than the largest scene side ({MAX_SCENE_SIDE} m)"),
+            format!(
+                "{what} is {} m, more than the largest scene side ({MAX_SCENE_SIDE} m)",
+                show(v)
+            ),
             format!("make {what} at most {MAX_SCENE_SIDE} m"),
         ));
     }

@@ -291,7 +291,7 @@ fn absurd_values_are_refused() {
         "[task]\nsuccess_distance = 1e9\n\n[bounds]",
         8,
         20,
-        "success_distance is 1000000000",
+        "success_distance is 1e9",
     );
     check(
         "tier = \"short\"\n",
