@@ -1,6 +1,6 @@
 //! A seeded mutation fuzzer for the scene parser and validator and the suite
-//! loader: mutations of the library's scene and suite files (the corpus,
-//! plus `tests/fuzz-corpus/`) and random bytes. No input may panic, and every
+//! loader: mutations of the library's and the generated scene files and the
+//! suite files (the corpus, plus `tests/fuzz-corpus/`) and random bytes. No input may panic, and every
 //! error must be located: it starts with the file name and, for scene files
 //! and suite syntax errors, `file:line:column:`.
 //!
@@ -129,6 +129,7 @@ fn mutated_and_random_scene_and_suite_files_never_panic_and_every_error_is_locat
         .unwrap_or(0);
     let mut scenes: Vec<Vec<u8>> = files(&root().join("scenes/library"), "toml")
         .iter()
+        .chain(files(&root().join("scenes/generated"), "toml").iter())
         .chain(files(&root().join("tests/fuzz-corpus"), "toml").iter())
         .map(|p| std::fs::read(p).unwrap())
         .collect();
@@ -147,7 +148,7 @@ fn mutated_and_random_scene_and_suite_files_never_panic_and_every_error_is_locat
                 .into_bytes()
         })
         .collect();
-    assert!(scenes.len() >= 7 && suites.len() >= 6);
+    assert!(scenes.len() >= 11 && suites.len() >= 6);
     let dir = std::env::temp_dir().join(format!("wmnav-fuzz-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let suite_path = dir.join("fuzzed.toml");
