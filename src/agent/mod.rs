@@ -101,13 +101,7 @@ pub trait Agent: Send {
         peers: &mut [&mut dyn Agent],
         obs: &[Observation<'_>],
     ) -> Vec<Decision> {
-        assert_eq!(peers.len() + 1, obs.len(), "one observation per agent");
-        let mut out = Vec::with_capacity(obs.len());
-        out.push(self.act(&obs[0]));
-        for (p, o) in peers.iter_mut().zip(&obs[1..]) {
-            out.push(p.act(o));
-        }
-        out
+        act_each(self, peers, obs)
     }
 
     /// The agent as `Any`, so an overriding `act_batch` can recognise peers
@@ -115,4 +109,20 @@ pub trait Agent: Send {
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         None
     }
+}
+
+/// `first` acts on `obs[0]`, each of `peers` on the next: the default
+/// `Agent::act_batch`, also the fallback of agents that batch.
+pub fn act_each<A: Agent + ?Sized>(
+    first: &mut A,
+    peers: &mut [&mut dyn Agent],
+    obs: &[Observation<'_>],
+) -> Vec<Decision> {
+    assert_eq!(peers.len() + 1, obs.len(), "one observation per agent");
+    let mut out = Vec::with_capacity(obs.len());
+    out.push(first.act(&obs[0]));
+    for (p, o) in peers.iter_mut().zip(&obs[1..]) {
+        out.push(p.act(o));
+    }
+    out
 }

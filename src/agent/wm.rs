@@ -504,13 +504,7 @@ impl Agent for WmAgent {
                 let mut all: Vec<&mut WmAgent> = std::iter::once(self).chain(rest).collect();
                 WmAgent::decide_together(&mut all, obs)
             }
-            None => {
-                let mut out = vec![self.act(&obs[0])];
-                for (p, o) in peers.iter_mut().zip(&obs[1..]) {
-                    out.push(p.act(o));
-                }
-                out
-            }
+            None => super::act_each(self, peers, obs),
         }
     }
 
