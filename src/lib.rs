@@ -16,6 +16,7 @@ pub mod offline;
 pub mod pretrain;
 pub mod probe;
 pub mod progress;
+pub mod reach_train;
 pub mod record;
 pub mod report;
 pub mod scoring;

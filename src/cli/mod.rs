@@ -6,6 +6,7 @@ mod eval_cmd;
 mod input_error;
 mod offline_cmd;
 mod pretrain_cmd;
+mod reach_cmd;
 mod record_cmd;
 mod render_cmd;
 mod scene_cmd;
@@ -48,6 +49,8 @@ enum Command {
     Encode(encode_cmd::EncodeArgs),
     /// Train the tiny-dino encoder by DINO self-distillation on a dataset's training frames.
     PretrainEncoder(pretrain_cmd::PretrainArgs),
+    /// Fine-tune a ViT (default: tiny-dino) so its planning cost follows the distance between recorded poses: the reach-vit encoder.
+    TrainReachEncoder(reach_cmd::ReachArgs),
     /// Compare encoders on held-out frames: embedding vs pose distance correlations and goal retrieval.
     EncoderProbe(encode_cmd::ProbeArgs),
     /// Train a world model on a feature cache with a recipe (tf, tf+mcr, base, mcr, act, act+mcr, dinowm).
@@ -78,6 +81,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Encode(a) => encode_cmd::encode(a),
         Command::EncoderProbe(a) => encode_cmd::encoder_probe(a),
         Command::PretrainEncoder(a) => pretrain_cmd::run(a),
+        Command::TrainReachEncoder(a) => reach_cmd::run(a),
         Command::Merge(a) => eval_cmd::merge_cmd(a),
         Command::Regress(a) => eval_cmd::regress(a),
         Command::Episode(a) => eval_cmd::episode(a),

@@ -54,7 +54,7 @@ pub struct Features {
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
     /// Unknown encoder name.
-    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, dinov2-vits14 (or the privileged pose)")]
+    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, reach-vit, dinov2-vits14 (or the privileged pose)")]
     Unknown(String),
     /// The privileged `pose` encoder reads poses, not images.
     #[error("the pose encoder is privileged: it computes features from the true pose, not from images (`wmnav encode --encoder pose` reads the recorded poses; the wm agent reads the true state)")]
@@ -75,6 +75,14 @@ pub enum EncoderError {
         .0.display()
     )]
     MissingTinyDino(PathBuf),
+    /// The reach-vit weights file is missing.
+    #[error(
+        "reach-vit weights not found at {}: the repository ships them as models/reach-vit/weights.safetensors \
+         (run from the repository root), or make them with `wmnav train-reach-encoder --data DIR --out DIR` \
+         and pass --weights DIR/weights.safetensors or set WMNAV_REACH_VIT_WEIGHTS",
+        .0.display()
+    )]
+    MissingReachVit(PathBuf),
     /// The weights file does not have the expected layout.
     #[error("{}: not a DINOv2 checkpoint in Meta's layout: {message}", file.display())]
     Layout {
@@ -150,16 +158,34 @@ pub fn normalise_features(x: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 /// The names `load_encoder` accepts.
-pub const ENCODER_NAMES: [&str; 4] = ["pixels", "random-vit", "tiny-dino", "dinov2-vits14"];
+pub const ENCODER_NAMES: [&str; 5] = [
+    "pixels",
+    "random-vit",
+    "tiny-dino",
+    "reach-vit",
+    "dinov2-vits14",
+];
 
 /// Where `tiny-dino`'s weights are looked for when no file is given:
 /// `$WMNAV_TINY_DINO_WEIGHTS`, then `models/tiny-dino/weights.safetensors`
 /// under the working directory, then under the repository this was built from.
 pub fn tiny_dino_weights_path() -> PathBuf {
-    if let Some(p) = std::env::var_os("WMNAV_TINY_DINO_WEIGHTS") {
+    shipped_weights_path("WMNAV_TINY_DINO_WEIGHTS", "tiny-dino")
+}
+
+/// Where `reach-vit`'s weights are looked for when no file is given, as
+/// [`tiny_dino_weights_path`]: `$WMNAV_REACH_VIT_WEIGHTS`, then
+/// `models/reach-vit/weights.safetensors`.
+pub fn reach_vit_weights_path() -> PathBuf {
+    shipped_weights_path("WMNAV_REACH_VIT_WEIGHTS", "reach-vit")
+}
+
+fn shipped_weights_path(var: &str, name: &str) -> PathBuf {
+    if let Some(p) = std::env::var_os(var) {
         return PathBuf::from(p);
     }
-    let rel = Path::new("models/tiny-dino/weights.safetensors");
+    let rel = PathBuf::from(format!("models/{name}/weights.safetensors"));
+    let rel = rel.as_path();
     if rel.exists() {
         return rel.to_path_buf();
     }
@@ -229,6 +255,19 @@ pub fn load_encoder(
             let w = read_weights(&path, device)?;
             Ok(Box::new(VitEncoder::at_trained_size(
                 "tiny-dino",
+                w,
+                device,
+                Some(&path),
+            )?))
+        }
+        "reach-vit" => {
+            let path = weights.map_or_else(reach_vit_weights_path, Path::to_path_buf);
+            if !path.exists() {
+                return Err(EncoderError::MissingReachVit(path));
+            }
+            let w = read_weights(&path, device)?;
+            Ok(Box::new(VitEncoder::at_trained_size(
+                "reach-vit",
                 w,
                 device,
                 Some(&path),

@@ -1,0 +1,135 @@
+//! The ViT being fine-tuned, written with differentiable ops only (candle's
+//! fused layer norm and softmax have no backward pass), over tensors named
+//! as DINOv2's checkpoints (LayerScale included), so the trained weights
+//! load as a `VitEncoder`. Its pooled output is exactly what the planner's
+//! cost reads: the patch tokens after the final norm, layer-normalised over
+//! D without affine parameters (`normalise_features`), averaged over the
+//! patches.
+
+use std::collections::HashMap;
+
+use candle_core::{Result, Tensor};
+use candle_nn::Linear;
+
+use crate::encoder::{normalise_features, resize_positions, VitConfig};
+use crate::wm::adaln_vit::{attend, lin, plain_layer_norm, split_qkv};
+
+struct Block {
+    norm1: (Tensor, Tensor),
+    qkv: Linear,
+    proj: Linear,
+    ls1: Tensor,
+    norm2: (Tensor, Tensor),
+    fc1: Linear,
+    fc2: Linear,
+    ls2: Tensor,
+}
+
+/// The network over one set of tensors.
+pub struct ReachNet {
+    cfg: VitConfig,
+    cls: Tensor,
+    pos: Tensor,
+    patch_w: Tensor,
+    patch_b: Tensor,
+    blocks: Vec<Block>,
+    norm: (Tensor, Tensor),
+    /// The linear map `VitEncoder` applies to the patch positions
+    /// (`resize_positions` at the trained grid), as a matrix `[N, N]`.
+    resize: Tensor,
+}
+
+fn layer_norm(x: &Tensor, (w, b): &(Tensor, Tensor)) -> Result<Tensor> {
+    plain_layer_norm(x)?.broadcast_mul(w)?.broadcast_add(b)
+}
+
+impl ReachNet {
+    /// The network of `cfg` over `w` (DINOv2 names, including `ls1.gamma`/`ls2.gamma`).
+    pub fn new(cfg: VitConfig, w: &HashMap<String, Tensor>) -> Result<Self> {
+        let get = |k: &str| {
+            w.get(k)
+                .cloned()
+                .ok_or_else(|| candle_core::Error::Msg(format!("missing tensor {k}")))
+        };
+        let pair = |k: &str| -> Result<(Tensor, Tensor)> {
+            Ok((get(&format!("{k}.weight"))?, get(&format!("{k}.bias"))?))
+        };
+        let dense = |k: &str| -> Result<Linear> {
+            let (w, b) = pair(k)?;
+            Ok(Linear::new(w, Some(b)))
+        };
+        let (d, p) = (cfg.dim, cfg.patch);
+        let mut blocks = Vec::new();
+        for i in 0..cfg.depth {
+            let k = |s: &str| format!("blocks.{i}.{s}");
+            blocks.push(Block {
+                norm1: pair(&k("norm1"))?,
+                qkv: dense(&k("attn.qkv"))?,
+                proj: dense(&k("attn.proj"))?,
+                ls1: get(&k("ls1.gamma"))?,
+                norm2: pair(&k("norm2"))?,
+                fc1: dense(&k("mlp.fc1"))?,
+                fc2: dense(&k("mlp.fc2"))?,
+                ls2: get(&k("ls2.gamma"))?,
+            });
+        }
+        // resize_positions is linear: resizing the identity gives its matrix.
+        let g = cfg.pos_grid;
+        let n = g * g;
+        let mut eye = vec![0f32; n * n];
+        for i in 0..n {
+            eye[i * n + i] = 1.0;
+        }
+        let m = resize_positions(&eye, g, n, (g, g));
+        let resize = Tensor::from_vec(m, (n, n), get("cls_token")?.device())?;
+        Ok(ReachNet {
+            resize,
+            cfg,
+            cls: get("cls_token")?,
+            pos: get("pos_embed")?.squeeze(0)?,
+            patch_w: get("patch_embed.proj.weight")?.reshape((d, 3 * p * p))?,
+            patch_b: get("patch_embed.proj.bias")?,
+            blocks,
+            norm: pair("norm")?,
+        })
+    }
+
+    /// Normalised patch tokens `[B, N, D]` of patches `[B, N, 3 p p]` cut at
+    /// the trained input size (as `VitEncoder::encode` gives them).
+    pub fn tokens(&self, patches: &Tensor) -> Result<Tensor> {
+        let b = patches.dim(0)?;
+        let d = self.cfg.dim;
+        let g = self.cfg.pos_grid;
+        if patches.dim(1)? != g * g {
+            candle_core::bail!(
+                "{} patches, but the network was trained on a {g} x {g} grid",
+                patches.dim(1)?
+            );
+        }
+        let x = patches
+            .broadcast_matmul(&self.patch_w.t()?)?
+            .broadcast_add(&self.patch_b)?;
+        let cls = self
+            .cls
+            .broadcast_add(&self.pos.narrow(0, 0, 1)?)?
+            .broadcast_as((b, 1, d))?;
+        let patch_pos = self.resize.matmul(&self.pos.narrow(0, 1, g * g)?)?;
+        let mut x = Tensor::cat(&[&cls, &x.broadcast_add(&patch_pos)?], 1)?;
+        for blk in &self.blocks {
+            let h = layer_norm(&x, &blk.norm1)?;
+            let (q, k, v) = split_qkv(&blk.qkv, &h, self.cfg.heads, None, false)?;
+            let y = attend(&q, &k, &v, None, false)?;
+            x = (&x + lin(&blk.proj, &y)?.broadcast_mul(&blk.ls1)?)?;
+            let h = layer_norm(&x, &blk.norm2)?;
+            let m = lin(&blk.fc2, &lin(&blk.fc1, &h)?.gelu_erf()?)?;
+            x = (&x + m.broadcast_mul(&blk.ls2)?)?;
+        }
+        let x = layer_norm(&x, &self.norm)?;
+        normalise_features(&x.narrow(1, 1, g * g)?)
+    }
+
+    /// The pooled embedding the planning cost compares, `[B, D]`.
+    pub fn pooled(&self, patches: &Tensor) -> Result<Tensor> {
+        self.tokens(patches)?.mean(1)
+    }
+}
