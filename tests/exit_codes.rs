@@ -99,6 +99,16 @@ fn every_command_exits_2_on_bad_input_with_one_clear_line() {
         ),
         (
             vec![
+                "train-reach-encoder".into(),
+                "--data".into(),
+                n.into(),
+                "--out".into(),
+                "/tmp/wmnav-x-q".into(),
+            ],
+            n,
+        ),
+        (
+            vec![
                 "encoder-probe".into(),
                 "--data".into(),
                 n.into(),

@@ -159,6 +159,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
         stop: false,
         stop_cost: None,
         encoder_weights: None,
+        goal_cost: Default::default(),
     })
     .unwrap();
     let scene = wmnav::scenes::load_scene(
@@ -471,6 +472,7 @@ fn near_run(
         stop: true,
         stop_cost,
         encoder_weights: None,
+        goal_cost: Default::default(),
     })
     .unwrap();
     let mut r = Renderer::new(RendererConfig::default()).unwrap();
@@ -548,6 +550,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         stop: true,
         stop_cost: None,
         encoder_weights: None,
+        goal_cost: Default::default(),
     })
     .unwrap();
     assert_eq!(agent.stop_threshold(), Some(t));
@@ -571,6 +574,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         stop: true,
         stop_cost: None,
         encoder_weights: None,
+        goal_cost: Default::default(),
     })
     .err()
     .expect("a stale stop.json is refused")
@@ -666,6 +670,7 @@ fn cem_with_perfect_dynamics_reaches_the_near_goal_and_the_pose_model_heads_for_
         stop: false,
         stop_cost: None,
         encoder_weights: None,
+        goal_cost: Default::default(),
     })
     .unwrap();
     assert!(agent.privileged());

@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::cem::{Cem, CemConfig, CemConfigError, CemPlan};
 use crate::se2::Action;
 use crate::wm::fast_adaln::Query;
-use crate::wm::losses::planning_cost;
+use crate::wm::losses::{planning_cost, GoalCost};
 use crate::wm::trainer::TrainerState;
 use crate::wm::{AdaLnPredictor, DinoWmPredictor, Predictor, PredictorConfig, PredictorKind};
 
@@ -176,6 +176,7 @@ pub fn plan_costs(
             past,
             goal,
             plans,
+            cost: GoalCost::Final,
         }],
     )?
     .remove(0))
@@ -193,6 +194,8 @@ pub struct PlanRequest<'a> {
     pub goal: &'a Tensor,
     /// Candidate plans.
     pub plans: &'a [Vec<Action>],
+    /// Which predictions the cost reads.
+    pub cost: GoalCost,
 }
 
 /// [`plan_costs`] of several episodes at once: with the packed rollout all
@@ -231,7 +234,8 @@ pub fn plan_costs_batch(
             })
             .collect();
         let goals: Vec<&[f32]> = data.iter().map(|d| d.3.as_slice()).collect();
-        return Ok(fast.costs(&queries, &goals));
+        let kinds: Vec<GoalCost> = requests.iter().map(|r| r.cost).collect();
+        return Ok(fast.costs_of(&queries, &goals, &kinds));
     }
     requests
         .iter()
@@ -239,13 +243,27 @@ pub fn plan_costs_batch(
             let plan = actions_tensor(r.plans, r.context.device())?;
             let h = plan.dim(1)?;
             let pred = model.rollout_shared(r.context, r.past, &plan)?;
-            let last = pred.narrow(1, h - 1, 1)?.squeeze(1)?;
-            let goal = r.goal.unsqueeze(0)?.broadcast_as(last.dims())?;
-            Ok(planning_cost(&last, &goal)?
-                .to_vec1::<f32>()?
-                .into_iter()
-                .map(f64::from)
-                .collect())
+            let cost_at = |k: usize| -> candle_core::Result<Vec<f64>> {
+                let x = pred.narrow(1, k, 1)?.squeeze(1)?;
+                let goal = r.goal.unsqueeze(0)?.broadcast_as(x.dims())?;
+                Ok(planning_cost(&x, &goal)?
+                    .to_vec1::<f32>()?
+                    .into_iter()
+                    .map(f64::from)
+                    .collect())
+            };
+            match r.cost {
+                GoalCost::Final => cost_at(h - 1),
+                GoalCost::Mean => {
+                    let mut sum = vec![0f64; plan.dim(0)?];
+                    for k in 0..h {
+                        for (s, c) in sum.iter_mut().zip(cost_at(k)?) {
+                            *s += c;
+                        }
+                    }
+                    Ok(sum.into_iter().map(|s| s / h as f64).collect())
+                }
+            }
         })
         .collect()
 }
@@ -253,6 +271,7 @@ pub fn plan_costs_batch(
 /// CEM over a world model's rollouts.
 pub struct LatentPlanner {
     cem: Cem,
+    cost: GoalCost,
 }
 
 impl LatentPlanner {
@@ -260,7 +279,19 @@ impl LatentPlanner {
     pub fn new(config: CemConfig) -> Result<Self, CemConfigError> {
         Ok(LatentPlanner {
             cem: Cem::new(config)?,
+            cost: GoalCost::Final,
         })
+    }
+
+    /// The same planner with another goal cost (default: the paper's final-prediction cost).
+    pub fn with_goal_cost(mut self, cost: GoalCost) -> Self {
+        self.cost = cost;
+        self
+    }
+
+    /// Which predictions its cost reads.
+    pub fn goal_cost(&self) -> GoalCost {
+        self.cost
     }
 
     /// The CEM settings.
@@ -282,8 +313,20 @@ impl LatentPlanner {
         past: &Tensor,
         goal: &Tensor,
     ) -> candle_core::Result<CemPlan> {
-        self.cem
-            .plan(rng, |plans| plan_costs(model, context, past, goal, plans))
+        let cost = self.cost;
+        self.cem.plan(rng, |plans| {
+            Ok(plan_costs_batch(
+                model,
+                &[PlanRequest {
+                    context,
+                    past,
+                    goal,
+                    plans,
+                    cost,
+                }],
+            )?
+            .remove(0))
+        })
     }
 }
 
@@ -330,6 +373,7 @@ pub fn plan_lockstep(
                 past: jobs[i].past,
                 goal: jobs[i].goal,
                 plans: &candidates[i],
+                cost: jobs[i].planner.cost,
             })
             .collect();
         let costs = plan_costs_batch(model, &requests)?;

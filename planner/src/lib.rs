@@ -21,3 +21,4 @@ pub use cem::{Cem, CemConfig, CemPlan, CemSearch};
 pub use latent_planner::{LatentPlanner, ModelError, WorldModel};
 pub use se2::{Action, Waypoint};
 pub use unicycle_prior::UnicyclePrior;
+pub use wm::losses::GoalCost;

@@ -207,3 +207,95 @@ fn a_query_costs_the_same_bits_alone_and_in_any_batch() {
     // Distinct episodes give distinct costs (the batch does not mix them up).
     assert_ne!(alone[0][..7], alone[1][..]);
 }
+
+/// The mean goal cost: the packed path, the candle path and the definition
+/// (the mean over the horizon of each prediction's cost) agree, and it is
+/// not the final cost.
+#[test]
+fn the_mean_goal_cost_is_the_same_on_both_paths() {
+    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
+    use wmnav_planner::{Action, GoalCost};
+    let cfg = configs()[0];
+    let m = random_model(cfg);
+    let fast = FastAdaLn::new(&m).unwrap();
+    let (c, n, fd, h) = (cfg.context, cfg.tokens(), cfg.feat_dim, 5);
+    let context = tensor(&[1, c, n, fd], 1);
+    let past = tensor(&[1, c - 1, 4], 2);
+    let goal = tensor(&[n, fd], 3);
+    let plans: Vec<Vec<Action>> = (0..9)
+        .map(|i| {
+            (0..h)
+                .map(|k| {
+                    Action::from_unicycle(
+                        0.3 * (i % 4) as f64,
+                        0.4 * (k as f64 - 2.0) + 0.1 * i as f64,
+                        0.25,
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let req = |cost| PlanRequest {
+        context: &context,
+        past: &past,
+        goal: &goal,
+        plans: &plans,
+        cost,
+    };
+    let candle_mean = plan_costs_batch(&m, &[req(GoalCost::Mean)])
+        .unwrap()
+        .remove(0);
+    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let (cv, pv, gv) = (flat(&context), flat(&past), flat(&goal));
+    let plv: Vec<f32> = plans
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
+        .collect();
+    let packed = |kind| {
+        let q = Query {
+            context: &cv,
+            past: &pv,
+            plans: &plv,
+            horizon: h,
+        };
+        fast.costs_of(&[q], &[&gv], &[kind]).remove(0)
+    };
+    let packed_mean = packed(GoalCost::Mean);
+    let candle_final = plan_costs_batch(&m, &[req(GoalCost::Final)])
+        .unwrap()
+        .remove(0);
+    let packed_final = packed(GoalCost::Final);
+    for (p, c) in packed_final.iter().zip(&candle_final) {
+        assert!((p - c).abs() < 1e-5, "packed final {p} vs candle {c}");
+    }
+    // By definition, from the candle rollout.
+    let plan_t = wmnav_planner::latent_planner::actions_tensor(&plans, &Device::Cpu).unwrap();
+    let pred = m.rollout_shared(&context, &past, &plan_t).unwrap();
+    for (b, (&cm, &pm)) in candle_mean.iter().zip(&packed_mean).enumerate() {
+        let mut sum = 0.0;
+        for k in 0..h {
+            let x = pred
+                .narrow(0, b, 1)
+                .unwrap()
+                .narrow(1, k, 1)
+                .unwrap()
+                .squeeze(1)
+                .unwrap();
+            let g = goal.unsqueeze(0).unwrap();
+            sum += f64::from(planning_cost(&x, &g).unwrap().to_vec1::<f32>().unwrap()[0]);
+        }
+        assert!(
+            (cm - sum / h as f64).abs() < 1e-6,
+            "candle mean {cm} vs {}",
+            sum / h as f64
+        );
+        assert!((pm - cm).abs() < 1e-5, "packed mean {pm} vs candle {cm}");
+    }
+    assert!(
+        candle_mean
+            .iter()
+            .zip(&candle_final)
+            .any(|(a, b)| (a - b).abs() > 1e-3),
+        "the mean cost equals the final cost"
+    );
+}

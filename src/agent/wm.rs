@@ -24,7 +24,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch, PoseEncoder, POSE_DIM, POSE_GRID};
 use wmnav_planner::latent_planner::{model_name, plan_lockstep, PlanJob};
-use wmnav_planner::{Action, CemConfig, CemPlan, LatentPlanner, UnicyclePrior, WorldModel};
+use wmnav_planner::{
+    Action, CemConfig, CemPlan, GoalCost, LatentPlanner, UnicyclePrior, WorldModel,
+};
 use wmnav_renderer::RgbImage;
 
 use super::{Agent, Decision, EpisodeStart, Observation};
@@ -53,6 +55,10 @@ pub struct WmConfig {
     /// `dinov2-vits14` features (default: where `load_encoder` looks).
     #[serde(default)]
     pub encoder_weights: Option<PathBuf>,
+    /// Which predictions of a plan the cost reads: `final` (the paper's,
+    /// section 3.4) or `mean` (the mean over the horizon).
+    #[serde(default)]
+    pub goal_cost: GoalCost,
 }
 
 fn default_stop() -> bool {
@@ -277,7 +283,8 @@ impl WmAgent {
     pub fn new(config: WmConfig) -> Result<Self, WmAgentError> {
         let loaded = load_model(&config.model, config.encoder_weights.as_deref())?;
         let planner = LatentPlanner::new(config.cem)
-            .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?;
+            .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?
+            .with_goal_cost(config.goal_cost);
         Ok(WmAgent {
             config,
             loaded,

@@ -50,7 +50,7 @@ impl Default for ReachConfig {
             steps: 1000,
             scenes_per_step: 2,
             frames_per_scene: 24,
-            lr: 2e-4,
+            lr: 5e-4,
             min_lr: 1e-6,
             warmup: 50,
             weight_decay: 0.04,

@@ -20,6 +20,7 @@ use rayon::prelude::*;
 
 use super::adaln_vit::AdaLnPredictor;
 use super::config::PredictorConfig;
+use super::losses::GoalCost;
 use super::packed_linear::PackedLinear;
 
 struct FastBlock {
@@ -564,12 +565,15 @@ impl FastAdaLn {
     }
 
     /// Rolls out every candidate of every query (all with one horizon);
-    /// returns per query one value per candidate from `score(query, last
-    /// prediction)` and, when `keep_all`, every prediction `[B, H, N, D]`.
-    fn run<S: Fn(usize, &[f32]) -> f64 + Sync>(
+    /// returns per query one value per candidate from `score(query,
+    /// prediction)` (of the last prediction, or the mean over the H
+    /// predictions where `every_step(query)`) and, when `keep_all`, every
+    /// prediction `[B, H, N, D]`.
+    fn run<S: Fn(usize, &[f32]) -> f64 + Sync, E: Fn(usize) -> bool + Sync>(
         &self,
         queries: &[Query<'_>],
         keep_all: bool,
+        every_step: E,
         score: S,
     ) -> (Vec<Vec<f64>>, Vec<Vec<f32>>) {
         let cfg = &self.cfg;
@@ -607,6 +611,7 @@ impl FastAdaLn {
                 let mut out = vec![0f32; b * per];
                 let mut acts = vec![0f32; b * 4];
                 let mut kept = Vec::new();
+                let mut sums = vec![0f64; b];
                 for k in 0..h {
                     for (i, &(qi, ci)) in chunk.iter().enumerate() {
                         let q = &queries[qi];
@@ -618,11 +623,22 @@ impl FastAdaLn {
                         kept.extend_from_slice(&out);
                     }
                     std::mem::swap(&mut feats, &mut out);
+                    for (i, &(qi, _)) in chunk.iter().enumerate() {
+                        if every_step(qi) {
+                            sums[i] += score(qi, &feats[i * per..(i + 1) * per]);
+                        }
+                    }
                 }
                 let scores = chunk
                     .iter()
                     .enumerate()
-                    .map(|(i, &(qi, _))| score(qi, &feats[i * per..(i + 1) * per]))
+                    .map(|(i, &(qi, _))| {
+                        if every_step(qi) {
+                            sums[i] / h as f64
+                        } else {
+                            score(qi, &feats[i * per..(i + 1) * per])
+                        }
+                    })
                     .collect();
                 (scores, kept)
             })
@@ -650,15 +666,26 @@ impl FastAdaLn {
 
     /// The H predictions of every candidate of every query, `[B, H, N, D]` flat per query.
     pub fn rollouts(&self, queries: &[Query<'_>]) -> Vec<Vec<f32>> {
-        self.run(queries, true, |_, _| 0.0).1
+        self.run(queries, true, |_| false, |_, _| 0.0).1
     }
 
     /// The planning cost `1 - cos(pool(last prediction), pool(goal))` of
     /// every candidate of every query; `goals[q]` is `[N, D]`.
     pub fn costs(&self, queries: &[Query<'_>], goals: &[&[f32]]) -> Vec<Vec<f64>> {
+        self.costs_of(queries, goals, &vec![GoalCost::Final; queries.len()])
+    }
+
+    /// As [`FastAdaLn::costs`], each query with its own [`GoalCost`].
+    pub fn costs_of(
+        &self,
+        queries: &[Query<'_>],
+        goals: &[&[f32]],
+        kinds: &[GoalCost],
+    ) -> Vec<Vec<f64>> {
         let (n, fd) = (self.cfg.tokens(), self.cfg.feat_dim);
         let pooled: Vec<Vec<f32>> = goals.iter().map(|g| pool(g, n, fd)).collect();
-        self.run(queries, false, |qi, last| {
+        let every = |qi: usize| kinds[qi] == GoalCost::Mean;
+        self.run(queries, false, every, |qi, last| {
             let p = pool(last, n, fd);
             let c: f32 = p.iter().zip(&pooled[qi]).map(|(a, b)| a * b).sum();
             f64::from(1.0 - c)

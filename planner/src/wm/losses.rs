@@ -61,6 +61,31 @@ pub fn pool(x: &Tensor) -> Result<Tensor> {
     m.broadcast_div(&(n + 1e-8)?)
 }
 
+/// Which predictions of a plan's rollout the planning cost reads.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GoalCost {
+    /// The final prediction only: `1 - cos(pool(x_H), pool(goal))` (paper
+    /// section 3.4, eq. 7).
+    #[default]
+    Final,
+    /// The mean of that cost over the H predictions: plans that reach the
+    /// goal early and stay are cheaper, and the early predictions (the most
+    /// accurate) weigh in. Not the paper's; a choice measured in
+    /// docs/table1.md.
+    Mean,
+}
+
+impl GoalCost {
+    /// The name used in settings files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            GoalCost::Final => "final",
+            GoalCost::Mean => "mean",
+        }
+    }
+}
+
 /// The planning cost `1 - cos(pool(pred), pool(goal))` (paper section 3.4).
 pub fn planning_cost(pred: &Tensor, goal: &Tensor) -> Result<Tensor> {
     let c = (pool(pred)? * pool(goal)?)?.sum(D::Minus1)?;
