@@ -122,3 +122,56 @@ fn a_wm_suite_without_a_model_loads_so_the_command_line_can_give_one() {
     );
     assert_eq!(Suite::load(&p).unwrap().runs.len(), 24);
 }
+
+/// `--set KEY=VALUE` overrides an agent setting on the command line, with
+/// the same validation as the suite's settings.
+#[test]
+fn set_overrides_agent_settings_and_is_validated() {
+    let run = |set: &[&str]| {
+        let office = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/library/office.toml");
+        let out = temp(&format!("set-{}", set.len()));
+        let mut args: Vec<String> = [
+            "episode",
+            "--scene",
+            office.to_str().unwrap(),
+            "--episode",
+            "near-00",
+            "--agent",
+            "oracle",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for s in set {
+            args.push("--set".into());
+            args.push(s.to_string());
+        }
+        Command::new(env!("CARGO_BIN_EXE_wmnav"))
+            .args(&args)
+            .output()
+            .unwrap()
+    };
+    let ok = run(&["lookahead=0.9", "max_speed=0.5"]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    for (set, fragment) in [
+        (&["lookahead=nan"][..], "lookahead = NaN"),
+        (&["lookahead=-3.0"], "lookahead = -3"),
+        (&["bogus=1"], "bogus"),
+        (&["lookahead"], "KEY=VALUE"),
+        (&["max_speed=0.5", "max_speed.x=1"], "not a table"),
+    ] {
+        let o = run(set);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--set {set:?}: {err}");
+        assert!(
+            err.contains(fragment),
+            "--set {set:?}: {err:?} lacks {fragment:?}"
+        );
+    }
+}

@@ -30,6 +30,10 @@ pub struct EvalArgs {
     /// World model for `--agent wm`: a `wmnav train` run folder or models/default.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// An agent setting KEY=VALUE over the suite's (VALUE is read as TOML:
+    /// `--set goal_cost=mean --set stop=false --set cem.samples=64`); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Run only shard I of N (1-based), e.g. 2/4; shards are independent and deterministic.
     #[arg(long, default_value = "1/1")]
     shard: Shard,
@@ -101,6 +105,10 @@ pub struct RegressArgs {
     /// World model for `--agent wm`.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// An agent setting KEY=VALUE over the suite's (VALUE is read as TOML:
+    /// `--set goal_cost=mean --set stop=false --set cem.samples=64`); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Parallel workers (default: 2, or 1 for `wm`).
     #[arg(long)]
     jobs: Option<usize>,
@@ -127,6 +135,10 @@ pub struct EpisodeArgs {
     /// World model for `--agent wm`: a `wmnav train` run folder or models/default.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// An agent setting KEY=VALUE over the suite's (VALUE is read as TOML:
+    /// `--set goal_cost=mean --set stop=false --set cem.samples=64`); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Executor.
     #[arg(long, value_enum, default_value = "guarded")]
     executor: ExecutorArg,
@@ -150,6 +162,43 @@ fn agent_spec(suite: &Suite, name: Option<&str>, model: Option<&std::path::Path>
         _ => suite.file.agent.clone(),
     };
     with_model(spec, model)
+}
+
+/// `--set KEY=VALUE`: each VALUE read as a TOML value (a bare word that is
+/// not one is taken as a string); dotted keys reach into tables
+/// (`cem.samples=64`).
+pub fn with_settings(mut spec: AgentSpec, set: &[String]) -> Result<AgentSpec, InputError> {
+    for kv in set {
+        let (key, value) = kv.split_once('=').ok_or_else(|| {
+            InputError(format!(
+                "--set {kv:?}: write KEY=VALUE, e.g. --set goal_cost=mean or --set cem.samples=64"
+            ))
+        })?;
+        let key = key.trim();
+        let path: Vec<&str> = key.split('.').collect();
+        if key.is_empty() || path.iter().any(|k| k.is_empty()) {
+            return Err(InputError(format!("--set {kv:?}: empty setting name")));
+        }
+        let value = value.trim();
+        let parsed = format!("v = {value}")
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(value.to_string()));
+        let mut table = &mut spec.settings;
+        for k in &path[..path.len() - 1] {
+            let entry = table
+                .entry(k.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            table = entry.as_table_mut().ok_or_else(|| {
+                InputError(format!(
+                    "--set {kv:?}: the agent setting {k:?} is not a table"
+                ))
+            })?;
+        }
+        table.insert(path[path.len() - 1].to_string(), parsed);
+    }
+    Ok(spec)
 }
 
 /// `--model` sets the `model` setting of the agent.
@@ -193,7 +242,10 @@ fn check_counts(jobs: usize, batch: usize) -> Result<(), InputError> {
 
 pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     let suite = Suite::load(&a.suite)?;
-    let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
+    let agent = with_settings(
+        agent_spec(&suite, a.agent.as_deref(), a.model.as_deref()),
+        &a.set,
+    )?;
     let jobs = default_jobs(a.jobs, &agent);
     check_counts(jobs, a.batch)?;
     evaluate_and_summarise(
@@ -332,7 +384,10 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(format!("regress-{}", suite.file.name)));
-    let agent = agent_spec(&suite, a.agent.as_deref(), a.model.as_deref());
+    let agent = with_settings(
+        agent_spec(&suite, a.agent.as_deref(), a.model.as_deref()),
+        &a.set,
+    )?;
     let jobs = default_jobs(a.jobs, &agent);
     check_counts(jobs, a.batch)?;
     let opts = EvalOptions {
@@ -388,8 +443,11 @@ pub fn episode(a: EpisodeArgs) -> anyhow::Result<ExitCode> {
             ids.join(", ")
         ))
     })?;
-    let mut agent = make_agent(&with_model(AgentSpec::named(&a.agent), a.model.as_deref()))
-        .map_err(|e| InputError(e.to_string()))?;
+    let mut agent = make_agent(&with_settings(
+        with_model(AgentSpec::named(&a.agent), a.model.as_deref()),
+        &a.set,
+    )?)
+    .map_err(|e| InputError(e.to_string()))?;
     let mut renderer = Renderer::new(wmnav::eval::eval_renderer_config())?;
     eprintln!("adapter: {}", renderer.adapter());
     renderer.upload_scene(&scene);
