@@ -1,9 +1,7 @@
-//! Scores: SPL and SoftSPL per episode, success rates with 95 % Wilson
-//! intervals and means per group of episodes (DESIGN.md "Episodes and scoring").
-
-use serde::{Deserialize, Serialize};
-
-use crate::episode::EpisodeResult;
+//! Scores of one episode and of a rate: SPL and SoftSPL, and 95 % Wilson
+//! intervals (DESIGN.md "Episodes and scoring"). Figures over a group of
+//! episodes are `report::Aggregate`. Depends on nothing in the crate, so
+//! the episode runner and the reports both use it.
 
 /// Success weighted by path length (Anderson et al. 2018): `S * l / max(p, l)`.
 pub fn spl(success: bool, shortest: f64, driven: f64) -> f64 {
@@ -45,57 +43,6 @@ pub fn wilson_interval(k: usize, n: usize) -> (f64, f64) {
         (centre + half).min(1.0)
     };
     (lo, hi)
-}
-
-/// Figures over a group of episodes.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Aggregate {
-    /// Episodes.
-    pub episodes: usize,
-    /// Successful episodes.
-    pub successes: usize,
-    /// successes / episodes.
-    pub success_rate: f64,
-    /// 95 % Wilson interval, low end.
-    pub success_ci_low: f64,
-    /// 95 % Wilson interval, high end.
-    pub success_ci_high: f64,
-    /// Mean SPL.
-    pub mean_spl: f64,
-    /// Mean SoftSPL.
-    pub mean_soft_spl: f64,
-    /// Fraction of episodes with at least one collision.
-    pub collision_rate: f64,
-    /// Mean steps.
-    pub mean_steps: f64,
-}
-
-impl Aggregate {
-    /// Aggregates results.
-    pub fn of<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Self {
-        let rs: Vec<&EpisodeResult> = results.into_iter().collect();
-        let n = rs.len();
-        let k = rs.iter().filter(|r| r.success).count();
-        let mean = |f: &dyn Fn(&EpisodeResult) -> f64| {
-            if n == 0 {
-                0.0
-            } else {
-                rs.iter().map(|r| f(r)).sum::<f64>() / n as f64
-            }
-        };
-        let (lo, hi) = wilson_interval(k, n);
-        Aggregate {
-            episodes: n,
-            successes: k,
-            success_rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
-            success_ci_low: lo,
-            success_ci_high: hi,
-            mean_spl: mean(&|r| r.spl),
-            mean_soft_spl: mean(&|r| r.soft_spl),
-            collision_rate: mean(&|r| if r.collisions > 0 { 1.0 } else { 0.0 }),
-            mean_steps: mean(&|r| r.steps as f64),
-        }
-    }
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use crate::se2::Action;
 use crate::wm::fast_adaln::Query;
 use crate::wm::losses::{planning_cost, GoalCost};
 use crate::wm::trainer::TrainerState;
-use crate::wm::{AdaLnPredictor, DinoWmPredictor, Predictor, PredictorConfig, PredictorKind};
+use crate::wm::{Predictor, PredictorConfig};
 
 /// Why a model folder cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -111,43 +111,7 @@ pub fn model_name(dir: &Path) -> Option<String> {
     dir.file_name().map(|n| n.to_string_lossy().into_owned())
 }
 
-/// A predictor of `cfg`'s kind from `vb`.
-pub fn build(cfg: PredictorConfig, vb: VarBuilder) -> candle_core::Result<Box<dyn Predictor>> {
-    Ok(match cfg.kind {
-        PredictorKind::AdaLn => Box::new(AdaLnPredictor::new(cfg, vb)?),
-        PredictorKind::DinoWm => Box::new(DinoWmPredictor::new(cfg, vb)?),
-    })
-}
-
-/// How a loaded model computes its planning rollouts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum InferencePath {
-    /// The AdaLN predictor's packed rollout on CPU buffers (`wm::fast_adaln`)
-    /// where it applies (AdaLN, CPU), candle's fused kernels elsewhere.
-    Packed,
-    /// Candle with its fused inference kernels only (the reference the
-    /// packed rollout is tested and benchmarked against).
-    Candle,
-}
-
-/// A predictor for planning: the AdaLN predictor with its fused inference
-/// kernels and, on [`InferencePath::Packed`], its packed rollout.
-pub fn build_for_inference(
-    cfg: PredictorConfig,
-    vb: VarBuilder,
-    path: InferencePath,
-) -> candle_core::Result<Box<dyn Predictor>> {
-    Ok(match cfg.kind {
-        PredictorKind::AdaLn => {
-            let p = AdaLnPredictor::new(cfg, vb)?.with_fused_kernels(true);
-            match path {
-                InferencePath::Packed => Box::new(p.with_packed_rollout()?),
-                InferencePath::Candle => Box::new(p),
-            }
-        }
-        PredictorKind::DinoWm => Box::new(DinoWmPredictor::new(cfg, vb)?),
-    })
-}
+pub use crate::wm::build::{build, build_for_inference, InferencePath};
 
 /// Action sequences as a tensor `[B, H, 4]`.
 pub fn actions_tensor(plans: &[Vec<Action>], device: &Device) -> candle_core::Result<Tensor> {

@@ -1,8 +1,11 @@
 //! Reports of an evaluation: `report.json` (machines), `report.md` (people)
 //! and the per-scene success-rate chart with its intervals.
 
+mod aggregate;
 pub mod chart;
 pub mod pictures;
+
+pub use aggregate::Aggregate;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -10,7 +13,6 @@ use std::fmt::Write as _;
 use serde::{Deserialize, Serialize};
 
 use crate::episode::{EpisodeResult, FailureClass, StopTiming};
-use crate::scoring::Aggregate;
 
 /// The figures of one scene.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -9,7 +9,6 @@ use candle_core::{DType, Device, Result, Tensor, D};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 
 use super::config::PredictorConfig;
-use super::fast_adaln::FastAdaLn;
 use super::rope::Rope;
 use super::{repeat_batch, Predictor};
 
@@ -37,8 +36,6 @@ pub struct AdaLnPredictor {
     ln_affine: (Tensor, Tensor),
     /// The action standardisation as `(mean, 1 / std)`, each `[1, 4]`.
     act_norm: Option<(Tensor, Tensor)>,
-    /// The packed planning rollout, when built (inference only).
-    packed: Option<Box<FastAdaLn>>,
 }
 
 /// Layer norm without affine parameters, by composition (differentiable).
@@ -110,7 +107,6 @@ impl AdaLnPredictor {
             device: vb.device().clone(),
             cfg,
             fused: false,
-            packed: None,
         })
     }
 
@@ -122,15 +118,9 @@ impl AdaLnPredictor {
         self
     }
 
-    /// Also packs the weights for the planning rollout on CPU buffers
-    /// (`fast_adaln`), which `latent_planner::plan_costs` then uses. A
-    /// snapshot: later changes to the weights do not reach it, so only for
-    /// inference.
-    pub fn with_packed_rollout(mut self) -> Result<Self> {
-        if self.device.is_cpu() {
-            self.packed = Some(Box::new(FastAdaLn::new(&self)?));
-        }
-        Ok(self)
+    /// The device its weights live on.
+    pub fn device(&self) -> &Device {
+        &self.device
     }
 
     /// The configuration.
@@ -410,10 +400,6 @@ impl AdaLnPredictor {
 impl Predictor for AdaLnPredictor {
     fn context(&self) -> usize {
         self.cfg.context
-    }
-
-    fn packed(&self) -> Option<&FastAdaLn> {
-        self.packed.as_deref()
     }
 
     fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {

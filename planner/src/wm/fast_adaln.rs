@@ -22,6 +22,7 @@ use super::adaln_vit::AdaLnPredictor;
 use super::config::PredictorConfig;
 use super::losses::GoalCost;
 use super::packed_linear::PackedLinear;
+use super::Predictor;
 
 struct FastBlock {
     ada: PackedLinear,
@@ -691,6 +692,49 @@ impl FastAdaLn {
             f64::from(1.0 - c)
         })
         .0
+    }
+}
+
+/// An AdaLN predictor with its weights also packed for the planning
+/// rollout: `Predictor::packed` gives the packed rollout, which
+/// `latent_planner::plan_costs_batch` then uses; everything else is the
+/// candle predictor's. A snapshot of the weights, so for inference only.
+pub struct PackedAdaLn {
+    model: AdaLnPredictor,
+    fast: FastAdaLn,
+}
+
+impl PackedAdaLn {
+    /// Packs `model`'s weights.
+    pub fn new(model: AdaLnPredictor) -> Result<Self> {
+        let fast = FastAdaLn::new(&model)?;
+        Ok(PackedAdaLn { model, fast })
+    }
+
+    /// The candle predictor.
+    pub fn model(&self) -> &AdaLnPredictor {
+        &self.model
+    }
+}
+
+impl Predictor for PackedAdaLn {
+    fn forward(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        self.model.forward(feats, actions)
+    }
+    fn context(&self) -> usize {
+        self.model.context()
+    }
+    fn packed(&self) -> Option<&FastAdaLn> {
+        Some(&self.fast)
+    }
+    fn step(&self, feats: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        self.model.step(feats, actions)
+    }
+    fn rollout(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
+        self.model.rollout(context, past, plan)
+    }
+    fn rollout_shared(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
+        self.model.rollout_shared(context, past, plan)
     }
 }
 

@@ -2,6 +2,7 @@
 //! patch features, the training losses, recipes and the trainer.
 
 pub mod adaln_vit;
+pub mod build;
 pub mod config;
 pub mod diagnostics;
 pub mod dinowm;
@@ -32,7 +33,7 @@ pub trait Predictor: Send + Sync {
     fn context(&self) -> usize;
 
     /// The packed planning rollout on CPU buffers, when this predictor has
-    /// one (`AdaLnPredictor::with_packed_rollout`); planning then uses it.
+    /// one (`fast_adaln::PackedAdaLn`); planning then uses it.
     fn packed(&self) -> Option<&fast_adaln::FastAdaLn> {
         None
     }

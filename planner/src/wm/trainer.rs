@@ -109,7 +109,7 @@ pub struct Trainer {
 }
 
 fn build(cfg: PredictorConfig, varmap: &VarMap, device: &Device) -> Result<Box<dyn Predictor>> {
-    crate::latent_planner::build(cfg, VarBuilder::from_varmap(varmap, DType::F32, device))
+    super::build::build(cfg, VarBuilder::from_varmap(varmap, DType::F32, device))
 }
 
 /// Re-draws every parameter from a seeded generator, as candle would draw it
