@@ -67,7 +67,8 @@ fn main() -> anyhow::Result<()> {
         progress: true,
         rerun_stale: false,
     };
-    let results = evaluate_with(&suite, &opts, &|| Ok(Box::new(LookAndGo) as Box<dyn Agent>))?;
+    let results =
+        evaluate_with(&suite, &opts, &|| Ok(Box::new(LookAndGo) as Box<dyn Agent>))?.results;
     let wins = results.iter().filter(|r| r.success).count();
     println!(
         "{}: {wins}/{} successes; report in {}",

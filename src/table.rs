@@ -16,7 +16,6 @@ use crate::eval::{evaluate, EvalOptions};
 use crate::input_error::InputError;
 use crate::machine::MachineInfo;
 use crate::offline::{offline_eval, ModelOffline, OfflineOptions};
-use crate::report::Report;
 use crate::suite::{Shard, Suite};
 
 /// How to build the table.
@@ -105,7 +104,7 @@ fn closed_loop(
 ) -> anyhow::Result<ClosedLoop> {
     let out = opts.out.join("closed-loop").join(name.replace('+', "-"));
     eprintln!("closed loop: {name} -> {}", out.display());
-    evaluate(
+    let evaluation = evaluate(
         suite,
         &EvalOptions {
             agent,
@@ -118,7 +117,7 @@ fn closed_loop(
             rerun_stale: true,
         },
     )?;
-    let r: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;
+    let r = evaluation.report;
     Ok(ClosedLoop {
         episodes: r.overall.episodes,
         success_rate: r.overall.success_rate,

@@ -144,8 +144,9 @@ pub fn run(cfg: &EpisodeBenchConfig) -> anyhow::Result<EpisodeBenchReport> {
                     Ok(Box::new(Looking(crate::agent::make_agent(&spec)?))
                         as Box<dyn crate::agent::Agent>)
                 })?
+                .results
             } else {
-                evaluate(&suite, &opts)?
+                evaluate(&suite, &opts)?.results
             };
             walls.push(t.elapsed().as_secs_f64());
             let _ = std::fs::remove_dir_all(&out);

@@ -266,9 +266,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
 /// Runs a suite, then prints the summary of its report.
 fn evaluate_and_summarise(suite: &Suite, opts: EvalOptions) -> anyhow::Result<ExitCode> {
     threads_for(&opts);
-    evaluate(suite, &opts)?;
-    let report: Report =
-        serde_json::from_str(&std::fs::read_to_string(opts.out.join("report.json"))?)?;
+    let report = evaluate(suite, &opts)?.report;
     print_summary(&report, &opts.out);
     Ok(ExitCode::SUCCESS)
 }
@@ -325,12 +323,11 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
 }
 
 pub fn merge_cmd(a: MergeArgs) -> anyhow::Result<ExitCode> {
-    let results = merge(&a.dirs, &a.out)?;
-    let report: Report =
-        serde_json::from_str(&std::fs::read_to_string(a.out.join("report.json"))?)?;
+    let merged = merge(&a.dirs, &a.out)?;
+    let report = merged.report;
     println!(
         "merged {} episodes from {} folders",
-        results.len(),
+        merged.results.len(),
         a.dirs.len()
     );
     print_summary(&report, &a.out);
@@ -401,8 +398,7 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
         rerun_stale: true,
     };
     threads_for(&opts);
-    evaluate(&suite, &opts)?;
-    let report: Report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json"))?)?;
+    let report = evaluate(&suite, &opts)?.report;
     let Some(baseline) = baseline else {
         if let Some(d) = a.baseline.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(d)?;

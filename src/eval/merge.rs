@@ -13,7 +13,7 @@ use crate::input_error::InputError;
 use crate::suite::Shard;
 
 /// Merges shard folders into `out`; returns the merged results.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<EpisodeResult>> {
+pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<super::Evaluation> {
     if dirs.is_empty() {
         return Err(InputError("give at least one run folder to merge".into()).into());
     }
@@ -121,6 +121,6 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<Vec<EpisodeResult>>
         results.push(r.clone());
     }
     std::fs::write(out.join("results.jsonl"), lines)?;
-    write_reports(out, &merged, &results, pictures)?;
-    Ok(results)
+    let report = write_reports(out, &merged, &results, pictures)?;
+    Ok(super::Evaluation { results, report })
 }

@@ -388,9 +388,19 @@ fn run_unit(
     )
 }
 
+/// What an evaluation gives: every result of the shard, in suite order, and
+/// the report written from them (`report.json`, `report.md`).
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    /// Results in the suite's order.
+    pub results: Vec<EpisodeResult>,
+    /// Their report.
+    pub report: Report,
+}
+
 /// Runs (or resumes) a suite shard into `opts.out` with a built-in agent
-/// named by `opts.agent`; returns all results of the shard.
-pub fn evaluate(suite: &Suite, opts: &EvalOptions) -> anyhow::Result<Vec<EpisodeResult>> {
+/// named by `opts.agent`; returns all results of the shard and their report.
+pub fn evaluate(suite: &Suite, opts: &EvalOptions) -> anyhow::Result<Evaluation> {
     make_agent(&opts.agent).map_err(|e| crate::input_error::InputError(e.to_string()))?;
     evaluate_with(suite, opts, &|| Ok(make_agent(&opts.agent)?))
 }
@@ -401,7 +411,7 @@ pub fn evaluate_with(
     suite: &Suite,
     opts: &EvalOptions,
     make: &AgentFactory<'_>,
-) -> anyhow::Result<Vec<EpisodeResult>> {
+) -> anyhow::Result<Evaluation> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let manifest = RunManifest::new(suite, &opts.agent, opts.shard)?;
@@ -535,8 +545,8 @@ pub fn evaluate_with(
     }
     let order: Vec<(String, String, u64)> = manifest.suite_runs.clone();
     results.sort_by_key(|r| order.iter().position(|k| *k == r.key()));
-    write_reports(&opts.out, &manifest, &results, opts.pictures)?;
-    Ok(results)
+    let report = write_reports(&opts.out, &manifest, &results, opts.pictures)?;
+    Ok(Evaluation { results, report })
 }
 
 /// Writes `report.json`, `report.md` and `success_rate.svg`.
