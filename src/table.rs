@@ -259,6 +259,7 @@ fn previous_offline(opts: &OfflineOptions) -> Option<crate::offline::OfflineRepo
         && r.windows == opts.windows
         && r.seed == opts.seed
         && r.horizon == opts.cem.horizon
+        && r.goal_cost == opts.goal_cost
         && r.models.len() == models.len() + 4
         && r.models.iter().zip(&models).all(|(m, p)| &m.model == p);
     same.then_some(r)

@@ -47,6 +47,9 @@ pub struct OfflineArgs {
     /// CEM on a null cost) and the privileged end-point-arc reference.
     #[arg(long, alias = "random")]
     controls: bool,
+    /// Which predictions the planning cost reads: the final one (the paper's) or the mean over the horizon.
+    #[arg(long, value_enum, default_value = "final")]
+    goal_cost: GoalCostArg,
 }
 
 pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
@@ -61,6 +64,7 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
         stride: a.sample.stride,
         seed: a.sample.seed,
         cem: CemConfig::default(),
+        goal_cost: a.goal_cost.into(),
         plot: a.plot,
         out: a.out.clone(),
         controls: a.controls,
@@ -68,4 +72,20 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
     print!("{}", wmnav::offline::markdown(&report));
     println!("written: {}", a.out.join("offline.md").display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--goal-cost`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum GoalCostArg {
+    Final,
+    Mean,
+}
+
+impl From<GoalCostArg> for wmnav_planner::GoalCost {
+    fn from(a: GoalCostArg) -> Self {
+        match a {
+            GoalCostArg::Final => wmnav_planner::GoalCost::Final,
+            GoalCostArg::Mean => wmnav_planner::GoalCost::Mean,
+        }
+    }
 }

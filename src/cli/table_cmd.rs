@@ -69,6 +69,7 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
             stride: a.sample.stride,
             seed: a.sample.seed,
             cem: CemConfig::default(),
+            goal_cost: Default::default(),
             plot: a.plot,
             out: PathBuf::new(),
             controls: true,

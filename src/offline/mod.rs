@@ -38,7 +38,7 @@ use wmnav_planner::se2::{dead_reckon, relative_action};
 use wmnav_planner::unicycle_prior::gaussian;
 use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
 use wmnav_planner::wm::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO};
-use wmnav_planner::{Action, Cem, CemConfig, LatentPlanner, Waypoint, WorldModel};
+use wmnav_planner::{Action, Cem, CemConfig, GoalCost, LatentPlanner, Waypoint, WorldModel};
 
 use crate::input_error::InputError;
 use crate::machine::MachineInfo;
@@ -67,6 +67,8 @@ pub struct OfflineOptions {
     pub seed: u64,
     /// CEM settings; the horizon is K.
     pub cem: CemConfig,
+    /// Which predictions the planning cost reads (the `wm` agent's `goal_cost`).
+    pub goal_cost: GoalCost,
     /// Windows to draw (the paper's Figure 3) and use for the cost landscapes.
     pub plot: usize,
     /// Output folder.
@@ -213,6 +215,9 @@ pub struct OfflineReport {
     pub horizon: usize,
     /// Seed.
     pub seed: u64,
+    /// Which predictions the models' planning cost read.
+    #[serde(default)]
+    pub goal_cost: GoalCost,
     /// One row per model.
     pub models: Vec<ModelOffline>,
 }
@@ -368,7 +373,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
             let past: Vec<Action> = win.past.iter().map(|a| action_of(*a)).collect();
             let (ctx, past) = context_tensors(&frames, &past, mc)?;
             let goal = per.frame(w.traj, w.current + k)?;
-            let mut planner = LatentPlanner::new(opts.cem)?;
+            let mut planner = LatentPlanner::new(opts.cem)?.with_goal_cost(opts.goal_cost);
             let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
             let t0 = Instant::now();
             let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
@@ -434,6 +439,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         windows: all.len(),
         horizon: k,
         seed: opts.seed,
+        goal_cost: opts.goal_cost,
         models: rows,
     };
     std::fs::write(
