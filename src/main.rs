@@ -21,6 +21,10 @@ fn main() -> ExitCode {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
+    // Libraries never print: they log (`log`), and the CLI shows this
+    // crate's records on stderr (other crates' records, e.g. wgpu's, are not shown).
+    log::set_logger(&STDERR_LOGGER).expect("the only logger");
+    log::set_max_level(log::LevelFilter::Info);
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,
@@ -33,6 +37,27 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// Prints the `wmnav` crates' log records on stderr, as plain lines
+/// (warnings prefixed).
+struct StderrLogger;
+
+static STDERR_LOGGER: StderrLogger = StderrLogger;
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, m: &log::Metadata<'_>) -> bool {
+        m.target().starts_with("wmnav") && m.level() <= log::Level::Info
+    }
+    fn log(&self, r: &log::Record<'_>) {
+        if self.enabled(r.metadata()) {
+            match r.level() {
+                log::Level::Error | log::Level::Warn => eprintln!("warning: {}", r.args()),
+                _ => eprintln!("{}", r.args()),
+            }
+        }
+    }
+    fn flush(&self) {}
 }
 
 /// The error and its causes in one line, each cause once: a cause whose text

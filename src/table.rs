@@ -103,7 +103,7 @@ fn closed_loop(
     name: &str,
 ) -> anyhow::Result<ClosedLoop> {
     let out = opts.out.join("closed-loop").join(name.replace('+', "-"));
-    eprintln!("closed loop: {name} -> {}", out.display());
+    log::info!("closed loop: {name} -> {}", out.display());
     let evaluation = evaluate(
         suite,
         &EvalOptions {
@@ -180,7 +180,7 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
     };
     let offline = match previous_offline(&offline_opts) {
         Some(r) => {
-            eprintln!(
+            log::info!(
                 "offline: reusing {} (same models, data, windows and seed)",
                 offline_opts.out.join("offline.json").display()
             );

@@ -385,7 +385,7 @@ impl WmAgent {
     fn failed(&mut self, e: candle_core::Error) -> Decision {
         // Tensor errors here would be a bug, not bad input; end the episode visibly.
         if !self.error_reported {
-            eprintln!("wm agent: planning failed, stopping the episode: {e}");
+            log::warn!("wm agent: planning failed, stopping the episode: {e}");
             self.error_reported = true;
         }
         Decision::Stop
