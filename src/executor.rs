@@ -10,7 +10,9 @@ use wmnav_planner::Action;
 use wmnav_sim::{RobotConfig, SimWorld, VelocityCommand};
 
 /// Which executor.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum ExecutorKind {
     /// Track the waypoint, no safety.

@@ -141,19 +141,13 @@ pub struct EpisodeArgs {
     set: Vec<String>,
     /// Executor.
     #[arg(long, value_enum, default_value = "guarded")]
-    executor: ExecutorArg,
+    executor: ExecutorKind,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
-}
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum ExecutorArg {
-    Direct,
-    Guarded,
 }
 
 fn agent_spec(suite: &Suite, name: Option<&str>, model: Option<&std::path::Path>) -> AgentSpec {
@@ -448,12 +442,8 @@ pub fn episode(a: EpisodeArgs) -> anyhow::Result<ExitCode> {
     eprintln!("adapter: {}", renderer.adapter());
     renderer.upload_scene(&scene);
     let grid = OccupancyGrid::build(&scene, &Default::default());
-    let executor = match a.executor {
-        ExecutorArg::Direct => ExecutorKind::Direct,
-        ExecutorArg::Guarded => ExecutorKind::Guarded,
-    };
     let settings = EpisodeSettings {
-        executor,
+        executor: a.executor,
         ..EpisodeSettings::default()
     };
     let run = run_episode(
