@@ -127,6 +127,9 @@ pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
             ))
             .into());
         }
+        opts.config
+            .validate()
+            .map_err(|e| InputError(format!("invalid DINO setting {e}")))?;
         let t = DinoTrainer::new(opts.config, opts.seed, &dev)
             .map_err(|e| InputError(format!("invalid DINO settings: {e}")))?;
         (t, 0.0)

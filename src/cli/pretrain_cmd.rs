@@ -46,10 +46,10 @@ pub struct PretrainArgs {
     out_dim: Option<usize>,
     /// What the projection head reads: `cls` (DINO's class token) or `mean-patch` (the mean patch token).
     #[arg(long)]
-    head_input: Option<String>,
+    head_input: Option<HeadInput>,
     /// Centring of the teacher's output: `ema` (DINO) or `sinkhorn-knopp` (DINOv2).
     #[arg(long)]
-    centering: Option<String>,
+    centering: Option<Centering>,
     /// Teacher temperature (DINO: 0.04).
     #[arg(long)]
     teacher_temp: Option<f64>,
@@ -81,98 +81,36 @@ pub struct PretrainArgs {
 
 pub fn run(a: PretrainArgs) -> anyhow::Result<ExitCode> {
     let mut config = DinoConfig::tiny();
-    let positive = |name: &str, v: Option<usize>| -> Result<Option<usize>, InputError> {
-        match v {
-            Some(0) => Err(InputError(format!("--{name} 0: must be at least 1"))),
-            v => Ok(v),
-        }
-    };
-    if let Some(v) = positive("steps", a.steps)? {
-        config.steps = v;
-    }
-    if let Some(v) = positive("batch", a.batch)? {
-        config.batch = v;
-    }
-    if let Some(v) = positive("dim", a.dim)? {
-        if v % 64 != 0 && v > 64 {
-            return Err(InputError(format!(
-                "--dim {v}: use a multiple of 64 (heads are 64 wide)"
-            ))
-            .into());
-        }
-        config.backbone.dim = v;
-    }
-    if let Some(v) = positive("depth", a.depth)? {
-        config.backbone.depth = v;
-    }
-    if let Some(v) = positive("out-dim", a.out_dim)? {
-        config.head.out = v;
-    }
-    if let Some(v) = a.local_crops {
-        config.crops.local_crops = v;
-    }
-    if let Some(v) = a.base_lr {
-        if !(v > 0.0 && v.is_finite()) {
-            return Err(InputError(format!("--base-lr {v}: must be a positive number")).into());
-        }
-        config.base_lr = v;
-    }
-    if let Some(h) = &a.head_input {
-        config.head_input = match h.as_str() {
-            "cls" => HeadInput::Cls,
-            "mean-patch" => HeadInput::MeanPatch,
-            o => {
-                return Err(InputError(format!(
-                    "unknown --head-input {o:?}: use cls or mean-patch"
-                ))
-                .into())
-            }
-        };
-    }
-    if let Some(c) = &a.centering {
-        config.centering = match c.as_str() {
-            "ema" => Centering::Ema,
-            "sinkhorn-knopp" => Centering::SinkhornKnopp,
-            o => {
-                return Err(InputError(format!(
-                    "unknown --centering {o:?}: use ema or sinkhorn-knopp"
-                ))
-                .into())
-            }
-        };
-    }
-    if let Some(t) = a.teacher_temp {
-        if !(t > 0.0 && t.is_finite()) {
-            return Err(
-                InputError(format!("--teacher-temp {t}: must be a positive number")).into(),
-            );
-        }
-        config.teacher_temp = (t, t);
-    }
-    if let Some(m) = a.momentum {
-        if !(0.0..1.0).contains(&m) {
-            return Err(InputError(format!("--momentum {m}: must be in [0, 1)")).into());
-        }
-        config.momentum.0 = m;
-    }
-    for (flag, v, field) in [
-        ("jitter-p", a.jitter_p, &mut config.crops.jitter_p),
-        ("grey-p", a.grey_p, &mut config.crops.grey_p),
-        (
-            "global-scale-min",
-            a.global_scale_min,
-            &mut config.crops.global_scale.0,
-        ),
-    ] {
+    let set = |field: &mut usize, v: Option<usize>| {
         if let Some(v) = v {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(InputError(format!("--{flag} {v}: must be in [0, 1]")).into());
-            }
             *field = v;
         }
+    };
+    set(&mut config.steps, a.steps);
+    set(&mut config.batch, a.batch);
+    set(&mut config.backbone.dim, a.dim);
+    set(&mut config.backbone.depth, a.depth);
+    set(&mut config.head.out, a.out_dim);
+    set(&mut config.crops.local_crops, a.local_crops);
+    set(&mut config.crops.temporal_offset, a.temporal_offset);
+    let setf = |field: &mut f64, v: Option<f64>| {
+        if let Some(v) = v {
+            *field = v;
+        }
+    };
+    setf(&mut config.base_lr, a.base_lr);
+    setf(&mut config.momentum.0, a.momentum);
+    setf(&mut config.crops.jitter_p, a.jitter_p);
+    setf(&mut config.crops.grey_p, a.grey_p);
+    setf(&mut config.crops.global_scale.0, a.global_scale_min);
+    if let Some(t) = a.teacher_temp {
+        config.teacher_temp = (t, t);
     }
-    if let Some(t) = a.temporal_offset {
-        config.crops.temporal_offset = t;
+    if let Some(h) = a.head_input {
+        config.head_input = h;
+    }
+    if let Some(c) = a.centering {
+        config.centering = c;
     }
     if let Some(ls) = &a.local_scale {
         let bad = || {
@@ -181,15 +119,14 @@ pub fn run(a: PretrainArgs) -> anyhow::Result<ExitCode> {
             ))
         };
         let (lo, hi) = ls.split_once(',').ok_or_else(bad)?;
-        let (lo, hi): (f64, f64) = (
+        config.crops.local_scale = (
             lo.trim().parse().map_err(|_| bad())?,
             hi.trim().parse().map_err(|_| bad())?,
         );
-        if !(lo > 0.0 && lo <= hi && hi <= 1.0) {
-            return Err(bad().into());
-        }
-        config.crops.local_scale = (lo, hi);
     }
+    config
+        .validate()
+        .map_err(|e| InputError(format!("invalid DINO setting --{e}")))?;
     let steps = pretrain(&PretrainOptions {
         data: a.data,
         out: a.out.clone(),

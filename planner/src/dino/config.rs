@@ -119,6 +119,30 @@ pub enum HeadInput {
     MeanPatch,
 }
 
+impl std::str::FromStr for Centering {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "ema" => Ok(Centering::Ema),
+            "sinkhorn-knopp" => Ok(Centering::SinkhornKnopp),
+            o => Err(format!(
+                "unknown centering {o:?}: use ema or sinkhorn-knopp"
+            )),
+        }
+    }
+}
+
+impl std::str::FromStr for HeadInput {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "cls" => Ok(HeadInput::Cls),
+            "mean-patch" => Ok(HeadInput::MeanPatch),
+            o => Err(format!("unknown head input {o:?}: use cls or mean-patch")),
+        }
+    }
+}
+
 /// Everything a DINO run needs; saved with its checkpoints.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -164,6 +188,57 @@ pub struct DinoConfig {
 }
 
 impl DinoConfig {
+    /// Why these settings cannot train, naming the setting and the fix;
+    /// `Ok` when they can.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, v: usize| {
+            if v == 0 {
+                Err(format!("{name} 0: must be at least 1"))
+            } else {
+                Ok(())
+            }
+        };
+        positive("steps", self.steps)?;
+        positive("batch", self.batch)?;
+        positive("dim", self.backbone.dim)?;
+        positive("depth", self.backbone.depth)?;
+        positive("out-dim", self.head.out)?;
+        let d = self.backbone.dim;
+        if d % 64 != 0 && d > 64 {
+            return Err(format!("dim {d}: use a multiple of 64 (heads are 64 wide)"));
+        }
+        let pos = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} {v}: must be a positive number"))
+            }
+        };
+        pos("base-lr", self.base_lr)?;
+        pos("teacher-temp", self.teacher_temp.0)?;
+        pos("teacher-temp", self.teacher_temp.1)?;
+        if !(0.0..1.0).contains(&self.momentum.0) {
+            return Err(format!("momentum {}: must be in [0, 1)", self.momentum.0));
+        }
+        let c = &self.crops;
+        for (name, v) in [
+            ("jitter-p", c.jitter_p),
+            ("grey-p", c.grey_p),
+            ("global-scale-min", c.global_scale.0),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{name} {v}: must be in [0, 1]"));
+            }
+        }
+        let (lo, hi) = c.local_scale;
+        if !(lo > 0.0 && lo <= hi && hi <= 1.0) {
+            return Err(format!(
+                "local-scale {lo},{hi}: write MIN,MAX with 0 < MIN <= MAX <= 1, e.g. 0.05,0.4"
+            ));
+        }
+        Ok(())
+    }
+
     /// The shipped `tiny-dino`'s settings: a ViT of width 128, 4 blocks, patch
     /// 8 (0.8 M parameters in the backbone), batch 32, sized to train in about
     /// an hour on two CPU cores (docs/encoders.md has the measurement).
