@@ -204,7 +204,7 @@ impl DinoConfig {
         positive("depth", self.backbone.depth)?;
         positive("out-dim", self.head.out)?;
         let d = self.backbone.dim;
-        if d % 64 != 0 && d > 64 {
+        if !d.is_multiple_of(64) && d > 64 {
             return Err(format!("dim {d}: use a multiple of 64 (heads are 64 wide)"));
         }
         let pos = |name: &str, v: f64| {
