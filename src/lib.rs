@@ -2,6 +2,36 @@
 //! latent world models. This root crate wires the member crates together and
 //! holds the orchestration the CLI runs: agents, executors, the episode
 //! runner, scoring, suites, evaluation, reports and benchmarks.
+//!
+//! Run one shard of a suite with the oracle and read its report (what
+//! `wmnav eval` does):
+//!
+//! ```
+//! use wmnav::agent::AgentSpec;
+//! use wmnav::eval::{evaluate, EvalOptions};
+//! use wmnav::suite::Suite;
+//!
+//! let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+//! let suite = Suite::load(&root.join("scenes/suites/near.toml")).unwrap();
+//! let out = std::env::temp_dir().join(format!("wmnav-doc-{}", std::process::id()));
+//! let run = evaluate(
+//!     &suite,
+//!     &EvalOptions {
+//!         agent: AgentSpec::named("oracle"),
+//!         shard: "1/36".parse().unwrap(),
+//!         jobs: 1,
+//!         batch: 2,
+//!         out: out.clone(),
+//!         pictures: false,
+//!         progress: false,
+//!         rerun_stale: false,
+//!     },
+//! )
+//! .unwrap();
+//! assert_eq!(run.report.overall.episodes, run.results.len());
+//! assert!(run.results.iter().all(|r| r.success), "the oracle reaches near goals");
+//! std::fs::remove_dir_all(out).ok();
+//! ```
 
 pub mod agent;
 pub mod bench;

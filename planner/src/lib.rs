@@ -6,6 +6,33 @@
 //! (`unicycle_prior`), the frozen encoders (`encoder`), the world model with
 //! its losses and training (`wm`), CEM (`cem`), planning with a world model
 //! (`latent_planner`) and the offline metrics (`metrics`).
+//!
+//! CEM with the paper's settings over any cost of action sequences; here,
+//! the distance of the dead-reckoned end point from a point 1.5 m ahead
+//! (a world model's cost is `latent_planner::plan_costs`):
+//!
+//! ```
+//! use wmnav_planner::se2::dead_reckon;
+//! use wmnav_planner::{Cem, CemConfig, UnicyclePrior};
+//!
+//! let mut cem = Cem::new(CemConfig::default()).unwrap();
+//! let mut rng = UnicyclePrior::rng(0);
+//! let plan = cem
+//!     .plan(&mut rng, |plans| {
+//!         Ok::<_, ()>(
+//!             plans
+//!                 .iter()
+//!                 .map(|p| {
+//!                     let end = dead_reckon(p).pop().unwrap();
+//!                     ((end.x - 1.5).powi(2) + end.y.powi(2)).sqrt()
+//!                 })
+//!                 .collect(),
+//!         )
+//!     })
+//!     .unwrap();
+//! let end = dead_reckon(&plan.actions).pop().unwrap();
+//! assert!((end.x - 1.5).abs() < 0.3 && end.y.abs() < 0.3, "{end:?}");
+//! ```
 
 pub mod cem;
 pub mod dino;

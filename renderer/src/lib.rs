@@ -5,6 +5,21 @@
 //! GPU it runs on Mesa's lavapipe software Vulkan driver.
 //!
 //! The renderer only reads scenes; it never simulates.
+//!
+//! Render an episode's goal image off-screen:
+//!
+//! ```
+//! use wmnav_renderer::{CameraConfig, Renderer, RendererConfig};
+//! use wmnav_scenes::{load_scene, ValidateConfig};
+//!
+//! let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/library/office.toml");
+//! let scene = load_scene(&file, &ValidateConfig::default()).unwrap();
+//! let mut renderer = Renderer::new(RendererConfig::default()).unwrap();
+//! renderer.upload_scene(&scene);
+//! let goal = renderer.render_goal(&scene.episodes[0], &CameraConfig::default()).unwrap();
+//! assert_eq!((goal.width, goal.height), (96, 96));
+//! assert!(goal.data.iter().any(|&v| v != goal.data[0]), "not a blank image");
+//! ```
 
 pub mod camera;
 pub mod gpu;

@@ -4,6 +4,25 @@
 //! Geometry that validation and generation both need (obstacle shapes, the
 //! robot footprint, occupancy, A*) lives here rather than in `sim`, so that a
 //! scene can be checked and generated without a physics engine.
+//!
+//! Load and validate a library scene, then plan the geodesic of one of its
+//! episodes on the occupancy grid:
+//!
+//! ```
+//! use wmnav_scenes::{load_scene, shortest_path, OccupancyGrid, ValidateConfig};
+//!
+//! let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("library/office.toml");
+//! let scene = load_scene(&file, &ValidateConfig::default()).expect("a valid scene");
+//! let episode = &scene.episodes[0];
+//! let grid = OccupancyGrid::build(&scene, &Default::default());
+//! let path = shortest_path(
+//!     &grid,
+//!     [episode.start.x, episode.start.y],
+//!     [episode.goal.x, episode.goal.y],
+//! )
+//! .expect("the episode is reachable");
+//! assert!(path.length >= 0.0);
+//! ```
 
 pub mod colour;
 pub mod footprint;

@@ -4,6 +4,21 @@
 //! `sim` never renders. The occupancy grid and shortest paths live in
 //! `wmnav_scenes` (scene geometry, needed by validation and generators); they
 //! are re-exported here for the users of the simulator.
+//!
+//! Drive the robot for one step from an episode's start:
+//!
+//! ```
+//! use wmnav_scenes::{load_scene, ValidateConfig};
+//! use wmnav_sim::{Pose2, SimConfig, SimWorld, VelocityCommand};
+//!
+//! let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/library/office.toml");
+//! let scene = load_scene(&file, &ValidateConfig::default()).unwrap();
+//! let start = Pose2::from_scene(&scene.episodes[0].start);
+//! let mut world = SimWorld::new(&scene, start, SimConfig::default());
+//! let report = world.step(VelocityCommand { v: 0.5, omega: 0.0 });
+//! assert!(!report.collided);
+//! assert!((report.pose.x - start.x).hypot(report.pose.y - start.y) > 0.05);
+//! ```
 
 pub mod command;
 pub mod odometry;
