@@ -86,10 +86,15 @@ fn checkpoint_dir(out: &Path) -> PathBuf {
     out.join("checkpoint")
 }
 
-fn export(trainer: &DinoTrainer, out: &Path, card: &EncoderCard) -> anyhow::Result<()> {
-    let w = trainer.encoder_weights()?;
+/// Writes an encoder export into `out`: `weights.safetensors` (through a
+/// temporary file, so a reader never sees half a file) and `encoder.json`.
+pub fn export_encoder(
+    out: &Path,
+    weights: &std::collections::HashMap<String, candle_core::Tensor>,
+    card: &impl Serialize,
+) -> anyhow::Result<()> {
     let tmp = out.join("weights.safetensors.tmp");
-    candle_core::safetensors::save(&w, &tmp)?;
+    candle_core::safetensors::save(weights, &tmp)?;
     std::fs::rename(&tmp, out.join("weights.safetensors"))?;
     std::fs::write(
         out.join("encoder.json"),
@@ -98,35 +103,49 @@ fn export(trainer: &DinoTrainer, out: &Path, card: &EncoderCard) -> anyhow::Resu
     Ok(())
 }
 
+/// An encoder run folder's rules: resuming needs `checkpoint/MARKER`; a
+/// fresh run refuses a folder that already holds a checkpoint.
+pub fn check_run_folder(out: &Path, marker: &str, resume: bool) -> Result<(), InputError> {
+    let ckpt = checkpoint_dir(out);
+    if resume && !ckpt.join(marker).exists() {
+        return Err(InputError(format!(
+            "{}: nothing to resume (no checkpoint/{marker})",
+            out.display()
+        )));
+    }
+    if !resume && ckpt.exists() {
+        return Err(InputError(format!(
+            "{} already holds a run: pass --resume to continue it, or choose another --out",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The training seconds an earlier call recorded in `encoder.json` (0 when none).
+pub fn saved_seconds(out: &Path) -> f64 {
+    std::fs::read_to_string(out.join("encoder.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .and_then(|v| v["seconds"].as_f64())
+        .unwrap_or(0.0)
+}
+
+fn export(trainer: &DinoTrainer, out: &Path, card: &EncoderCard) -> anyhow::Result<()> {
+    export_encoder(out, &trainer.encoder_weights()?, card)
+}
+
 /// Trains (or resumes) a DINO run; returns the steps done by this call.
 pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
     let ds = Dataset::open(&opts.data)?;
     let dev = Device::Cpu;
     let ckpt = checkpoint_dir(&opts.out);
-    let card_path = opts.out.join("encoder.json");
+    check_run_folder(&opts.out, "dino.json", opts.resume)?;
     let (mut trainer, mut seconds) = if opts.resume {
-        if !ckpt.join("dino.json").exists() {
-            return Err(InputError(format!(
-                "{}: nothing to resume (no checkpoint/dino.json)",
-                opts.out.display()
-            ))
-            .into());
-        }
         let t = DinoTrainer::load(&ckpt, &dev)
             .with_context(|| format!("cannot load {}", ckpt.display()))?;
-        let secs = std::fs::read_to_string(&card_path)
-            .ok()
-            .and_then(|s| serde_json::from_str::<EncoderCard>(&s).ok())
-            .map_or(0.0, |c| c.seconds);
-        (t, secs)
+        (t, saved_seconds(&opts.out))
     } else {
-        if ckpt.exists() {
-            return Err(InputError(format!(
-                "{} already holds a run: pass --resume to continue it, or choose another --out",
-                opts.out.display()
-            ))
-            .into());
-        }
         opts.config
             .validate()
             .map_err(|e| InputError(format!("invalid DINO setting {e}")))?;

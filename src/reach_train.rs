@@ -17,6 +17,7 @@ use wmnav_planner::metrics::spearman;
 use wmnav_planner::reach::{pose_distance, ReachConfig, ReachScene, ReachStep, ReachTrainer};
 
 use crate::input_error::InputError;
+use crate::pretrain::{check_run_folder, export_encoder, saved_seconds};
 use crate::record::{Dataset, Split};
 
 /// What `train_reach` does.
@@ -164,14 +165,7 @@ pub fn validate(
 }
 
 fn export(trainer: &ReachTrainer, out: &Path, card: &ReachCard) -> anyhow::Result<()> {
-    let tmp = out.join("weights.safetensors.tmp");
-    candle_core::safetensors::save(&trainer.weights(), &tmp)?;
-    std::fs::rename(&tmp, out.join("weights.safetensors"))?;
-    std::fs::write(
-        out.join("encoder.json"),
-        serde_json::to_string_pretty(card)? + "\n",
-    )?;
-    Ok(())
+    export_encoder(out, &trainer.weights(), card)
 }
 
 /// Trains (or resumes) a run; returns the steps done by this call.
@@ -179,30 +173,12 @@ pub fn train_reach(opts: &ReachOptions) -> anyhow::Result<usize> {
     let started = std::time::Instant::now();
     let dev = Device::Cpu;
     let ckpt = opts.out.join("checkpoint");
-    let card_path = opts.out.join("encoder.json");
+    check_run_folder(&opts.out, "reach.json", opts.resume)?;
     let (mut trainer, mut seconds) = if opts.resume {
-        if !ckpt.join("reach.json").exists() {
-            return Err(InputError(format!(
-                "{}: nothing to resume (no checkpoint/reach.json)",
-                opts.out.display()
-            ))
-            .into());
-        }
         let t = ReachTrainer::load(&ckpt, &dev)
             .with_context(|| format!("cannot load {}", ckpt.display()))?;
-        let secs = std::fs::read_to_string(&card_path)
-            .ok()
-            .and_then(|s| serde_json::from_str::<ReachCard>(&s).ok())
-            .map_or(0.0, |c| c.seconds);
-        (t, secs)
+        (t, saved_seconds(&opts.out))
     } else {
-        if ckpt.exists() {
-            return Err(InputError(format!(
-                "{} already holds a run: pass --resume to continue it, or choose another --out",
-                opts.out.display()
-            ))
-            .into());
-        }
         if let Some(p) = opts.config.problem() {
             return Err(InputError(format!("invalid reach-encoder settings: {p}")).into());
         }

@@ -133,6 +133,18 @@ pub fn plan_costs(
     goal: &Tensor,
     plans: &[Vec<Action>],
 ) -> candle_core::Result<Vec<f64>> {
+    plan_costs_of(model, context, past, goal, plans, GoalCost::Final)
+}
+
+/// [`plan_costs`] with the given [`GoalCost`].
+pub fn plan_costs_of(
+    model: &dyn Predictor,
+    context: &Tensor,
+    past: &Tensor,
+    goal: &Tensor,
+    plans: &[Vec<Action>],
+    cost: GoalCost,
+) -> candle_core::Result<Vec<f64>> {
     Ok(plan_costs_batch(
         model,
         &[PlanRequest {
@@ -140,7 +152,7 @@ pub fn plan_costs(
             past,
             goal,
             plans,
-            cost: GoalCost::Final,
+            cost,
         }],
     )?
     .remove(0))
@@ -279,17 +291,7 @@ impl LatentPlanner {
     ) -> candle_core::Result<CemPlan> {
         let cost = self.cost;
         self.cem.plan(rng, |plans| {
-            Ok(plan_costs_batch(
-                model,
-                &[PlanRequest {
-                    context,
-                    past,
-                    goal,
-                    plans,
-                    cost,
-                }],
-            )?
-            .remove(0))
+            plan_costs_of(model, context, past, goal, plans, cost)
         })
     }
 }
