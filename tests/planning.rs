@@ -180,6 +180,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
         scene: None,
         seed: 3,
         step_dt: 0.5,
+        camera: cam,
     });
     let d = agent.act(&Observation {
         step: 0,
@@ -677,4 +678,30 @@ fn cem_with_perfect_dynamics_reaches_the_near_goal_and_the_pose_model_heads_for_
     let res = run_in(&scene, &mut agent);
     assert_eq!(res.collisions, 0, "{res:?}");
     assert!(res.final_distance < 0.8 * res.geodesic_distance, "{res:?}");
+}
+
+#[test]
+fn cem_with_perfect_dynamics_and_a_rendered_image_cost_heads_for_the_near_goal() {
+    let scene = empty_room_near();
+    // The wm agent's cost on rendered views of where each candidate ends
+    // (perfect dynamics, a real image encoder), with a small search.
+    let spec = |encoder: &str| {
+        let mut s = wmnav::agent::AgentSpec::named("cem-render");
+        let t: toml::Table = toml::from_str(&format!(
+            "encoder = {encoder:?}\ncem = {{ samples = 32, iterations = 2, elites = 4 }}"
+        ))
+        .unwrap();
+        s.settings = t;
+        s
+    };
+    let mut agent = wmnav::agent::make_agent(&spec("tiny-dino")).unwrap();
+    assert!(agent.privileged() && agent.reads_frames());
+    let res = run_in(&scene, agent.as_mut());
+    assert_eq!(res.collisions, 0, "{res:?}");
+    assert!(res.final_distance < 0.5 * res.geodesic_distance, "{res:?}");
+    // The privileged pose encoder is not an image encoder.
+    let err = wmnav::agent::check_agent(&spec("pose"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("not an image encoder"), "{err}");
 }

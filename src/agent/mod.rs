@@ -6,12 +6,14 @@
 //! in their name (`oracle*`) and `privileged()`, and reports mark them.
 
 mod cem_dynamics;
+mod cem_render;
 mod oracle;
 mod random;
 mod registry;
 mod wm;
 
 pub use cem_dynamics::{CemDynamicsAgent, CemDynamicsConfig};
+pub use cem_render::{CemRenderAgent, CemRenderConfig, CemRenderError};
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
 pub use registry::{check_agent, make_agent, AgentSpec, UnknownAgent, AGENT_NAMES};
@@ -21,7 +23,7 @@ pub use wm::{
 };
 
 use wmnav_planner::Action;
-use wmnav_renderer::RgbImage;
+use wmnav_renderer::{CameraConfig, RgbImage};
 use wmnav_scenes::{Episode, Scene};
 use wmnav_sim::Pose2;
 
@@ -35,6 +37,8 @@ pub struct EpisodeStart<'a> {
     pub seed: u64,
     /// Seconds per step.
     pub step_dt: f64,
+    /// The robot camera the frames and the goal image are rendered with.
+    pub camera: CameraConfig,
 }
 
 /// The true state, only given to privileged agents.

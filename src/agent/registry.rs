@@ -3,12 +3,12 @@
 use serde::{Deserialize, Serialize};
 
 use super::{
-    Agent, CemDynamicsAgent, CemDynamicsConfig, OracleAgent, OracleConfig, RandomAgent,
-    RandomConfig, WmAgent, WmConfig,
+    Agent, CemDynamicsAgent, CemDynamicsConfig, CemRenderAgent, CemRenderConfig, OracleAgent,
+    OracleConfig, RandomAgent, RandomConfig, WmAgent, WmConfig,
 };
 
 /// The built-in agent names.
-pub const AGENT_NAMES: [&str; 4] = ["oracle", "random", "wm", "cem-dynamics"];
+pub const AGENT_NAMES: [&str; 5] = ["oracle", "random", "wm", "cem-dynamics", "cem-render"];
 
 /// An agent name and its settings (a TOML table whose keys depend on the agent).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -114,8 +114,31 @@ pub fn check_agent(spec: &AgentSpec) -> Result<(), UnknownAgent> {
             }
         }
         "cem-dynamics" => cem_problem(spec, &settings::<CemDynamicsConfig>(spec)?.cem),
+        "cem-render" => {
+            let c = settings::<CemRenderConfig>(spec)?;
+            cem_problem(spec, &c.cem)?;
+            if !image_encoders().contains(&c.encoder.as_str()) {
+                return Err(UnknownAgent::Settings {
+                    agent: spec.name.clone(),
+                    message: format!(
+                        "encoder = {:?} is not an image encoder: use one of {}",
+                        c.encoder,
+                        image_encoders().join(", ")
+                    ),
+                });
+            }
+            Ok(())
+        }
         other => Err(UnknownAgent::Name(other.to_string())),
     }
+}
+
+fn image_encoders() -> Vec<&'static str> {
+    wmnav_planner::encoder::ENCODER_NAMES
+        .iter()
+        .copied()
+        .filter(|n| *n != "pose")
+        .collect()
 }
 
 /// Builds the agent a spec names (after [`check_agent`]).
@@ -129,6 +152,14 @@ pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
         )),
         "cem-dynamics" => Ok(Box::new(
             CemDynamicsAgent::new(settings::<CemDynamicsConfig>(spec)?).map_err(|e| {
+                UnknownAgent::Settings {
+                    agent: spec.name.clone(),
+                    message: e.to_string(),
+                }
+            })?,
+        )),
+        "cem-render" => Ok(Box::new(
+            CemRenderAgent::new(settings::<CemRenderConfig>(spec)?).map_err(|e| {
                 UnknownAgent::Settings {
                     agent: spec.name.clone(),
                     message: e.to_string(),

@@ -280,6 +280,7 @@ impl<'a> EpisodeStepper<'a> {
             scene: privileged.then_some(scene),
             seed,
             step_dt: sim_cfg.step_dt,
+            camera: settings.camera,
         });
         let o = sim.odometry();
         let limit = episode.step_limit();

@@ -94,6 +94,7 @@ impl<'a> NoisyDriver<'a> {
             scene: Some(scene),
             seed,
             step_dt: dt,
+            camera: wmnav_renderer::CameraConfig::default(),
         });
         NoisyDriver {
             oracle,
