@@ -1,7 +1,9 @@
 //! wmnav: a headless closed-loop testbed for image-goal navigation with
-//! latent world models. This root crate wires the member crates together and
-//! holds the orchestration the CLI runs: agents, executors, the episode
-//! runner, scoring, suites, evaluation, reports and benchmarks.
+//! latent world models. This root crate is the testbed: agents, executors,
+//! the episode runner, scoring, suites, evaluation, reports, the dataset
+//! recorder, benchmarks and the CLI. The learning side (dataset reader,
+//! feature caches, training, offline evaluation) is the `wmnav-learn` crate,
+//! re-exported here as [`learn`] and under its module names.
 //!
 //! Run one shard of a suite with the oracle and read its report (what
 //! `wmnav eval` does):
@@ -38,23 +40,20 @@ pub mod bench;
 pub mod episode;
 pub mod eval;
 pub mod executor;
-pub mod features;
-pub mod input_error;
-pub mod machine;
-pub mod model_inputs;
-pub mod offline;
-pub mod pretrain;
-pub mod probe;
-pub mod progress;
-pub mod reach_train;
 pub mod record;
 pub mod report;
 pub mod scoring;
-pub mod stop_calibration;
 pub mod suite;
 pub mod table;
-pub mod train;
 
+// The learning side (crate `wmnav-learn`), under the paths the CLI and the
+// tests have always used.
+pub use wmnav_learn::{
+    features, input_error, machine, model_inputs, offline, pretrain, probe, progress, reach_train,
+    stop_calibration, train,
+};
+
+pub use wmnav_learn as learn;
 pub use wmnav_planner as planner;
 pub use wmnav_renderer as renderer;
 pub use wmnav_scenes as scenes;

@@ -132,7 +132,9 @@ fn windows_align_actions_and_frames() {
         .iter()
         .map(|p| ViewPose::new(p[0], p[1], p[2]))
         .collect();
-    let again = r.render_views(&views, &meta.camera).unwrap();
+    let again = r
+        .render_views(&views, &wmnav::record::camera_config(&meta.camera))
+        .unwrap();
     for (i, img) in again.iter().enumerate() {
         assert!(
             img.data == t.frame(i),

@@ -474,6 +474,17 @@ pub fn near_view_problem(start: Pose, goal: Pose) -> Option<String> {
     None
 }
 
+/// An angle in radians wrapped to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    if w <= -PI {
+        w + TAU
+    } else {
+        w
+    }
+}
+
 /// An angle in degrees wrapped to (-180, 180].
 pub fn wrap_deg(d: f64) -> f64 {
     let w = (d + 180.0).rem_euclid(360.0) - 180.0;

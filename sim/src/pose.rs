@@ -40,16 +40,7 @@ impl Pose2 {
     }
 }
 
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI {
-        w + TAU
-    } else {
-        w
-    }
-}
+pub use wmnav_scenes::wrap_angle;
 
 #[cfg(test)]
 mod tests {

@@ -3,10 +3,8 @@
 //! file per trajectory. Splits are by scene; resumable; deterministic per seed.
 
 mod driver;
-mod format;
-mod reader;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -17,11 +15,11 @@ use wmnav_scenes::{OccupancyGrid, Scene, SceneKind};
 use wmnav_sim::{SimConfig, SimWorld};
 
 pub use driver::{DriverNoise, NoisyDriver};
-pub use format::{
-    read_trajectory, write_trajectory, DatasetError, Split, SplitManifest, Trajectory,
-    TrajectoryMeta, DATASET_FORMAT,
+pub use wmnav_learn::dataset::{
+    check_alignment, read_trajectory, trajectory_path, windows, write_trajectory, AlignmentError,
+    CameraRecord, Dataset, DatasetError, Split, SplitManifest, Trajectory, TrajectoryMeta, Window,
+    WindowSpec, DATASET_FORMAT,
 };
-pub use reader::{check_alignment, windows, AlignmentError, Dataset, Window, WindowSpec};
 
 use crate::executor::{execute, ExecutorKind};
 use crate::input_error::InputError;
@@ -210,7 +208,7 @@ pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<
                 split,
                 index: j,
                 steps: cfg.steps,
-                camera: cfg.camera,
+                camera: camera_record(&cfg.camera),
                 step_dt: SimConfig::default().step_dt,
                 seed,
             };
@@ -333,7 +331,28 @@ fn record_trajectory(
     })
 }
 
-/// Where a dataset's trajectory files are.
-pub fn trajectory_path(dataset: &Path, meta: &TrajectoryMeta) -> PathBuf {
-    dataset.join("trajectories").join(&meta.file)
+/// The camera as a trajectory header records it.
+pub fn camera_record(c: &CameraConfig) -> CameraRecord {
+    CameraRecord {
+        width: c.width,
+        height: c.height,
+        hfov_deg: c.hfov_deg,
+        height_m: c.height_m,
+        mount_offset_m: c.mount_offset_m,
+        near_m: c.near_m,
+        far_m: c.far_m,
+    }
+}
+
+/// The renderer camera a trajectory header records (the inverse of [`camera_record`]).
+pub fn camera_config(r: &CameraRecord) -> CameraConfig {
+    CameraConfig {
+        width: r.width,
+        height: r.height,
+        hfov_deg: r.hfov_deg,
+        height_m: r.height_m,
+        mount_offset_m: r.mount_offset_m,
+        near_m: r.near_m,
+        far_m: r.far_m,
+    }
 }

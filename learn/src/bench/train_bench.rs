@@ -11,8 +11,8 @@ use wmnav_planner::wm::recipe::{schedule, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::PredictorKind;
 
-use super::stats::median;
 use crate::machine::{peak_rss_mib, MachineInfo};
+use crate::stats::median;
 
 struct Noise {
     n: usize,

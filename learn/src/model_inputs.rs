@@ -16,9 +16,9 @@ use candle_core::{Device, Tensor};
 use half::f16;
 use wmnav_planner::Action;
 
+use crate::dataset::{Dataset, Split};
 use crate::features::{cache_dir, read_features};
 use crate::input_error::InputError;
-use crate::record::{Dataset, Split};
 
 /// Average-pools a `h x w` grid of `d`-vectors to `gh x gw` (bins by integer division).
 pub fn pool_grid(

@@ -115,7 +115,7 @@ pub fn check_alignment(t: &Trajectory, tolerance: f64) -> Result<(), AlignmentEr
             th + act.dtheta(),
         ];
         let next = t.poses[i + 1];
-        let dth = wmnav_sim::pose::wrap_angle(pred[2] - next[2]).abs();
+        let dth = wmnav_scenes::wrap_angle(pred[2] - next[2]).abs();
         let err = (pred[0] - next[0]).hypot(pred[1] - next[1]).max(dth);
         if err > tolerance {
             return Err(AlignmentError {

@@ -11,8 +11,8 @@ use candle_core::Device;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::dino::{DinoConfig, DinoStep, DinoTrainer, FrameSet};
 
+use crate::dataset::{Dataset, Split};
 use crate::input_error::InputError;
-use crate::record::{Dataset, Split};
 
 /// What `pretrain` does.
 #[derive(Clone, Debug)]

@@ -89,7 +89,7 @@ pub fn goal_cost_monotonicity(frames: &[ProbeFrame]) -> Vec<f64> {
                     .map(|(a, b)| (a * b) as f64)
                     .sum();
                 cost.push(1.0 - dot);
-                let dh = wmnav_sim::pose::wrap_angle(f.pose[2] - g.pose[2]).abs();
+                let dh = wmnav_scenes::wrap_angle(f.pose[2] - g.pose[2]).abs();
                 dist.push((f.pose[0] - g.pose[0]).hypot(f.pose[1] - g.pose[1]) + 0.5 * dh);
             }
             out.push(spearman(&cost, &dist));
@@ -123,14 +123,14 @@ pub fn probe(
         }
         de.push(cos_d(&a.embedding, &b.embedding));
         dp.push((a.pose[0] - b.pose[0]).hypot(a.pose[1] - b.pose[1]));
-        dh.push(wmnav_sim::pose::wrap_angle(a.pose[2] - b.pose[2]).abs());
+        dh.push(wmnav_scenes::wrap_angle(a.pose[2] - b.pose[2]).abs());
     }
     let mut hits = 0;
     let mut possible = 0;
     let mut asked = 0;
     let close = |a: &ProbeFrame, b: &ProbeFrame| {
         let dpos = (b.pose[0] - a.pose[0]).hypot(b.pose[1] - a.pose[1]);
-        let dhead = wmnav_sim::pose::wrap_angle(b.pose[2] - a.pose[2])
+        let dhead = wmnav_scenes::wrap_angle(b.pose[2] - a.pose[2])
             .abs()
             .to_degrees();
         dpos <= 0.5 && dhead <= 30.0

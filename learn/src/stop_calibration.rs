@@ -189,11 +189,11 @@ fn pick_threshold(costs: &[f64], positive: &[bool], positives: usize) -> (Option
 pub fn calibrate_model(
     model: &Path,
     data: &Path,
-    split: crate::record::Split,
+    split: crate::dataset::Split,
     seed: u64,
 ) -> anyhow::Result<StopCalibration> {
     let wm = wmnav_planner::WorldModel::load(model, &Device::Cpu)?;
-    let ds = crate::record::Dataset::open(data)?;
+    let ds = crate::dataset::Dataset::open(data)?;
     let pooled =
         crate::model_inputs::load_pooled_split(&ds, &wm.state.encoder, split, wm.config().grid)?;
     if let Some(trained) = &wm.state.encoder_fingerprint {

@@ -17,9 +17,9 @@ use wmnav_planner::wm::recipe::{schedule_scaled, Objective, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::PredictorKind;
 
+use crate::dataset::{Dataset, Split};
 use crate::input_error::InputError;
 use crate::model_inputs::{load_pooled_split, PooledSplit};
-use crate::record::{Dataset, Split};
 
 /// Cached features of one split, pooled to a grid, with their actions:
 /// where training windows come from ([`crate::model_inputs`] cuts them).

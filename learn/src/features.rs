@@ -12,7 +12,7 @@ use safetensors::SafeTensors;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::{Encoder, ImageBatch};
 
-use crate::record::{Dataset, Split, TrajectoryMeta};
+use crate::dataset::{Dataset, Split, TrajectoryMeta};
 
 /// What a cache shard says about itself.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -158,7 +158,7 @@ fn fill_cache(
     progress: bool,
     mut features: impl FnMut(
         &TrajectoryMeta,
-        &crate::record::Trajectory,
+        &crate::dataset::Trajectory,
     ) -> anyhow::Result<TrajectoryFeatures>,
 ) -> anyhow::Result<EncodeSummary> {
     let dir = cache_dir(&ds.root, name);

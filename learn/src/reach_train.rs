@@ -16,9 +16,9 @@ use serde::{Deserialize, Serialize};
 use wmnav_planner::metrics::spearman;
 use wmnav_planner::reach::{pose_distance, ReachConfig, ReachScene, ReachStep, ReachTrainer};
 
+use crate::dataset::{Dataset, Split};
 use crate::input_error::InputError;
 use crate::pretrain::{check_run_folder, export_encoder, saved_seconds};
-use crate::record::{Dataset, Split};
 
 /// What `train_reach` does.
 #[derive(Clone, Debug)]

@@ -19,8 +19,8 @@ use wmnav_planner::wm::trainer::{Trainer, TrainerState};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
 use wmnav_planner::{Action, CemConfig, UnicyclePrior};
 
-use super::stats::median;
 use crate::machine::MachineInfo;
+use crate::stats::median;
 
 /// One measured configuration.
 #[derive(Clone, Debug, Serialize)]

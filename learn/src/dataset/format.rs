@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 use safetensors::tensor::{Dtype, TensorView};
 use safetensors::SafeTensors;
 use serde::{Deserialize, Serialize};
-use wmnav_renderer::CameraConfig;
 
 /// The format tag of datasets.
 pub const DATASET_FORMAT: &str = "wmnav-dataset/1";
@@ -49,6 +48,30 @@ impl std::str::FromStr for Split {
     }
 }
 
+/// The robot camera a trajectory was recorded with, as its header stores it:
+/// the fields of the renderer's `CameraConfig` (DESIGN.md "Robot and
+/// camera"), copied by the recorder. The learning side reads only the image
+/// size; the rest documents the data. Its own type so that this crate never
+/// depends on the renderer.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraRecord {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f64,
+    /// Height of the optical centre above the floor, m.
+    pub height_m: f64,
+    /// How far ahead of the body centre the camera sits, m.
+    pub mount_offset_m: f64,
+    /// Near clipping plane, m.
+    pub near_m: f64,
+    /// Far clipping plane, m.
+    pub far_m: f64,
+}
+
 /// What a trajectory file says about itself (stored in its header).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryMeta {
@@ -65,7 +88,7 @@ pub struct TrajectoryMeta {
     /// Actions (frames are one more).
     pub steps: usize,
     /// Camera that took the frames.
-    pub camera: CameraConfig,
+    pub camera: CameraRecord,
     /// Seconds per step.
     pub step_dt: f64,
     /// Seed of the trajectory.
@@ -96,14 +119,6 @@ impl Trajectory {
     pub fn frame(&self, t: usize) -> &[u8] {
         let n = self.frame_len();
         &self.frames[t * n..(t + 1) * n]
-    }
-    /// Frame `t` as an image.
-    pub fn frame_image(&self, t: usize) -> wmnav_renderer::RgbImage {
-        wmnav_renderer::RgbImage {
-            width: self.meta.camera.width,
-            height: self.meta.camera.height,
-            data: self.frame(t).to_vec(),
-        }
     }
 }
 

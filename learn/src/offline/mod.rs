@@ -40,10 +40,10 @@ use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
 use wmnav_planner::wm::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO};
 use wmnav_planner::{Action, Cem, CemConfig, GoalCost, LatentPlanner, Waypoint, WorldModel};
 
+use crate::dataset::{Dataset, Split, Trajectory};
 use crate::input_error::InputError;
 use crate::machine::MachineInfo;
 use crate::model_inputs::{context_tensors, load_pooled_split, PooledSplit};
-use crate::record::{Dataset, Split, Trajectory};
 use crate::train::{FeatureWindows, VAL_K};
 
 /// Noise scales of the perturbed sequences of the monotonicity diagnostic
@@ -426,7 +426,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         row.recorded_cheapest = Some(cheapest as f64 / all.len() as f64);
         row.cost_spread = Some(spreads.iter().sum::<f64>() / spreads.len() as f64);
         row.diagnostics = diagnostics;
-        row.seconds_per_plan = crate::bench::stats::median(times);
+        row.seconds_per_plan = crate::stats::median(times);
         rows.push(row);
     }
     if opts.controls {

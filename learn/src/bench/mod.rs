@@ -1,0 +1,5 @@
+//! Benchmarks of the learning side (`wmnav bench train`, `wmnav bench plan`):
+//! they measure, they never assert.
+
+pub mod plan_bench;
+pub mod train_bench;
