@@ -25,6 +25,8 @@ fn main() -> ExitCode {
     // crate's records on stderr (other crates' records, e.g. wgpu's, are not shown).
     log::set_logger(&STDERR_LOGGER).expect("the only logger");
     log::set_max_level(log::LevelFilter::Info);
+    // Libraries report progress through tasks; the CLI draws them as bars.
+    wmnav::progress::install(std::sync::Arc::new(cli::progress_bars::Bars));
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,

@@ -170,7 +170,7 @@ fn fill_cache(
         .into_iter()
         .flat_map(|m| m.trajectories)
         .collect();
-    let bar = crate::progress::bar(metas.len() as u64, "trajectories", "", progress);
+    let bar = crate::progress::task(metas.len() as u64, "trajectories", progress);
     let t0 = std::time::Instant::now();
     let mut s = EncodeSummary {
         written: 0,

@@ -164,7 +164,7 @@ pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
     std::fs::create_dir_all(&opts.out)?;
     let cfg = trainer.state.config;
     let total = cfg.steps;
-    let bar = crate::progress::bar(total as u64, "steps", "", opts.progress);
+    let bar = crate::progress::task(total as u64, "steps", opts.progress);
     bar.set_position(trainer.state.step as u64);
     let mut log = std::fs::OpenOptions::new()
         .create(true)

@@ -261,7 +261,7 @@ pub fn train_reach(opts: &ReachOptions) -> anyhow::Result<usize> {
     if trainer.state.step == 0 {
         last_val = log_val(&trainer, &mut log)?;
     }
-    let bar = crate::progress::bar(cfg.steps as u64, "steps", "", opts.progress);
+    let bar = crate::progress::task(cfg.steps as u64, "steps", opts.progress);
     bar.set_position(trainer.state.step as u64);
     let card = |t: &ReachTrainer, seconds: f64, val_spearman: f64| ReachCard {
         encoder: "reach-vit".into(),

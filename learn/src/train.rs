@@ -366,7 +366,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let dt = wmnav_planner::UnicyclePrior::default().dt;
     let started = std::time::Instant::now();
     let total = trainer.total_steps();
-    let bar = crate::progress::bar(total as u64, "steps", "", opts.progress);
+    let bar = crate::progress::task(total as u64, "steps", opts.progress);
     bar.set_position(trainer.state.step as u64);
     let mut log = std::fs::OpenOptions::new()
         .create(true)

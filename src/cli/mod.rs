@@ -6,6 +6,7 @@ mod eval_cmd;
 mod input_error;
 mod offline_cmd;
 mod pretrain_cmd;
+pub mod progress_bars;
 mod reach_cmd;
 mod record_cmd;
 mod render_cmd;

@@ -572,18 +572,8 @@ pub fn write_reports(
     Ok(report)
 }
 
-fn progress_bar(show: bool, total: u64, done: u64) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes, eta {eta} {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(done);
-    bar
+fn progress_bar(show: bool, total: u64, done: u64) -> crate::progress::Task {
+    let task = crate::progress::task(total, "episodes", show);
+    task.set_position(done);
+    task
 }

@@ -169,7 +169,7 @@ pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<
     }
     let splits = scene_splits(cfg.scenes, cfg.val_fraction, cfg.test_fraction, cfg.seed);
     let total = (cfg.scenes * cfg.trajectories) as u64;
-    let bar = crate::progress::bar(total, "trajectories", "{per_sec}, ", progress);
+    let bar = crate::progress::task(total, "trajectories", progress);
     let mut renderer = Renderer::new(RendererConfig::default())?;
     let mut summary = RecordSummary {
         written: 0,

@@ -25,7 +25,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use candle_core::{Device, Tensor};
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -348,10 +347,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         };
         let per = &feats[&(m.state.encoder.clone(), m.config().grid)];
         let mc = m.config().context;
-        let bar = ProgressBar::new(all.len() as u64).with_style(
-            ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} windows, eta {eta}")
-                .expect("template"),
-        );
+        let bar = crate::progress::task(all.len() as u64, "windows", true);
         bar.set_message(name.clone());
         let mut per_window = Vec::with_capacity(all.len());
         let mut cheapest = 0usize;
