@@ -2,9 +2,10 @@
 //! evaluation and the closed-loop `wm` agent pool features, cut windows and
 //! build the context with these functions, so the three cannot disagree.
 //!
-//! - Features are pooled to the model's grid by [`pool_grid`] and held in
-//!   the cache's precision (f16, [`to_cache_precision`]) everywhere, the
-//!   closed loop included.
+//! - An encoder's tokens become the model's features through
+//!   [`model_features`] everywhere: rounded to the cache's precision (f16,
+//!   as the cache stores them) and average-pooled to the model's grid. The
+//!   closed loop rounds fresh tokens exactly as the cache did.
 //! - A window at frame `current` is the C frames up to and including it,
 //!   the C - 1 actions between them, the K actions from it and the K frames
 //!   after it ([`window_at`]); the actions are the recorded displacements
@@ -47,8 +48,24 @@ pub fn pool_grid(
     out
 }
 
-/// Rounds features to the cache's precision (f16), as the loop must see
-/// the numbers training saw.
+/// What a model is given for one frame: the encoder's `h x w` grid of
+/// `d`-vectors rounded to the cache's precision (f16, what `wmnav encode`
+/// stores; idempotent on cached values) and then average-pooled to the
+/// model's `gh x gw` grid. Training and offline evaluation (through the
+/// cache) and the closed-loop agent (on fresh tokens) all call this, so
+/// the agent sees the numbers training saw.
+pub fn model_features(
+    tokens: &[f32],
+    from: (usize, usize),
+    d: usize,
+    to: (usize, usize),
+) -> Vec<f32> {
+    let mut rounded = tokens.to_vec();
+    to_cache_precision(&mut rounded);
+    pool_grid(&rounded, from, d, to)
+}
+
+/// Rounds features to the cache's precision (f16).
 pub fn to_cache_precision(values: &mut [f32]) {
     for v in values {
         *v = f16::from_f32(*v).to_f32();
@@ -136,7 +153,7 @@ pub fn load_pooled_split(
         let per = fm.grid.0 * fm.grid.1 * fm.dim;
         let features: Vec<f32> = values
             .chunks(per)
-            .flat_map(|f| pool_grid(f, fm.grid, fm.dim, grid))
+            .flat_map(|f| model_features(f, fm.grid, fm.dim, grid))
             .collect();
         let recorded = ds.load(t)?;
         trajectories.push(PooledTrajectory {
@@ -272,4 +289,48 @@ pub fn context_tensors(
         .collect();
     let past = Tensor::from_vec(v, (1, c - 1, 4), &Device::Cpu)?;
     Ok((ctx, past))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::{read_features, write_features, FeatureMeta};
+
+    /// The agent's path (fresh tokens through `model_features`) gives the
+    /// same numbers, bit for bit, as training's (tokens written to the f16
+    /// cache, read back, through `model_features`), and not those of
+    /// pooling first and rounding after.
+    #[test]
+    fn fresh_tokens_reach_the_model_as_cached_tokens_do() {
+        let (grid, d, to) = ((4, 6), 5, (2, 2));
+        let tokens: Vec<f32> = (0..grid.0 * grid.1 * d)
+            .map(|i| ((i as f32) * 0.7311).sin() * 3.0 + 0.001 * i as f32)
+            .collect();
+        let dir = std::env::temp_dir().join(format!("wmnav-mi-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.safetensors");
+        let meta = FeatureMeta {
+            encoder: "test".into(),
+            trajectory: "t".into(),
+            frames: 1,
+            grid,
+            dim: d,
+            fingerprint: "f".into(),
+        };
+        write_features(&path, &meta, &tokens).unwrap();
+        let (_, cached) = read_features(&path).unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+        let training = model_features(&cached, grid, d, to);
+        let agent = model_features(&tokens, grid, d, to);
+        assert_eq!(
+            training.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            agent.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        let mut pooled_then_rounded = pool_grid(&tokens, grid, d, to);
+        to_cache_precision(&mut pooled_then_rounded);
+        assert_ne!(
+            pooled_then_rounded, training,
+            "the order matters for these tokens"
+        );
+    }
 }

@@ -30,7 +30,7 @@ use wmnav_planner::{
 use wmnav_renderer::RgbImage;
 
 use super::{Agent, Decision, EpisodeStart, Observation};
-use crate::model_inputs::{pool_grid, to_cache_precision};
+use crate::model_inputs::model_features;
 use crate::stop_calibration::{frame_goal_costs, StopCalibration};
 
 /// Settings of the `wm` agent.
@@ -233,8 +233,7 @@ pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Resu
     let values = f.tokens.flatten_all()?.to_vec1::<f32>()?;
     (0..b)
         .map(|i| {
-            let mut pooled = pool_grid(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
-            to_cache_precision(&mut pooled);
+            let pooled = model_features(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
             Tensor::from_vec(pooled, (grid.0 * grid.1, d), &Device::Cpu)
         })
         .collect()
@@ -250,8 +249,7 @@ pub fn encode_poses(m: &LoadedModel, poses: &[[f64; 3]]) -> candle_core::Result<
     poses
         .iter()
         .map(|pose| {
-            let mut pooled = pool_grid(&p.features(*pose), POSE_GRID, POSE_DIM, grid);
-            to_cache_precision(&mut pooled);
+            let pooled = model_features(&p.features(*pose), POSE_GRID, POSE_DIM, grid);
             Tensor::from_vec(pooled, (grid.0 * grid.1, POSE_DIM), &Device::Cpu)
         })
         .collect()
