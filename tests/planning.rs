@@ -8,7 +8,8 @@ use std::process::{Command, Output};
 use wmnav::agent::{Agent, Decision, EpisodeStart, Observation, WmAgent, WmConfig};
 use wmnav::features::encode_dataset;
 use wmnav::record::{record, Dataset, RecordConfig, RecordKind};
-use wmnav::renderer::{Renderer, RendererConfig, ViewPose};
+use wmnav::renderer::{Renderer, RendererConfig};
+use wmnav::scenes::Pose2;
 use wmnav_planner::encoder::load_encoder;
 use wmnav_planner::wm::optim::AdamWConfig;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
@@ -172,7 +173,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
     renderer.upload_scene(&scene);
     let cam = wmnav::renderer::CameraConfig::default();
     let frame = renderer
-        .render_view(ViewPose::from_scene(&ep.start), &cam)
+        .render_view(Pose2::view_of(&ep.start), &cam)
         .unwrap();
     let goal = renderer.render_goal(ep, &cam).unwrap();
     agent.reset(&EpisodeStart {

@@ -8,7 +8,8 @@ use std::process::Command;
 use wmnav::record::{
     check_alignment, record, windows, Dataset, RecordConfig, RecordKind, Split, WindowSpec,
 };
-use wmnav::renderer::{Renderer, RendererConfig, ViewPose};
+use wmnav::renderer::{Renderer, RendererConfig};
+use wmnav::scenes::Pose2;
 use wmnav::scenes::{load_scene, ValidateConfig};
 
 fn temp(name: &str) -> PathBuf {
@@ -127,10 +128,10 @@ fn windows_align_actions_and_frames() {
     let scene = load_scene(&d.join(&meta.scene_file), &ValidateConfig::default()).unwrap();
     let mut r = Renderer::new(RendererConfig::default()).unwrap();
     r.upload_scene(&scene);
-    let views: Vec<ViewPose> = t
+    let views: Vec<Pose2> = t
         .poses
         .iter()
-        .map(|p| ViewPose::new(p[0], p[1], p[2]))
+        .map(|p| Pose2::unwrapped(p[0], p[1], p[2]))
         .collect();
     let again = r
         .render_views(&views, &wmnav::record::camera_config(&meta.camera))

@@ -2,6 +2,7 @@
 
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
+use wmnav_scenes::Pose2;
 
 /// The robot-mounted RGB camera (DESIGN.md "Robot and camera").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -37,28 +38,6 @@ impl Default for CameraConfig {
     }
 }
 
-/// A body pose to render from: position on the floor and heading in radians.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct ViewPose {
-    /// x, m.
-    pub x: f64,
-    /// y, m.
-    pub y: f64,
-    /// Heading, radians counter-clockwise from +x.
-    pub yaw: f64,
-}
-
-impl ViewPose {
-    /// A pose.
-    pub fn new(x: f64, y: f64, yaw: f64) -> Self {
-        ViewPose { x, y, yaw }
-    }
-    /// From a scene file pose (degrees).
-    pub fn from_scene(p: &wmnav_scenes::Pose) -> Self {
-        ViewPose::new(p.x, p.y, p.yaw())
-    }
-}
-
 impl CameraConfig {
     /// Vertical field of view in radians, from the horizontal one and the aspect ratio.
     pub fn vfov(&self) -> f32 {
@@ -67,7 +46,7 @@ impl CameraConfig {
     }
 
     /// World position of the optical centre for a body pose.
-    pub fn eye(&self, pose: &ViewPose) -> Vec3 {
+    pub fn eye(&self, pose: &Pose2) -> Vec3 {
         Vec3::new(
             (pose.x + self.mount_offset_m * pose.yaw.cos()) as f32,
             (pose.y + self.mount_offset_m * pose.yaw.sin()) as f32,
@@ -76,7 +55,7 @@ impl CameraConfig {
     }
 
     /// View-projection matrix (wgpu clip space, depth 0..1) for a body pose.
-    pub fn view_proj(&self, pose: &ViewPose) -> Mat4 {
+    pub fn view_proj(&self, pose: &Pose2) -> Mat4 {
         let eye = self.eye(pose);
         let dir = Vec3::new(pose.yaw.cos() as f32, pose.yaw.sin() as f32, 0.0);
         let view = Mat4::look_to_rh(eye, dir, Vec3::Z);

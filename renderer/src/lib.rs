@@ -29,7 +29,7 @@ pub mod noise;
 pub mod renderer;
 pub mod topdown;
 
-pub use camera::{CameraConfig, ViewPose};
+pub use camera::CameraConfig;
 pub use gpu::{AdapterReport, BackendChoice, CreateRendererError};
 pub use image::{ImageFileError, RgbImage};
 pub use noise::SensorNoise;

@@ -7,11 +7,12 @@ use serde::{Deserialize, Serialize};
 use wgpu::util::DeviceExt;
 use wmnav_scenes::{Bounds, Episode, Scene, SceneKind};
 
-use crate::camera::{top_down_view_proj, CameraConfig, ViewPose};
+use crate::camera::{top_down_view_proj, CameraConfig};
 use crate::gpu::{AdapterReport, BackendChoice, CreateRendererError, GpuContext};
 use crate::image::RgbImage;
 use crate::mesh::{SceneMesh, Vertex};
 use crate::topdown::TopDownMap;
+use wmnav_scenes::Pose2;
 
 /// Renderer settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -512,7 +513,7 @@ impl Renderer {
     /// is identical whether rendered alone or in a batch.
     pub fn render_views(
         &mut self,
-        poses: &[ViewPose],
+        poses: &[Pose2],
         camera: &CameraConfig,
     ) -> Result<Vec<RgbImage>, RenderError> {
         if self.scene.is_none() {
@@ -559,7 +560,7 @@ impl Renderer {
     /// Renders one view.
     pub fn render_view(
         &mut self,
-        pose: ViewPose,
+        pose: Pose2,
         camera: &CameraConfig,
     ) -> Result<RgbImage, RenderError> {
         Ok(self.render_views(&[pose], camera)?.remove(0))
@@ -571,7 +572,7 @@ impl Renderer {
         episode: &Episode,
         camera: &CameraConfig,
     ) -> Result<RgbImage, RenderError> {
-        self.render_view(ViewPose::from_scene(&episode.goal), camera)
+        self.render_view(Pose2::view_of(&episode.goal), camera)
     }
 
     /// A top-down orthographic map of the uploaded scene (no ceiling), with

@@ -4,9 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use wmnav_renderer::{
-    BatchLayout, CameraConfig, RenderError, Renderer, RendererConfig, RgbImage, ViewPose,
-};
+use wmnav_renderer::{BatchLayout, CameraConfig, RenderError, Renderer, RendererConfig, RgbImage};
+use wmnav_scenes::Pose2;
 use wmnav_scenes::{load_scene, Bounds, Colour, Material, Scene, SceneKind, ValidateConfig, Wall};
 
 fn renderer() -> Renderer {
@@ -90,7 +89,7 @@ fn red_wall_ahead_fills_the_centre_with_red() {
     r.upload_scene(&colour_room());
     // 1.6 m from the wall face: the central 16 x 16 pixels (+-9.5 degrees) see only wall.
     let img = r
-        .render_view(ViewPose::new(8.0, 5.0, 0.0), &CameraConfig::default())
+        .render_view(Pose2::unwrapped(8.0, 5.0, 0.0), &CameraConfig::default())
         .unwrap();
     for y in 40..56 {
         for x in 40..56 {
@@ -114,11 +113,12 @@ fn turning_around_changes_the_dominant_colour() {
     r.upload_scene(&colour_room());
     let cam = CameraConfig::default();
     let east = mean_centre(
-        &r.render_view(ViewPose::new(5.0, 5.0, 0.0), &cam).unwrap(),
+        &r.render_view(Pose2::unwrapped(5.0, 5.0, 0.0), &cam)
+            .unwrap(),
         12,
     );
     let west = mean_centre(
-        &r.render_view(ViewPose::new(5.0, 5.0, std::f64::consts::PI), &cam)
+        &r.render_view(Pose2::unwrapped(5.0, 5.0, std::f64::consts::PI), &cam)
             .unwrap(),
         12,
     );
@@ -132,8 +132,14 @@ fn moving_closer_to_a_wall_covers_more_pixels() {
     let mut r = renderer();
     r.upload_scene(&colour_room());
     let cam = CameraConfig::default();
-    let far = red_pixels(&r.render_view(ViewPose::new(3.0, 5.0, 0.0), &cam).unwrap());
-    let near = red_pixels(&r.render_view(ViewPose::new(7.0, 5.0, 0.0), &cam).unwrap());
+    let far = red_pixels(
+        &r.render_view(Pose2::unwrapped(3.0, 5.0, 0.0), &cam)
+            .unwrap(),
+    );
+    let near = red_pixels(
+        &r.render_view(Pose2::unwrapped(7.0, 5.0, 0.0), &cam)
+            .unwrap(),
+    );
     assert!(far > 0 && near > far + 500, "far {far}, near {near}");
 }
 
@@ -150,8 +156,8 @@ fn batch_and_singles(layout: BatchLayout) -> Vec<(RgbImage, RgbImage)> {
         height: 48,
         ..CameraConfig::default()
     };
-    let poses: Vec<ViewPose> = (0..70)
-        .map(|i| ViewPose::new(2.0 + 0.2 * i as f64, 7.0, 0.3 * i as f64))
+    let poses: Vec<Pose2> = (0..70)
+        .map(|i| Pose2::unwrapped(2.0 + 0.2 * i as f64, 7.0, 0.3 * i as f64))
         .collect();
     // 70 views do not fit one 64-view submission: this also covers a second, partial batch.
     let batch = r.render_views(&poses, &cam).unwrap();
@@ -228,13 +234,13 @@ fn a_tiled_batch_equals_single_renders_up_to_edge_pixels() {
 fn errors_are_clear() {
     let mut r = renderer();
     let e = r
-        .render_view(ViewPose::default(), &CameraConfig::default())
+        .render_view(Pose2::default(), &CameraConfig::default())
         .unwrap_err();
     assert!(matches!(e, RenderError::NoScene), "{e}");
     r.upload_scene(&colour_room());
     let e = r
         .render_view(
-            ViewPose::default(),
+            Pose2::default(),
             &CameraConfig {
                 width: 0,
                 ..CameraConfig::default()
@@ -332,20 +338,22 @@ fn golden_images() {
     r.upload_scene(&office);
     check_golden(
         "office-corridor",
-        &r.render_view(ViewPose::new(3.0, 7.0, 0.0), &cam).unwrap(),
+        &r.render_view(Pose2::unwrapped(3.0, 7.0, 0.0), &cam)
+            .unwrap(),
     );
     check_golden("office-map", &r.render_map(10.0).unwrap().image);
     let park = load_scene(&library("park.toml"), &ValidateConfig::default()).unwrap();
     r.upload_scene(&park);
     check_golden(
         "park-path",
-        &r.render_view(ViewPose::new(6.0, 3.0, 70f64.to_radians()), &cam)
+        &r.render_view(Pose2::unwrapped(6.0, 3.0, 70f64.to_radians()), &cam)
             .unwrap(),
     );
     let lot = load_scene(&library("parking_lot.toml"), &ValidateConfig::default()).unwrap();
     r.upload_scene(&lot);
     check_golden(
         "parking-aisle",
-        &r.render_view(ViewPose::new(2.0, 11.0, 0.2), &cam).unwrap(),
+        &r.render_view(Pose2::unwrapped(2.0, 11.0, 0.2), &cam)
+            .unwrap(),
     );
 }

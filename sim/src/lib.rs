@@ -1,9 +1,10 @@
 //! The simulated robot: a rapier2d world built from a scene, the Husky-like
 //! body driven as a unicycle, collisions from contact events, and odometry.
 //!
-//! `sim` never renders. The occupancy grid and shortest paths live in
-//! `wmnav_scenes` (scene geometry, needed by validation and generators); they
-//! are re-exported here for the users of the simulator.
+//! `sim` never renders. The occupancy grid and shortest paths are scene
+//! geometry and live in `wmnav_scenes` (validation and the generators need
+//! them); so does the pose, `wmnav_scenes::Pose2`, which this crate's API
+//! takes and returns and so re-exports.
 //!
 //! Drive the robot for one step from an episode's start:
 //!
@@ -30,6 +31,4 @@ pub use command::VelocityCommand;
 pub use odometry::{Odometry, OdometryNoise};
 pub use pose::Pose2;
 pub use robot::RobotConfig;
-pub use wmnav_scenes::occupancy::{OccupancyConfig, OccupancyGrid};
-pub use wmnav_scenes::shortest_path::{shortest_path, GeodesicPath, PathError};
 pub use world::{SimConfig, SimWorld, StepReport};

@@ -22,7 +22,8 @@ use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch};
 use wmnav_planner::se2::dead_reckon;
 use wmnav_planner::{Action, Cem, CemConfig, UnicyclePrior};
-use wmnav_renderer::{CameraConfig, Renderer, RgbImage, ViewPose};
+use wmnav_renderer::{CameraConfig, Renderer, RgbImage};
+use wmnav_scenes::Pose2;
 use wmnav_scenes::Scene;
 
 use super::{Agent, Decision, EpisodeStart, Observation};
@@ -177,11 +178,11 @@ impl CemRenderAgent {
         let here = [s.pose.x, s.pose.y, s.pose.yaw];
         let (sn, cs) = here[2].sin_cos();
         let plan = cem.plan(rng, |plans: &[Vec<Action>]| {
-            let views: Vec<ViewPose> = plans
+            let views: Vec<Pose2> = plans
                 .iter()
                 .map(|p| {
                     let w = *dead_reckon(p).last().expect("non-empty plan");
-                    ViewPose::new(
+                    Pose2::unwrapped(
                         here[0] + cs * w.x - sn * w.y,
                         here[1] + sn * w.x + cs * w.y,
                         here[2] + w.theta,

@@ -5,10 +5,9 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use wmnav_renderer::{
-    AdapterReport, BatchLayout, CameraConfig, Renderer, RendererConfig, ViewPose,
-};
+use wmnav_renderer::{AdapterReport, BatchLayout, CameraConfig, Renderer, RendererConfig};
 use wmnav_scenes::generate::{generate, GenConfig};
+use wmnav_scenes::Pose2;
 use wmnav_scenes::{OccupancyGrid, Scene, SceneKind};
 
 use super::stats::{median, time_runs};
@@ -74,7 +73,7 @@ pub struct RenderBenchReport {
     pub peak_rss_mib: Option<f64>,
 }
 
-fn random_poses(scene: &Scene, n: usize, seed: u64) -> Vec<ViewPose> {
+fn random_poses(scene: &Scene, n: usize, seed: u64) -> Vec<Pose2> {
     let grid = OccupancyGrid::build(scene, &Default::default());
     let free: Vec<(usize, usize)> = (0..grid.rows())
         .flat_map(|r| (0..grid.cols()).map(move |c| (c, r)))
@@ -84,7 +83,7 @@ fn random_poses(scene: &Scene, n: usize, seed: u64) -> Vec<ViewPose> {
     (0..n)
         .map(|_| {
             let p = grid.center(free[rng.random_range(0..free.len())]);
-            ViewPose::new(
+            Pose2::unwrapped(
                 p[0],
                 p[1],
                 rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),

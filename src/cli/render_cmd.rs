@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Args;
 use wmnav_renderer::topdown::colours;
-use wmnav_renderer::{CameraConfig, Renderer, RendererConfig, SensorNoise, ViewPose};
+use wmnav_renderer::{CameraConfig, Renderer, RendererConfig, SensorNoise};
+use wmnav_scenes::Pose2;
 use wmnav_scenes::{load_scene, shortest_path, OccupancyGrid, ValidateConfig};
 
 use super::InputError;
@@ -116,8 +117,8 @@ pub fn run(a: RenderArgs) -> anyhow::Result<ExitCode> {
     } else {
         let pose =
             match (a.pose, episode) {
-                (Some([x, y, yaw]), _) => ViewPose::new(x, y, yaw.to_radians()),
-                (None, Some(e)) => ViewPose::from_scene(&e.goal),
+                (Some([x, y, yaw]), _) => Pose2::unwrapped(x, y, yaw.to_radians()),
+                (None, Some(e)) => Pose2::view_of(&e.goal),
                 (None, None) => return Err(InputError(
                     "say what to render: --pose X,Y,YAW, --episode ID (its goal image) or --map"
                         .into(),

@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
-use wmnav_renderer::{CameraConfig, RenderError, Renderer, RgbImage, SensorNoise, ViewPose};
+use wmnav_renderer::{CameraConfig, RenderError, Renderer, RgbImage, SensorNoise};
 use wmnav_scenes::{shortest_path, Episode, OccupancyGrid, Scene};
 use wmnav_sim::{Pose2, SimConfig, SimWorld};
 
@@ -157,7 +157,7 @@ pub fn run_lockstep<E: From<RenderError>>(
         if eps.is_empty() {
             return Ok(());
         }
-        let views: Vec<ViewPose> = eps
+        let views: Vec<Pose2> = eps
             .iter()
             .filter(|ep| ep.renders())
             .map(|ep| ep.view().expect("running episodes have a view"))
@@ -327,11 +327,8 @@ impl<'a> EpisodeStepper<'a> {
     }
 
     /// The pose to render this step's view from; None once the episode has ended.
-    pub fn view(&self) -> Option<ViewPose> {
-        (!self.finished).then(|| {
-            let p = self.sim.pose();
-            ViewPose::new(p.x, p.y, p.yaw)
-        })
+    pub fn view(&self) -> Option<Pose2> {
+        (!self.finished).then(|| self.sim.pose())
     }
 
     /// Takes this step's rendered view (sensor noise is added here) and the odometry.
@@ -448,10 +445,8 @@ impl<'a> EpisodeStepper<'a> {
         let last = self.sim.pose();
         if self.keep_frames {
             let t = Instant::now();
-            self.frames.push(renderer.render_view(
-                ViewPose::new(last.x, last.y, last.yaw),
-                &self.settings.camera,
-            )?);
+            self.frames
+                .push(renderer.render_view(last, &self.settings.camera)?);
             self.render_s += t.elapsed().as_secs_f64();
         }
         let (start, goal, end) = (self.start, self.goal, self.end);

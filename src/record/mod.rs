@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::se2::relative_action;
-use wmnav_renderer::{CameraConfig, Renderer, RendererConfig, ViewPose};
+use wmnav_renderer::{CameraConfig, Renderer, RendererConfig};
 use wmnav_scenes::generate::{generate, GenConfig};
 use wmnav_scenes::{OccupancyGrid, Scene, SceneKind};
 use wmnav_sim::{SimConfig, SimWorld};
@@ -305,11 +305,7 @@ fn record_trajectory(
         collisions.push(report.collided);
     }
     // The policy is privileged: it needs no frames, so all poses render in batches.
-    let views: Vec<ViewPose> = poses
-        .iter()
-        .map(|p| ViewPose::new(p.x, p.y, p.yaw))
-        .collect();
-    let images = renderer.render_views(&views, &cfg.camera)?;
+    let images = renderer.render_views(&poses, &cfg.camera)?;
     let mut frames = Vec::with_capacity(images.len() * images[0].data.len());
     for img in &images {
         frames.extend_from_slice(&img.data);
