@@ -11,7 +11,7 @@ use wmnav::record::{record, Dataset, RecordConfig, RecordKind};
 use wmnav::renderer::{Renderer, RendererConfig};
 use wmnav::scenes::Pose2;
 use wmnav_planner::encoder::load_encoder;
-use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};

@@ -198,9 +198,9 @@ fn bad_input_is_named() {
 fn a_trained_model_uses_its_actions() {
     use candle_core::Device;
     use wmnav::train::FeatureWindows;
+    use wmnav_planner::nn::AdamWConfig;
     use wmnav_planner::wm::config::{ActionNorm, PredictorConfig, PredictorKind};
     use wmnav_planner::wm::diagnostics::diagnose;
-    use wmnav_planner::wm::optim::AdamWConfig;
     use wmnav_planner::wm::recipe::{Preset, Recipe};
     use wmnav_planner::wm::trainer::{Trainer, TrainerState};
 

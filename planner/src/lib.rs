@@ -39,6 +39,7 @@ pub mod dino;
 pub mod encoder;
 pub mod latent_planner;
 pub mod metrics;
+pub mod nn;
 pub mod reach;
 pub mod se2;
 pub mod unicycle_prior;

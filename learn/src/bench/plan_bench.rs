@@ -12,7 +12,7 @@ use serde::Serialize;
 use wmnav_planner::latent_planner::{
     plan_lockstep, InferencePath, LatentPlanner, PlanJob, WorldModel,
 };
-use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::packed_linear::kernel_isa;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState};

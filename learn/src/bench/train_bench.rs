@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use serde::Serialize;
-use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::recipe::{schedule, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::PredictorKind;

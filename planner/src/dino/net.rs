@@ -11,8 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::config::{DinoConfig, HeadInput};
-use crate::encoder::resize_positions;
-use crate::wm::adaln_vit::{attend, lin, plain_layer_norm, split_qkv};
+use crate::nn::{layer_norm, lin, position_resize_matrix, VitBlock};
 use candle_nn::Linear;
 
 /// The names and shapes of every trained tensor; backbone names as Meta's
@@ -88,15 +87,6 @@ pub fn initial_weights(
     Ok(out)
 }
 
-struct Block {
-    norm1: (Tensor, Tensor),
-    qkv: Linear,
-    proj: Linear,
-    norm2: (Tensor, Tensor),
-    fc1: Linear,
-    fc2: Linear,
-}
-
 /// Student or teacher: backbone plus head over one set of tensors.
 pub struct DinoNet {
     dim: usize,
@@ -107,16 +97,12 @@ pub struct DinoNet {
     pos: Tensor,
     patch_w: Tensor,
     patch_b: Tensor,
-    blocks: Vec<Block>,
+    blocks: Vec<VitBlock>,
     norm: (Tensor, Tensor),
     head: [Linear; 3],
     last_v: Tensor,
     /// Per smaller grid side, the bicubic map from the trained position grid `[g * g, G * G]`.
     resize: HashMap<usize, Tensor>,
-}
-
-fn layer_norm(x: &Tensor, (w, b): &(Tensor, Tensor)) -> Result<Tensor> {
-    plain_layer_norm(x)?.broadcast_mul(w)?.broadcast_add(b)
 }
 
 /// Row-wise l2 normalisation (eps 1e-12 on the norm, as `F.normalize`).
@@ -149,28 +135,13 @@ impl DinoNet {
         let grid = cfg.crops.global_size / p;
         let patch_w = get("patch_embed.proj.weight")?;
         let device = patch_w.device().clone();
-        let mut blocks = Vec::new();
-        for i in 0..cfg.backbone.depth {
-            let k = |s: &str| format!("blocks.{i}.{s}");
-            blocks.push(Block {
-                norm1: pair(&k("norm1"))?,
-                qkv: dense(&k("attn.qkv"))?,
-                proj: dense(&k("attn.proj"))?,
-                norm2: pair(&k("norm2"))?,
-                fc1: dense(&k("mlp.fc1"))?,
-                fc2: dense(&k("mlp.fc2"))?,
-            });
-        }
+        let blocks = (0..cfg.backbone.depth)
+            .map(|i| VitBlock::load(&get, i, false))
+            .collect::<Result<Vec<_>>>()?;
         let mut resize = HashMap::new();
         for &g in grids.iter().filter(|&&g| g != grid) {
-            // resize_positions is linear: resizing the identity gives its matrix.
-            let n = grid * grid;
-            let mut eye = vec![0f32; n * n];
-            for i in 0..n {
-                eye[i * n + i] = 1.0;
-            }
-            let m = resize_positions(&eye, grid, n, (g, g));
-            resize.insert(g, Tensor::from_vec(m, (g * g, n), &device)?);
+            let m = position_resize_matrix(grid, g);
+            resize.insert(g, Tensor::from_vec(m, (g * g, grid * grid), &device)?);
         }
         Ok(DinoNet {
             head_input: cfg.head_input,
@@ -212,12 +183,7 @@ impl DinoNet {
         let cls = self.cls.broadcast_add(&cls_pos)?.broadcast_as((b, 1, d))?;
         let mut x = Tensor::cat(&[&cls, &x.broadcast_add(&patch_pos)?], 1)?;
         for blk in &self.blocks {
-            let h = layer_norm(&x, &blk.norm1)?;
-            let (q, k, v) = split_qkv(&blk.qkv, &h, self.heads, None, false)?;
-            let y = attend(&q, &k, &v, None, false)?;
-            x = (x + lin(&blk.proj, &y)?)?;
-            let h = layer_norm(&x, &blk.norm2)?;
-            x = (&x + lin(&blk.fc2, &lin(&blk.fc1, &h)?.gelu_erf()?)?)?;
+            x = blk.forward(&x, self.heads)?;
         }
         layer_norm(&x, &self.norm)
     }

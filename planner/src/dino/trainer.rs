@@ -20,7 +20,7 @@ use super::config::{Centering, DinoConfig};
 use super::loss::{dino_loss, ema, entropies, sinkhorn_probs, teacher_probs, update_center};
 use super::net::{initial_weights, DinoNet};
 use crate::encoder::{patchify, ImageBatch};
-use crate::wm::optim::{AdamW, AdamWConfig};
+use crate::nn::{AdamW, AdamWConfig};
 
 /// Frames to train on (RGB8, all of one size).
 pub trait FrameSource {

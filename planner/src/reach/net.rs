@@ -9,21 +9,9 @@
 use std::collections::HashMap;
 
 use candle_core::{Result, Tensor};
-use candle_nn::Linear;
 
-use crate::encoder::{normalise_features, resize_positions, VitConfig};
-use crate::wm::adaln_vit::{attend, lin, plain_layer_norm, split_qkv};
-
-struct Block {
-    norm1: (Tensor, Tensor),
-    qkv: Linear,
-    proj: Linear,
-    ls1: Tensor,
-    norm2: (Tensor, Tensor),
-    fc1: Linear,
-    fc2: Linear,
-    ls2: Tensor,
-}
+use crate::encoder::{normalise_features, VitConfig};
+use crate::nn::{layer_norm, position_resize_matrix, VitBlock};
 
 /// The network over one set of tensors.
 pub struct ReachNet {
@@ -32,15 +20,11 @@ pub struct ReachNet {
     pos: Tensor,
     patch_w: Tensor,
     patch_b: Tensor,
-    blocks: Vec<Block>,
+    blocks: Vec<VitBlock>,
     norm: (Tensor, Tensor),
     /// The linear map `VitEncoder` applies to the patch positions
     /// (`resize_positions` at the trained grid), as a matrix `[N, N]`.
     resize: Tensor,
-}
-
-fn layer_norm(x: &Tensor, (w, b): &(Tensor, Tensor)) -> Result<Tensor> {
-    plain_layer_norm(x)?.broadcast_mul(w)?.broadcast_add(b)
 }
 
 impl ReachNet {
@@ -54,33 +38,13 @@ impl ReachNet {
         let pair = |k: &str| -> Result<(Tensor, Tensor)> {
             Ok((get(&format!("{k}.weight"))?, get(&format!("{k}.bias"))?))
         };
-        let dense = |k: &str| -> Result<Linear> {
-            let (w, b) = pair(k)?;
-            Ok(Linear::new(w, Some(b)))
-        };
         let (d, p) = (cfg.dim, cfg.patch);
-        let mut blocks = Vec::new();
-        for i in 0..cfg.depth {
-            let k = |s: &str| format!("blocks.{i}.{s}");
-            blocks.push(Block {
-                norm1: pair(&k("norm1"))?,
-                qkv: dense(&k("attn.qkv"))?,
-                proj: dense(&k("attn.proj"))?,
-                ls1: get(&k("ls1.gamma"))?,
-                norm2: pair(&k("norm2"))?,
-                fc1: dense(&k("mlp.fc1"))?,
-                fc2: dense(&k("mlp.fc2"))?,
-                ls2: get(&k("ls2.gamma"))?,
-            });
-        }
-        // resize_positions is linear: resizing the identity gives its matrix.
+        let blocks = (0..cfg.depth)
+            .map(|i| VitBlock::load(&get, i, true))
+            .collect::<Result<Vec<_>>>()?;
         let g = cfg.pos_grid;
         let n = g * g;
-        let mut eye = vec![0f32; n * n];
-        for i in 0..n {
-            eye[i * n + i] = 1.0;
-        }
-        let m = resize_positions(&eye, g, n, (g, g));
+        let m = position_resize_matrix(g, g);
         let resize = Tensor::from_vec(m, (n, n), get("cls_token")?.device())?;
         Ok(ReachNet {
             resize,
@@ -116,13 +80,7 @@ impl ReachNet {
         let patch_pos = self.resize.matmul(&self.pos.narrow(0, 1, g * g)?)?;
         let mut x = Tensor::cat(&[&cls, &x.broadcast_add(&patch_pos)?], 1)?;
         for blk in &self.blocks {
-            let h = layer_norm(&x, &blk.norm1)?;
-            let (q, k, v) = split_qkv(&blk.qkv, &h, self.cfg.heads, None, false)?;
-            let y = attend(&q, &k, &v, None, false)?;
-            x = (&x + lin(&blk.proj, &y)?.broadcast_mul(&blk.ls1)?)?;
-            let h = layer_norm(&x, &blk.norm2)?;
-            let m = lin(&blk.fc2, &lin(&blk.fc1, &h)?.gelu_erf()?)?;
-            x = (&x + m.broadcast_mul(&blk.ls2)?)?;
+            x = blk.forward(&x, self.cfg.heads)?;
         }
         let x = layer_norm(&x, &self.norm)?;
         normalise_features(&x.narrow(1, 1, g * g)?)

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::loss::{pairwise_cost, reach_loss, reach_target, ReachTarget};
 use super::net::ReachNet;
 use crate::encoder::{patchify, ImageBatch, VitConfig, VitEncoder};
-use crate::wm::optim::{AdamW, AdamWConfig};
+use crate::nn::{AdamW, AdamWConfig};
 
 /// Settings of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -5,9 +5,10 @@
 use candle_core::{DType, Result, Tensor};
 use candle_nn::{linear, Linear, VarBuilder};
 
-use super::adaln_vit::{frame_causal_mask, lin, plain_layer_norm, self_attention};
+use super::adaln_vit::frame_causal_mask;
 use super::config::PredictorConfig;
 use super::Predictor;
+use crate::nn::{lin, plain_layer_norm, self_attention};
 
 struct Block {
     qkv: Linear,

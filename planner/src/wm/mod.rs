@@ -8,11 +8,9 @@ pub mod diagnostics;
 pub mod dinowm;
 pub mod fast_adaln;
 pub mod losses;
-pub mod optim;
 pub mod packed_linear;
 pub mod perturb;
 pub mod recipe;
-mod rope;
 pub mod trainer;
 
 use candle_core::{Result, Tensor};

@@ -13,10 +13,10 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss, steps_loss};
-use super::optim::{AdamW, AdamWConfig};
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
 use super::Predictor;
+use crate::nn::{AdamW, AdamWConfig};
 use crate::se2::Action;
 
 /// A batch of training windows.
