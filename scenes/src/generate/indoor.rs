@@ -184,7 +184,19 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         0,
     );
 
-    // Materials: one wall material per room, a floor, a ceiling, carpets, furniture, posters.
+    // Every step draws from the one RNG in this order, so a seed writes the
+    // same bytes as before the steps were split out.
+    add_materials(&mut rng, &mut scene, &mut plan);
+    let doors = place_partition_walls(&mut rng, &mut scene, &plan);
+    place_perimeter_walls(&mut scene, &plan, w, h);
+    place_carpets(&mut rng, &mut scene, &plan);
+    place_furniture(&mut scene, &plan, &doors, cfg.density, &mut rng);
+    place_posters(&mut scene, &plan, &doors, &mut rng);
+    scene
+}
+
+/// One wall material per room, a floor, a ceiling and four furniture materials.
+fn add_materials(rng: &mut ChaCha8Rng, scene: &mut Scene, plan: &mut Plan) {
     let wall_patterns = [
         Pattern::Solid,
         Pattern::Stripes,
@@ -196,7 +208,7 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         let name = format!("wall_{i}");
         scene.materials.insert(
             name.clone(),
-            distinct(&mut rng, i, (0.25, 0.6), (0.55, 0.9), &wall_patterns),
+            distinct(rng, i, (0.25, 0.6), (0.55, 0.9), &wall_patterns),
         );
         room.material = name;
     }
@@ -217,11 +229,14 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
     for i in 0..4 {
         scene.materials.insert(
             format!("furniture_{i}"),
-            distinct(&mut rng, i + 3, (0.2, 0.5), (0.3, 0.7), &furniture_patterns),
+            distinct(rng, i + 3, (0.2, 0.5), (0.3, 0.7), &furniture_patterns),
         );
     }
+}
 
-    // Partition walls with doorways.
+/// The walls between rooms, each shared boundary with at least one doorway;
+/// returns the doorway centres.
+fn place_partition_walls(rng: &mut ChaCha8Rng, scene: &mut Scene, plan: &Plan) -> Vec<[f64; 2]> {
     let mut doors: Vec<[f64; 2]> = Vec::new();
     for split in &plan.splits {
         let mut intervals = Vec::new();
@@ -313,8 +328,11 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             }
         }
     }
+    doors
+}
 
-    // Perimeter walls, counter-clockwise so their left face looks inside.
+/// The outer walls, counter-clockwise so their left face looks inside.
+fn place_perimeter_walls(scene: &mut Scene, plan: &Plan, w: f64, h: f64) {
     for room in &plan.rooms {
         let r = room.rect;
         let m = &room.material;
@@ -341,8 +359,10 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             edge([0.0, r.y1], [0.0, r.y0]);
         }
     }
+}
 
-    // Carpets in some rooms.
+/// Carpets in some of the rooms (not corridors).
+fn place_carpets(rng: &mut ChaCha8Rng, scene: &mut Scene, plan: &Plan) {
     for (i, room) in plan.rooms.iter().enumerate() {
         if room.corridor || !rng.random_bool(0.4) {
             continue;
@@ -371,10 +391,6 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             material: name,
         });
     }
-
-    place_furniture(&mut scene, &plan, &doors, cfg.density, &mut rng);
-    place_posters(&mut scene, &plan, &doors, &mut rng);
-    scene
 }
 
 /// Furniture kinds: (size x, size y, height).

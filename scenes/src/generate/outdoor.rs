@@ -51,6 +51,42 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         "Generated outdoor ground (seed {}, density {}).",
         cfg.seed, cfg.density
     );
+    // Every step draws from the one RNG in this order, so a seed writes the
+    // same bytes as before the steps were split out.
+    place_lighting(&mut rng, &mut scene);
+    add_materials(&mut rng, &mut scene);
+    place_perimeter_fence(&mut scene, w, h);
+    let walks = place_walkways(&mut rng, &mut scene, w, h);
+    let mut conn = Connectivity::new(&scene);
+    let area = w * h;
+    place_buildings(
+        &mut rng,
+        &mut scene,
+        &walks,
+        &mut conn,
+        cfg.density * area / 150.0,
+    );
+    place_trees(
+        &mut rng,
+        &mut scene,
+        &walks,
+        &mut conn,
+        cfg.density * area / 30.0,
+    );
+    place_benches(&mut rng, &mut scene, &walks, &mut conn, cfg.density);
+    place_signs(&mut rng, &mut scene, &walks);
+    place_fences(
+        &mut rng,
+        &mut scene,
+        &walks,
+        &mut conn,
+        cfg.density * area / 300.0,
+    );
+    scene
+}
+
+/// The sun's direction and the sky's colour.
+fn place_lighting(rng: &mut ChaCha8Rng, scene: &mut Scene) {
     let sun_az: f64 = rng.random_range(0.0..std::f64::consts::TAU);
     scene.lighting.sun_direction = [cm(sun_az.cos() * 0.6), cm(sun_az.sin() * 0.6), 0.8];
     scene.lighting.sky_zenith = hsv(
@@ -58,7 +94,11 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         rng.random_range(0.4..0.65),
         0.8,
     );
+}
 
+/// Grass, paths, plaza, fence, bark, benches, three leaf greens and five
+/// building materials.
+fn add_materials(rng: &mut ChaCha8Rng, scene: &mut Scene) {
     scene.materials.insert(
         "floor".into(),
         Material::patterned(
@@ -134,11 +174,13 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
     for i in 0..5 {
         scene.materials.insert(
             format!("building_{i}"),
-            distinct(&mut rng, i, (0.15, 0.55), (0.5, 0.85), &building_patterns),
+            distinct(rng, i, (0.15, 0.55), (0.5, 0.85), &building_patterns),
         );
     }
+}
 
-    // Perimeter fence, counter-clockwise.
+/// The fence around the ground, counter-clockwise.
+fn place_perimeter_fence(scene: &mut Scene, w: f64, h: f64) {
     let corners = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]];
     for i in 0..4 {
         scene.walls.push(Wall {
@@ -150,8 +192,26 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             back_material: None,
         });
     }
+}
 
-    // Paths: two or three straight strips crossing the ground, and a plaza where they meet.
+/// The paths and the plaza where they meet: what obstacles keep clear of.
+struct Walkways {
+    strips: Vec<Strip>,
+    hub: [f64; 2],
+    plaza: Shape,
+    size: [f64; 2],
+}
+
+impl Walkways {
+    /// Whether `s` grown by `margin` touches a path or the plaza.
+    fn near(&self, s: &Shape, margin: f64) -> bool {
+        let grown = grow(s, margin);
+        self.strips.iter().any(|p| p.shape().intersects(&grown)) || self.plaza.intersects(&grown)
+    }
+}
+
+/// Two or three straight strips crossing the ground, and a plaza where they meet.
+fn place_walkways(rng: &mut ChaCha8Rng, scene: &mut Scene, w: f64, h: f64) -> Walkways {
     let mut strips = Vec::new();
     let hub = [
         cm(rng.random_range(0.35 * w..0.65 * w)),
@@ -209,31 +269,56 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         half: [pr, pr],
         yaw: 0.0,
     };
-    let on_walkway = |s: &Shape, margin: f64| -> bool {
-        let grown = grow(s, margin);
-        strips.iter().any(|p| p.shape().intersects(&grown)) || plaza.intersects(&grown)
-    };
+    Walkways {
+        strips,
+        hub,
+        plaza,
+        size: [w, h],
+    }
+}
 
-    let occ = OccupancyConfig {
-        resolution: 0.2,
-        inflation: 0.45,
-    };
-    let mut stray = stray_free_cells(&scene, &occ);
-    let area = w * h;
-    let mut try_add = |scene: &mut Scene, add: &dyn Fn(&mut Scene)| -> bool {
+/// Keeps the free ground connected: an addition that cuts off part of it
+/// (more than 5 stray free cells) is refused.
+struct Connectivity {
+    occ: OccupancyConfig,
+    stray: usize,
+}
+
+impl Connectivity {
+    fn new(scene: &Scene) -> Self {
+        let occ = OccupancyConfig {
+            resolution: 0.2,
+            inflation: 0.45,
+        };
+        let stray = stray_free_cells(scene, &occ);
+        Connectivity { occ, stray }
+    }
+
+    /// Applies `add`; false if it cut off part of the ground (the caller undoes it).
+    fn try_add(&mut self, scene: &mut Scene, add: &dyn Fn(&mut Scene)) -> bool {
         add(scene);
-        let now = stray_free_cells(scene, &occ);
-        if now > stray + 5 {
-            // It cut off part of the ground: undo by restoring the counts.
+        let now = stray_free_cells(scene, &self.occ);
+        if now > self.stray + 5 {
             false
         } else {
-            stray = now;
+            self.stray = now;
             true
         }
-    };
+    }
+}
 
-    // Buildings.
-    let n_buildings = (cfg.density * area / 150.0).round() as usize;
+/// About `target` buildings off the walkways, each with a mural on the face
+/// looking at the hub.
+fn place_buildings(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Scene,
+    walks: &Walkways,
+    conn: &mut Connectivity,
+    target: f64,
+) {
+    let [w, h] = walks.size;
+    let hub = walks.hub;
+    let n_buildings = target.round() as usize;
     let mut placed = 0;
     for _ in 0..n_buildings * 10 {
         if placed >= n_buildings {
@@ -252,7 +337,7 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             half: [size[0] / 2.0, size[1] / 2.0],
             yaw: 0.0,
         };
-        if on_walkway(&shape, 1.0) || overlaps_any(&scene, &shape, 2.0) {
+        if walks.near(&shape, 1.0) || overlaps_any(scene, &shape, 2.0) {
             continue;
         }
         let b = BoxObstacle {
@@ -263,7 +348,7 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             material: format!("building_{}", rng.random_range(0..5)),
         };
         let snapshot = scene.boxes.len();
-        if try_add(&mut scene, &|s| s.boxes.push(b.clone())) {
+        if conn.try_add(scene, &|s| s.boxes.push(b.clone())) {
             placed += 1;
             // A mural on the building face looking at the hub.
             let face = if (hub[0] - c[0]).abs() * size[1] > (hub[1] - c[1]).abs() * size[0] {
@@ -300,9 +385,18 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             scene.boxes.truncate(snapshot);
         }
     }
+}
 
-    // Trees.
-    let n_trees = (cfg.density * area / 30.0).round() as usize;
+/// About `target` trees (trunk and crown) off the walkways.
+fn place_trees(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Scene,
+    walks: &Walkways,
+    conn: &mut Connectivity,
+    target: f64,
+) {
+    let [w, h] = walks.size;
+    let n_trees = target.round() as usize;
     for _ in 0..n_trees * 4 {
         if scene.cylinders.len() >= n_trees {
             break;
@@ -313,7 +407,7 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
         ];
         let radius = cm(rng.random_range(0.15..0.35));
         let shape = Shape::Circle { center: c, radius };
-        if on_walkway(&shape, 0.6) || overlaps_any(&scene, &shape, 1.2) {
+        if walks.near(&shape, 0.6) || overlaps_any(scene, &shape, 1.2) {
             continue;
         }
         let t = Cylinder {
@@ -328,13 +422,23 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             }),
         };
         let n = scene.cylinders.len();
-        if !try_add(&mut scene, &|s| s.cylinders.push(t.clone())) {
+        if !conn.try_add(scene, &|s| s.cylinders.push(t.clone())) {
             scene.cylinders.truncate(n);
         }
     }
+}
 
-    // Benches beside the paths, and signs.
-    let n_benches = (cfg.density * strips.len() as f64 * 3.0).round() as usize;
+/// Benches beside the paths, about three per path at density 1.
+fn place_benches(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Scene,
+    walks: &Walkways,
+    conn: &mut Connectivity,
+    density: f64,
+) {
+    let [w, h] = walks.size;
+    let strips = &walks.strips;
+    let n_benches = (density * strips.len() as f64 * 3.0).round() as usize;
     let mut benches = 0;
     for _ in 0..n_benches * 6 {
         if benches >= n_benches {
@@ -365,19 +469,23 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             yaw: yaw.to_radians(),
         };
         if !shape.inside_rect([1.0, 1.0], [w - 1.0, h - 1.0])
-            || overlaps_any(&scene, &shape, 1.0)
-            || on_walkway(&shape, 0.05)
+            || overlaps_any(scene, &shape, 1.0)
+            || walks.near(&shape, 0.05)
         {
             continue;
         }
         let k = scene.boxes.len();
-        if try_add(&mut scene, &|s| s.boxes.push(b.clone())) {
+        if conn.try_add(scene, &|s| s.boxes.push(b.clone())) {
             benches += 1;
         } else {
             scene.boxes.truncate(k);
         }
     }
-    for (k, s) in strips.iter().enumerate() {
+}
+
+/// A sign beside each path of at least 6 m, facing back towards the hub.
+fn place_signs(rng: &mut ChaCha8Rng, scene: &mut Scene, walks: &Walkways) {
+    for (k, s) in walks.strips.iter().enumerate() {
         let d = [s.b[0] - s.a[0], s.b[1] - s.a[1]];
         let len = d[0].hypot(d[1]);
         if len < 6.0 {
@@ -411,9 +519,18 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             material: name,
         });
     }
+}
 
-    // A few interior fence runs.
-    let n_fences = (cfg.density * area / 300.0).round() as usize;
+/// About `target` interior fence runs, axis-aligned, off the walkways.
+fn place_fences(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Scene,
+    walks: &Walkways,
+    conn: &mut Connectivity,
+    target: f64,
+) {
+    let [w, h] = walks.size;
+    let n_fences = target.round() as usize;
     for _ in 0..n_fences * 6 {
         if scene.walls.len() >= 4 + n_fences {
             break;
@@ -442,17 +559,16 @@ pub(super) fn generate(cfg: &GenConfig) -> Scene {
             yaw: ang.to_radians(),
         };
         if !shape.inside_rect([2.0, 2.0], [w - 2.0, h - 2.0])
-            || on_walkway(&shape, 0.5)
-            || overlaps_any(&scene, &shape, 1.5)
+            || walks.near(&shape, 0.5)
+            || overlaps_any(scene, &shape, 1.5)
         {
             continue;
         }
         let k = scene.walls.len();
-        if !try_add(&mut scene, &|s| s.walls.push(wall.clone())) {
+        if !conn.try_add(scene, &|s| s.walls.push(wall.clone())) {
             scene.walls.truncate(k);
         }
     }
-    scene
 }
 
 fn grow(s: &Shape, m: f64) -> Shape {
