@@ -497,3 +497,88 @@ fn the_guarded_executor_keeps_the_random_agent_off_obstacles() {
     assert!(blocked > 20, "only {blocked} blocked steps");
     assert!(direct_collisions > 0);
 }
+
+/// A user measure (Habitat-Lab style) runs with every episode of a suite
+/// and its value lands in results.jsonl; a run without measures writes no
+/// `measures` key, so the results format is unchanged for it.
+#[test]
+fn user_measures_run_with_every_episode_and_land_in_the_results() {
+    use wmnav::episode::{Measure, MeasureStart, StepOutcome};
+    use wmnav::eval::{evaluate_measured, EvalOptions};
+    use wmnav::suite::Suite;
+
+    #[derive(Default)]
+    struct Driven {
+        steps: u32,
+        metres: f64,
+        started: bool,
+    }
+    impl Measure for Driven {
+        fn name(&self) -> String {
+            "driven_m".into()
+        }
+        fn reset(&mut self, start: &MeasureStart<'_>) {
+            *self = Driven::default();
+            self.started = start.episode.id.starts_with("near");
+        }
+        fn update(&mut self, step: &StepOutcome<'_>) {
+            assert!(self.started, "reset before the first step");
+            self.steps += 1;
+            self.metres += step.driven;
+        }
+        fn value(&self) -> f64 {
+            self.metres
+        }
+    }
+    struct StepsSeen(u32);
+    impl Measure for StepsSeen {
+        fn name(&self) -> String {
+            "steps_seen".into()
+        }
+        fn reset(&mut self, _: &MeasureStart<'_>) {
+            self.0 = 0;
+        }
+        fn update(&mut self, _: &StepOutcome<'_>) {
+            self.0 += 1;
+        }
+        fn value(&self) -> f64 {
+            f64::from(self.0)
+        }
+    }
+
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let suite = Suite::load(&root.join("scenes/suites/near.toml")).unwrap();
+    let opts = |out: PathBuf| EvalOptions {
+        agent: AgentSpec::named("oracle"),
+        shard: "1/24".parse().unwrap(),
+        jobs: 1,
+        batch: 2,
+        out,
+        pictures: false,
+        progress: false,
+        rerun_stale: false,
+    };
+    let out = temp("measures");
+    let make = || Ok(make_agent(&AgentSpec::named("oracle"))?);
+    let run = evaluate_measured(&suite, &opts(out.clone()), &make, &|| {
+        vec![
+            Box::new(Driven::default()) as Box<dyn Measure>,
+            Box::new(StepsSeen(7)),
+        ]
+    })
+    .unwrap();
+    assert!(!run.results.is_empty());
+    for r in &run.results {
+        assert_eq!(r.measures["steps_seen"], f64::from(r.steps), "{r:?}");
+        assert!((r.measures["driven_m"] - r.path_length).abs() < 1e-9, "{r:?}");
+        assert!(r.path_length > 0.5, "the oracle drives to near goals: {r:?}");
+    }
+    let written = read_results(&out.join("results.jsonl")).unwrap();
+    assert_eq!(written[0].measures, run.results[0].measures);
+    let plain = temp("measures-none");
+    wmnav::eval::evaluate(&suite, &opts(plain.clone())).unwrap();
+    let text = std::fs::read_to_string(plain.join("results.jsonl")).unwrap();
+    assert!(!text.contains("\"measures\""), "{text}");
+    std::fs::remove_dir_all(out).ok();
+    std::fs::remove_dir_all(plain).ok();
+}

@@ -1,9 +1,11 @@
 //! One closed-loop episode: its settings, its per-step log and its scored result.
 
 mod failure;
+mod measures;
 mod runner;
 
 pub use failure::{classify, EpisodeEnd, FailureClass, StopTiming};
+pub use measures::{Measure, MeasureStart, StepOutcome, Tallies};
 pub use runner::{
     run_episode, run_lockstep, EpisodeRun, EpisodeSettings, EpisodeStepper, LockstepLane,
 };
@@ -81,6 +83,10 @@ pub struct EpisodeResult {
     /// When the agent said STOP, against the goal region.
     #[serde(default)]
     pub stop: StopTiming,
+    /// The values of the user measures the episode ran with, by name
+    /// (`episode::Measure`); absent when there were none.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub measures: std::collections::BTreeMap<String, f64>,
     /// Wall time of the episode, s (not part of the deterministic result).
     pub wall_time_s: f64,
     /// Time spent rendering, s.

@@ -17,6 +17,7 @@ use wmnav_renderer::{CameraConfig, RenderError, Renderer, RgbImage, SensorNoise}
 use wmnav_scenes::{shortest_path, Episode, OccupancyGrid, Scene};
 use wmnav_sim::{Pose2, SimConfig, SimWorld};
 
+use super::measures::{Measure, MeasureStart, StepOutcome, Tallies};
 use super::{classify, EndReason, EpisodeEnd, EpisodeResult, StepRecord, StopTiming};
 use crate::agent::{Agent, Decision, EpisodeStart, Observation, PrivilegedState};
 use crate::executor::{execute, ExecutorKind};
@@ -113,6 +114,8 @@ pub struct LockstepLane<'a> {
     pub agent: Box<dyn Agent>,
     /// Its per-run seed.
     pub seed: u64,
+    /// Its user measures (none for the built-in scoring only).
+    pub measures: Vec<Box<dyn Measure>>,
 }
 
 /// Runs episodes of one scene in lockstep, at most `batch` at a time: when
@@ -149,7 +152,8 @@ pub fn run_lockstep<E: From<RenderError>>(
                 settings,
                 lane.seed,
                 keep_frames,
-            )?;
+            )?
+            .with_measures(lane.measures);
             ids.push(i);
             agents.push(lane.agent);
             eps.push(ep);
@@ -231,13 +235,10 @@ pub struct EpisodeStepper<'a> {
     last_odometry: [f64; 3],
     steps: Vec<StepRecord>,
     trajectory: Vec<Pose2>,
-    collision_points: Vec<[f64; 2]>,
     frames: Vec<RgbImage>,
-    collisions: u32,
-    blocked_steps: u32,
-    path_length: f64,
+    tallies: Tallies,
+    measures: Vec<Box<dyn Measure>>,
     end: EndReason,
-    been_in_goal: bool,
     /// Seconds spent rendering this episode's views.
     pub render_s: f64,
     /// Seconds spent in its agent.
@@ -307,17 +308,30 @@ impl<'a> EpisodeStepper<'a> {
             odometry: None,
             steps: Vec::new(),
             trajectory: vec![start],
-            collision_points: Vec::new(),
             frames: Vec::new(),
-            collisions: 0,
-            blocked_steps: 0,
-            path_length: 0.0,
+            tallies: Tallies::default(),
+            measures: Vec::new(),
             end: EndReason::StepLimit,
-            been_in_goal: false,
             render_s,
             agent_s: 0.0,
             physics_s: 0.0,
         })
+    }
+
+    /// Adds user measures (reset now, updated after every step, read into
+    /// the result's `measures` map when the episode ends).
+    pub fn with_measures(mut self, measures: Vec<Box<dyn Measure>>) -> Self {
+        let start = MeasureStart {
+            scene: self.scene,
+            episode: self.episode,
+            start: self.start,
+            goal: self.goal,
+        };
+        for mut m in measures {
+            m.reset(&start);
+            self.measures.push(m);
+        }
+        self
     }
 
     /// Whether this episode's views are rendered (its agent reads frames,
@@ -380,23 +394,26 @@ impl<'a> EpisodeStepper<'a> {
         if self.keep_frames {
             self.frames.push(frame);
         }
-        if self.in_goal(&pose) {
-            self.been_in_goal = true;
-        }
+        let was_in_goal = self.in_goal(&pose);
         self.step += 1;
         let Decision::Plan(plan) = decision else {
-            self.steps.push(StepRecord {
-                step,
-                pose: [pose.x, pose.y, pose.yaw],
-                action: None,
-                plan_len: 0,
-                command: [0.0, 0.0],
-                fraction: 0.0,
-                blocked: false,
-                collided: false,
-                touched: Vec::new(),
-                distance_to_goal: pose.distance(&goal),
-            });
+            self.record(
+                StepRecord {
+                    step,
+                    pose: [pose.x, pose.y, pose.yaw],
+                    action: None,
+                    plan_len: 0,
+                    command: [0.0, 0.0],
+                    fraction: 0.0,
+                    blocked: false,
+                    collided: false,
+                    touched: Vec::new(),
+                    distance_to_goal: pose.distance(&goal),
+                },
+                pose,
+                0.0,
+                was_in_goal,
+            );
             self.end = EndReason::Stop;
             self.finished = true;
             return;
@@ -406,25 +423,24 @@ impl<'a> EpisodeStepper<'a> {
         let exec = execute(self.settings.executor, &self.sim, &action);
         let report = self.sim.step(exec.command);
         self.physics_s += t.elapsed().as_secs_f64();
-        self.path_length += report.distance;
-        self.blocked_steps += exec.blocked as u32;
-        if report.collided {
-            self.collisions += 1;
-            self.collision_points.push(report.pose.xy());
-        }
         self.trajectory.push(report.pose);
-        self.steps.push(StepRecord {
-            step,
-            pose: [pose.x, pose.y, pose.yaw],
-            action: Some(action.to_array()),
-            plan_len: plan.len(),
-            command: [exec.command.v, exec.command.omega],
-            fraction: exec.fraction,
-            blocked: exec.blocked,
-            collided: report.collided,
-            touched: report.touched.clone(),
-            distance_to_goal: report.pose.distance(&goal),
-        });
+        self.record(
+            StepRecord {
+                step,
+                pose: [pose.x, pose.y, pose.yaw],
+                action: Some(action.to_array()),
+                plan_len: plan.len(),
+                command: [exec.command.v, exec.command.omega],
+                fraction: exec.fraction,
+                blocked: exec.blocked,
+                collided: report.collided,
+                touched: report.touched.clone(),
+                distance_to_goal: report.pose.distance(&goal),
+            },
+            report.pose,
+            report.distance,
+            was_in_goal,
+        );
         if report.collided && task.end_on_collision {
             self.end = EndReason::Collision;
             self.finished = true;
@@ -434,6 +450,21 @@ impl<'a> EpisodeStepper<'a> {
         } else if self.step >= self.limit {
             self.finished = true;
         }
+    }
+
+    /// Logs a step and updates the tallies and the measures.
+    fn record(&mut self, record: StepRecord, pose: Pose2, driven: f64, was_in_goal: bool) {
+        let outcome = StepOutcome {
+            record: &record,
+            pose,
+            driven,
+            was_in_goal,
+        };
+        self.tallies.update(&outcome);
+        for m in &mut self.measures {
+            m.update(&outcome);
+        }
+        self.steps.push(record);
     }
 
     /// Scores the ended episode (rendering its final frame when frames are kept).
@@ -449,69 +480,76 @@ impl<'a> EpisodeStepper<'a> {
                 .push(renderer.render_view(last, &self.settings.camera)?);
             self.render_s += t.elapsed().as_secs_f64();
         }
-        let (start, goal, end) = (self.start, self.goal, self.end);
-        let grid = self.grid;
-        let geodesic = |p: [f64; 2]| {
-            shortest_path(grid, p, goal.xy())
-                .map(|g| g.length)
-                .unwrap_or_else(|_| (p[0] - goal.x).hypot(p[1] - goal.y))
-        };
-        let shortest = geodesic(start.xy());
-        let in_goal = self.in_goal(&last);
-        let success =
-            in_goal && self.collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
-        let stop = match end {
-            EndReason::Stop if in_goal => StopTiming::InGoal,
-            EndReason::Stop if self.been_in_goal => StopTiming::Late,
-            EndReason::Stop => StopTiming::Early,
-            _ => StopTiming::Never,
-        };
-        let failure = (!success).then(|| {
-            classify(
-                &EpisodeEnd {
-                    end,
-                    start: [start.x, start.y, start.yaw],
-                    last: [last.x, last.y, last.yaw],
-                    goal: [goal.x, goal.y, goal.yaw],
-                    blocked_steps: self.blocked_steps,
-                },
-                &self.steps,
-                &self.scene.task,
-            )
-        });
-        let result = EpisodeResult {
-            scene: self.scene.name.clone(),
-            episode: self.episode.id.clone(),
-            tier: self.episode.tier,
-            seed: self.seed,
-            agent: agent.name(),
-            privileged: self.privileged,
-            executor: self.settings.executor,
-            success,
-            spl: spl(success, shortest, self.path_length),
-            soft_spl: soft_spl(shortest, geodesic(last.xy()), shortest, self.path_length),
-            collisions: self.collisions,
-            steps: self.steps.len() as u32,
-            path_length: self.path_length,
-            geodesic_distance: shortest,
-            final_distance: last.distance(&goal),
-            final_heading_error_deg: last.heading_error(&goal).to_degrees(),
-            blocked_steps: self.blocked_steps,
-            end_reason: end,
-            failure,
-            stop,
-            wall_time_s: self.t0.elapsed().as_secs_f64(),
-            render_s: self.render_s,
-            agent_s: self.agent_s,
-            physics_s: self.physics_s,
-        };
+        let result = score(&self, agent, last);
         Ok(EpisodeRun {
             result,
             steps: self.steps,
             trajectory: self.trajectory,
-            collision_points: self.collision_points,
+            collision_points: self.tallies.collision_points,
             goal_image: self.goal_image,
             frames: self.frames,
         })
+    }
+}
+
+/// The scored result of an ended episode: success, SPL and SoftSPL on the
+/// geodesic distances, the STOP timing and the failure class from the log.
+fn score(ep: &EpisodeStepper<'_>, agent: &dyn Agent, last: Pose2) -> EpisodeResult {
+    let (start, goal, end) = (ep.start, ep.goal, ep.end);
+    let t = &ep.tallies;
+    let geodesic = |p: [f64; 2]| {
+        shortest_path(ep.grid, p, goal.xy())
+            .map(|g| g.length)
+            .unwrap_or_else(|_| (p[0] - goal.x).hypot(p[1] - goal.y))
+    };
+    let shortest = geodesic(start.xy());
+    let in_goal = ep.in_goal(&last);
+    let success =
+        in_goal && t.collisions == 0 && matches!(end, EndReason::Success | EndReason::Stop);
+    let stop = match end {
+        EndReason::Stop if in_goal => StopTiming::InGoal,
+        EndReason::Stop if t.been_in_goal => StopTiming::Late,
+        EndReason::Stop => StopTiming::Early,
+        _ => StopTiming::Never,
+    };
+    let failure = (!success).then(|| {
+        classify(
+            &EpisodeEnd {
+                end,
+                start: [start.x, start.y, start.yaw],
+                last: [last.x, last.y, last.yaw],
+                goal: [goal.x, goal.y, goal.yaw],
+                blocked_steps: t.blocked_steps,
+            },
+            &ep.steps,
+            &ep.scene.task,
+        )
+    });
+    EpisodeResult {
+        scene: ep.scene.name.clone(),
+        episode: ep.episode.id.clone(),
+        tier: ep.episode.tier,
+        seed: ep.seed,
+        agent: agent.name(),
+        privileged: ep.privileged,
+        executor: ep.settings.executor,
+        success,
+        spl: spl(success, shortest, t.path_length),
+        soft_spl: soft_spl(shortest, geodesic(last.xy()), shortest, t.path_length),
+        collisions: t.collisions,
+        steps: ep.steps.len() as u32,
+        path_length: t.path_length,
+        geodesic_distance: shortest,
+        final_distance: last.distance(&goal),
+        final_heading_error_deg: last.heading_error(&goal).to_degrees(),
+        blocked_steps: t.blocked_steps,
+        end_reason: end,
+        failure,
+        stop,
+        measures: ep.measures.iter().map(|m| (m.name(), m.value())).collect(),
+        wall_time_s: ep.t0.elapsed().as_secs_f64(),
+        render_s: ep.render_s,
+        agent_s: ep.agent_s,
+        physics_s: ep.physics_s,
     }
 }

@@ -303,6 +303,9 @@ fn write_pictures(
 /// Builds a fresh agent for each episode.
 pub type AgentFactory<'a> = dyn Fn() -> anyhow::Result<Box<dyn Agent>> + Sync + 'a;
 
+/// Builds the user measures of each episode (`episode::Measure`).
+pub type MeasureFactory<'a> = dyn Fn() -> Vec<Box<dyn crate::episode::Measure>> + Sync + 'a;
+
 /// The default lockstep batch (`--batch`): eight episodes per step, about
 /// where batched rendering and planning stop gaining (docs/benchmarks.md).
 pub const DEFAULT_BATCH: usize = 8;
@@ -342,6 +345,7 @@ fn run_unit(
     worker: &mut Worker,
     suite: &Suite,
     make: &AgentFactory<'_>,
+    measures: &MeasureFactory<'_>,
     unit: &[RunKey],
     opts: &EvalOptions,
     done: &mut dyn FnMut(EpisodeRun) -> anyhow::Result<()>,
@@ -363,6 +367,7 @@ fn run_unit(
                     .episode(&key.episode)
                     .expect("run keys name existing episodes"),
                 agent: make()?,
+                measures: measures(),
                 seed: run_seed(&key.scene, &key.episode, key.seed),
             })
         })
@@ -411,6 +416,18 @@ pub fn evaluate_with(
     suite: &Suite,
     opts: &EvalOptions,
     make: &AgentFactory<'_>,
+) -> anyhow::Result<Evaluation> {
+    evaluate_measured(suite, opts, make, &Vec::new)
+}
+
+/// [`evaluate_with`], each episode also running the measures `measures`
+/// builds: their values land in each result's `measures` map (results.jsonl).
+/// Results resumed from an earlier run keep the measures they were run with.
+pub fn evaluate_measured(
+    suite: &Suite,
+    opts: &EvalOptions,
+    make: &AgentFactory<'_>,
+    measures: &MeasureFactory<'_>,
 ) -> anyhow::Result<Evaluation> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
@@ -503,7 +520,9 @@ pub fn evaluate_with(
                         }
                         Ok(())
                     };
-                    if let Err(e) = run_unit(&mut worker, suite, make, unit, opts, &mut send) {
+                    if let Err(e) =
+                        run_unit(&mut worker, suite, make, measures, unit, opts, &mut send)
+                    {
                         let _ = tx.send(Err(e));
                         break;
                     }
