@@ -570,8 +570,14 @@ fn user_measures_run_with_every_episode_and_land_in_the_results() {
     assert!(!run.results.is_empty());
     for r in &run.results {
         assert_eq!(r.measures["steps_seen"], f64::from(r.steps), "{r:?}");
-        assert!((r.measures["driven_m"] - r.path_length).abs() < 1e-9, "{r:?}");
-        assert!(r.path_length > 0.5, "the oracle drives to near goals: {r:?}");
+        assert!(
+            (r.measures["driven_m"] - r.path_length).abs() < 1e-9,
+            "{r:?}"
+        );
+        assert!(
+            r.path_length > 0.5,
+            "the oracle drives to near goals: {r:?}"
+        );
     }
     let written = read_results(&out.join("results.jsonl")).unwrap();
     assert_eq!(written[0].measures, run.results[0].measures);

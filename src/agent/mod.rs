@@ -16,7 +16,7 @@ pub use cem_dynamics::{CemDynamicsAgent, CemDynamicsConfig};
 pub use cem_render::{CemRenderAgent, CemRenderConfig, CemRenderError};
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
-pub use registry::{check_agent, make_agent, AgentSpec, UnknownAgent, AGENT_NAMES};
+pub use registry::{check_agent, make_agent, AgentSpec, SettingSyntax, UnknownAgent, AGENT_NAMES};
 pub use wm::{
     context_tensors, encode_pooled, encode_poses, load_model, FrameEncoder, LoadedModel, WmAgent,
     WmAgentError, WmConfig,

@@ -29,6 +29,59 @@ impl AgentSpec {
             settings: toml::Table::new(),
         }
     }
+
+    /// The spec with its `model` setting (the world model's folder) set to `model`.
+    pub fn with_model(mut self, model: &std::path::Path) -> Self {
+        self.settings.insert(
+            "model".into(),
+            toml::Value::String(model.display().to_string()),
+        );
+        self
+    }
+
+    /// One setting from `KEY=VALUE` (the CLI's `--set`): VALUE is read as a
+    /// TOML value (a bare word that is not one is taken as a string) and
+    /// dotted keys reach into tables (`cem.samples=64`). Whether the
+    /// setting exists and is in range is checked by [`check_agent`].
+    pub fn set(&mut self, kv: &str) -> Result<(), SettingSyntax> {
+        let (key, value) = kv.split_once('=').ok_or(SettingSyntax::NoEquals)?;
+        let key = key.trim();
+        let path: Vec<&str> = key.split('.').collect();
+        if key.is_empty() || path.iter().any(|k| k.is_empty()) {
+            return Err(SettingSyntax::EmptyName);
+        }
+        let value = value.trim();
+        let parsed = format!("v = {value}")
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(value.to_string()));
+        let mut table = &mut self.settings;
+        for k in &path[..path.len() - 1] {
+            let entry = table
+                .entry(k.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            table = entry
+                .as_table_mut()
+                .ok_or_else(|| SettingSyntax::NotATable(k.to_string()))?;
+        }
+        table.insert(path[path.len() - 1].to_string(), parsed);
+        Ok(())
+    }
+}
+
+/// A `KEY=VALUE` setting that cannot be read.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum SettingSyntax {
+    /// No `=`.
+    #[error("write KEY=VALUE, e.g. --set goal_cost=mean or --set cem.samples=64")]
+    NoEquals,
+    /// An empty key or key part.
+    #[error("empty setting name")]
+    EmptyName,
+    /// A dotted key through a setting that is not a table.
+    #[error("the agent setting {0:?} is not a table")]
+    NotATable(String),
 }
 
 /// An agent name or setting that does not exist.

@@ -1,17 +1,14 @@
 //! `wmnav eval`, `wmnav merge`, `wmnav regress` and `wmnav episode`.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Context;
 use clap::Args;
 use wmnav::agent::{make_agent, AgentSpec};
 use wmnav::episode::{run_episode, EpisodeSettings};
-use wmnav::eval::regress::{compare, table};
-use wmnav::eval::{evaluate, merge::merge, EvalOptions, MAP_PPM};
+use wmnav::eval::regress::{compare, read_baseline, table, write_baseline};
+use wmnav::eval::{evaluate, merge::merge, write_episode_folder, EvalOptions, MAP_PPM};
 use wmnav::executor::ExecutorKind;
-use wmnav::report::pictures::{episode_map, frame_strip, write_gif};
 use wmnav::report::Report;
 use wmnav::suite::{Shard, Suite};
 use wmnav_renderer::Renderer;
@@ -158,50 +155,21 @@ fn agent_spec(suite: &Suite, name: Option<&str>, model: Option<&std::path::Path>
     with_model(spec, model)
 }
 
-/// `--set KEY=VALUE`: each VALUE read as a TOML value (a bare word that is
-/// not one is taken as a string); dotted keys reach into tables
-/// (`cem.samples=64`).
+/// `--set KEY=VALUE` for each of `set`, then validated by the agent.
 pub fn with_settings(mut spec: AgentSpec, set: &[String]) -> Result<AgentSpec, InputError> {
     for kv in set {
-        let (key, value) = kv.split_once('=').ok_or_else(|| {
-            InputError(format!(
-                "--set {kv:?}: write KEY=VALUE, e.g. --set goal_cost=mean or --set cem.samples=64"
-            ))
-        })?;
-        let key = key.trim();
-        let path: Vec<&str> = key.split('.').collect();
-        if key.is_empty() || path.iter().any(|k| k.is_empty()) {
-            return Err(InputError(format!("--set {kv:?}: empty setting name")));
-        }
-        let value = value.trim();
-        let parsed = format!("v = {value}")
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .unwrap_or_else(|| toml::Value::String(value.to_string()));
-        let mut table = &mut spec.settings;
-        for k in &path[..path.len() - 1] {
-            let entry = table
-                .entry(k.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            table = entry.as_table_mut().ok_or_else(|| {
-                InputError(format!(
-                    "--set {kv:?}: the agent setting {k:?} is not a table"
-                ))
-            })?;
-        }
-        table.insert(path[path.len() - 1].to_string(), parsed);
+        spec.set(kv)
+            .map_err(|e| InputError(format!("--set {kv:?}: {e}")))?;
     }
     Ok(spec)
 }
 
 /// `--model` sets the `model` setting of the agent.
-pub fn with_model(mut spec: AgentSpec, model: Option<&std::path::Path>) -> AgentSpec {
-    if let Some(m) = model {
-        spec.settings
-            .insert("model".into(), toml::Value::String(m.display().to_string()));
+pub fn with_model(spec: AgentSpec, model: Option<&std::path::Path>) -> AgentSpec {
+    match model {
+        Some(m) => spec.with_model(m),
+        None => spec,
     }
-    spec
 }
 
 fn print_summary(report: &Report, out: &std::path::Path) {
@@ -333,45 +301,8 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
     let baseline = if a.update_baseline {
         None
     } else {
-        let text = std::fs::read_to_string(&a.baseline).map_err(|e| {
-            InputError(format!(
-                "{}: cannot read the baseline ({e}); create it with --update-baseline",
-                a.baseline.display()
-            ))
-        })?;
-        Some(serde_json::from_str::<Report>(&text).map_err(|e| {
-            InputError(format!(
-                "{}: not a wmnav report.json: {e}",
-                a.baseline.display()
-            ))
-        })?)
+        Some(read_baseline(&a.baseline, &suite, &a.suite)?)
     };
-    if let Some(b) = &baseline {
-        if b.suite != suite.file.name {
-            return Err(InputError(format!(
-                "{}: a baseline of suite {:?}, not of {:?} ({}); pass that suite's baseline or make one with --update-baseline",
-                a.baseline.display(),
-                b.suite,
-                suite.file.name,
-                a.suite.display()
-            ))
-            .into());
-        }
-        let missing: Vec<&str> = suite
-            .scenes
-            .iter()
-            .map(|s| s.name.as_str())
-            .filter(|n| !b.per_scene.iter().any(|p| p.scene == *n))
-            .collect();
-        if !missing.is_empty() {
-            return Err(InputError(format!(
-                "{}: the baseline has no figures for scene(s) {} of the suite, which would go unchecked; remake it with --update-baseline",
-                a.baseline.display(),
-                missing.join(", ")
-            ))
-            .into());
-        }
-    }
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(format!("regress-{}", suite.file.name)));
@@ -394,10 +325,7 @@ pub fn regress(a: RegressArgs) -> anyhow::Result<ExitCode> {
     threads_for(&opts);
     let report = evaluate(&suite, &opts)?.report;
     let Some(baseline) = baseline else {
-        if let Some(d) = a.baseline.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(d)?;
-        }
-        std::fs::write(&a.baseline, serde_json::to_string_pretty(&report)?)?;
+        write_baseline(&a.baseline, &report)?;
         println!("wrote baseline {}", a.baseline.display());
         print_summary(&report, &out);
         return Ok(ExitCode::SUCCESS);
@@ -456,26 +384,8 @@ pub fn episode(a: EpisodeArgs) -> anyhow::Result<ExitCode> {
         a.seed,
         true,
     )?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
     let base = renderer.render_map(MAP_PPM)?;
-    episode_map(&base, ep, &run)
-        .image
-        .save_png(&a.out.join("map.png"))?;
-    if let (Some(first), Some(last)) = (run.frames.first(), run.frames.last()) {
-        frame_strip(first, &run.goal_image, last, 192).save_png(&a.out.join("frames.png"))?;
-    }
-    run.goal_image.save_png(&a.out.join("goal.png"))?;
-    write_gif(&a.out.join("episode.gif"), &base, ep, &run, 192)
-        .context("cannot write episode.gif")?;
-    let mut log = std::fs::File::create(a.out.join("steps.jsonl"))?;
-    for s in &run.steps {
-        writeln!(log, "{}", serde_json::to_string(s)?)?;
-    }
-    std::fs::write(
-        a.out.join("result.json"),
-        serde_json::to_string_pretty(&run.result)?,
-    )?;
+    write_episode_folder(&a.out, &base, ep, &run)?;
     let r = &run.result;
     println!(
         "{} {}: {} after {} steps ({}), SPL {:.3}, final distance {:.2} m, heading error {:.0} deg",

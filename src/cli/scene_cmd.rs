@@ -6,7 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
-use wmnav_scenes::generate::{generate, sample_episodes, EpisodeConfig, GenConfig};
+use wmnav_scenes::generate::{
+    generate, number_after_existing, sample_episodes, EpisodeConfig, GenConfig,
+};
 use wmnav_scenes::{
     load_scene, shortest_path, LoadSceneError, OccupancyGrid, Scene, SceneKind, Tier,
     ValidateConfig,
@@ -267,20 +269,7 @@ fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
         ..EpisodeConfig::default()
     };
     let mut eps = sample_episodes(&scene, &cfg, a.seed);
-    // Number new episodes after the ones the file already has.
-    for tier in Tier::ALL {
-        let mut n = 0;
-        for e in eps.iter_mut().filter(|e| e.tier == tier) {
-            while scene
-                .episode(&format!("{}-{n:02}", tier.as_str()))
-                .is_some()
-            {
-                n += 1;
-            }
-            e.id = format!("{}-{n:02}", tier.as_str());
-            n += 1;
-        }
-    }
+    number_after_existing(&scene, &mut eps);
     if eps.len() < a.short + a.long + a.near {
         eprintln!(
             "warning: sampled {} of {} episodes: the scene has too little free space for the rest",

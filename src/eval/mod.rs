@@ -14,7 +14,7 @@ use std::sync::{mpsc, Arc};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use wmnav_renderer::{Renderer, RendererConfig, TopDownMap};
-use wmnav_scenes::OccupancyGrid;
+use wmnav_scenes::{Episode, OccupancyGrid};
 
 pub use results_file::{read_results, ResultsFileError};
 
@@ -290,7 +290,19 @@ fn write_pictures(
         }
     }
     let dir = picture_dir(out, &key.scene, &key.episode, key.seed);
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    write_map_and_frames(&dir, base, episode, run)
+}
+
+/// The map (start, goal, trajectory, collisions on the top-down view) and
+/// the frame strip (start, goal image, final view) of an episode, as
+/// `map.png` and `frames.png` in `dir` (created).
+pub fn write_map_and_frames(
+    dir: &Path,
+    base: &TopDownMap,
+    episode: &Episode,
+    run: &EpisodeRun,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     episode_map(base, episode, run)
         .image
         .save_png(&dir.join("map.png"))?;
@@ -298,6 +310,31 @@ fn write_pictures(
         frame_strip(first, &run.goal_image, last, 192).save_png(&dir.join("frames.png"))?;
     }
     Ok(())
+}
+
+/// Everything `wmnav episode` writes for one episode into `dir`: the map and
+/// frame strip, the goal image (`goal.png`), an animation (`episode.gif`),
+/// the per-step log (`steps.jsonl`) and the result (`result.json`).
+pub fn write_episode_folder(
+    dir: &Path,
+    base: &TopDownMap,
+    episode: &Episode,
+    run: &EpisodeRun,
+) -> anyhow::Result<()> {
+    write_map_and_frames(dir, base, episode, run)?;
+    run.goal_image.save_png(&dir.join("goal.png"))?;
+    crate::report::pictures::write_gif(&dir.join("episode.gif"), base, episode, run, 192)
+        .context("cannot write episode.gif")?;
+    let mut log = String::new();
+    for s in &run.steps {
+        log.push_str(&serde_json::to_string(s)?);
+        log.push('\n');
+    }
+    let p = dir.join("steps.jsonl");
+    std::fs::write(&p, log).with_context(|| format!("cannot write {}", p.display()))?;
+    let p = dir.join("result.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&run.result)?)
+        .with_context(|| format!("cannot write {}", p.display()))
 }
 
 /// Builds a fresh agent for each episode.

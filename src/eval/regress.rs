@@ -4,7 +4,11 @@
 
 use serde::Serialize;
 
+use std::path::Path;
+
+use crate::input_error::InputError;
 use crate::report::Report;
+use crate::suite::Suite;
 
 /// One scene's comparison.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -63,4 +67,51 @@ pub fn table(rows: &[SceneComparison]) -> String {
         ));
     }
     s
+}
+
+/// Reads the baseline `path` for `suite`: a report.json of the same suite
+/// with figures for every scene of it (a scene it lacks would go unchecked).
+/// Every problem is an input error naming the file and the fix.
+pub fn read_baseline(path: &Path, suite: &Suite, suite_file: &Path) -> Result<Report, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        InputError(format!(
+            "{}: cannot read the baseline ({e}); create it with --update-baseline",
+            path.display()
+        ))
+    })?;
+    let b = serde_json::from_str::<Report>(&text)
+        .map_err(|e| InputError(format!("{}: not a wmnav report.json: {e}", path.display())))?;
+    if b.suite != suite.file.name {
+        return Err(InputError(format!(
+            "{}: a baseline of suite {:?}, not of {:?} ({}); pass that suite's baseline or make one with --update-baseline",
+            path.display(),
+            b.suite,
+            suite.file.name,
+            suite_file.display()
+        )));
+    }
+    let missing: Vec<&str> = suite
+        .scenes
+        .iter()
+        .map(|s| s.name.as_str())
+        .filter(|n| !b.per_scene.iter().any(|p| p.scene == *n))
+        .collect();
+    if !missing.is_empty() {
+        return Err(InputError(format!(
+            "{}: the baseline has no figures for scene(s) {} of the suite, which would go unchecked; remake it with --update-baseline",
+            path.display(),
+            missing.join(", ")
+        )));
+    }
+    Ok(b)
+}
+
+/// Writes `report` as the baseline `path` (its folder created).
+pub fn write_baseline(path: &Path, report: &Report) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    std::fs::write(path, serde_json::to_string_pretty(report)?)
+        .with_context(|| format!("cannot write {}", path.display()))
 }

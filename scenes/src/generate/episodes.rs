@@ -66,6 +66,25 @@ impl Default for EpisodeConfig {
 /// geodesic distance (plus 0.5 m).
 pub const MAX_DETOUR: f64 = 1.3;
 
+/// Renames new episodes `{tier}-{nn}` with the lowest numbers the scene's
+/// own episodes leave free, per tier in order, so appending them to the
+/// scene file keeps every existing id (`wmnav scene episodes --append`).
+pub fn number_after_existing(scene: &Scene, new: &mut [Episode]) {
+    for tier in crate::Tier::ALL {
+        let mut n = 0;
+        for e in new.iter_mut().filter(|e| e.tier == tier) {
+            while scene
+                .episode(&format!("{}-{n:02}", tier.as_str()))
+                .is_some()
+            {
+                n += 1;
+            }
+            e.id = format!("{}-{n:02}", tier.as_str());
+            n += 1;
+        }
+    }
+}
+
 /// Samples episodes; fewer than asked when the scene has too little room for a tier.
 /// Ids are `short-NN`, `long-NN` and `near-NN`, numbered from 0 per tier.
 pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Episode> {

@@ -11,7 +11,7 @@ mod palette;
 
 use serde::{Deserialize, Serialize};
 
-pub use episodes::{sample_episodes, EpisodeConfig};
+pub use episodes::{number_after_existing, sample_episodes, EpisodeConfig};
 
 use crate::scene::{Scene, SceneKind};
 
