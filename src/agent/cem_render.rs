@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use candle_core::Device;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch};
+use wmnav_planner::encoder::{load_encoder, Encoder};
 use wmnav_planner::se2::dead_reckon;
 use wmnav_planner::{Action, Cem, CemConfig, UnicyclePrior};
 use wmnav_renderer::{CameraConfig, Renderer, RgbImage};
@@ -69,22 +69,10 @@ pub enum CemRenderError {
 
 /// Pooled, unit-norm features of images (the planning cost's `pool`).
 fn pooled(encoder: &dyn Encoder, images: &[RgbImage]) -> Result<Vec<Vec<f64>>, String> {
-    let Some(first) = images.first() else {
+    let refs: Vec<&RgbImage> = images.iter().collect();
+    let Some((v, _, [b, n, d])) = super::encode_frames(encoder, &refs)? else {
         return Ok(Vec::new());
     };
-    let data: Vec<u8> = images.iter().flat_map(|i| i.data.iter().copied()).collect();
-    let batch = ImageBatch {
-        width: first.width,
-        height: first.height,
-        data: &data,
-    };
-    let f = encoder.encode(&batch).map_err(|e| e.to_string())?;
-    let (b, n, d) = f.tokens.dims3().map_err(|e| e.to_string())?;
-    let v = f
-        .tokens
-        .flatten_all()
-        .and_then(|t| t.to_vec1::<f32>())
-        .map_err(|e| e.to_string())?;
     Ok((0..b)
         .map(|i| {
             let mut m = vec![0.0f64; d];

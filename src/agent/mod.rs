@@ -115,6 +115,34 @@ pub trait Agent: Send {
     }
 }
 
+/// An encoder's patch tokens of a batch of frames as f32 values `[B, N, D]`
+/// row-major, the patch grid, and `[B, N, D]`.
+pub type FrameTokens = (Vec<f32>, (usize, usize), [usize; 3]);
+
+/// Encodes same-sized frames in one batch; None for no frames.
+pub fn encode_frames(
+    encoder: &dyn wmnav_planner::encoder::Encoder,
+    images: &[&RgbImage],
+) -> Result<Option<FrameTokens>, String> {
+    let Some(first) = images.first() else {
+        return Ok(None);
+    };
+    let data: Vec<u8> = images.iter().flat_map(|i| i.data.iter().copied()).collect();
+    let batch = wmnav_planner::encoder::ImageBatch {
+        width: first.width,
+        height: first.height,
+        data: &data,
+    };
+    let f = encoder.encode(&batch).map_err(|e| e.to_string())?;
+    let (b, n, d) = f.tokens.dims3().map_err(|e| e.to_string())?;
+    let values = f
+        .tokens
+        .flatten_all()
+        .and_then(|t| t.to_vec1::<f32>())
+        .map_err(|e| e.to_string())?;
+    Ok(Some((values, f.grid, [b, n, d])))
+}
+
 /// `first` acts on `obs[0]`, each of `peers` on the next: the default
 /// `Agent::act_batch`, also the fallback of agents that batch.
 pub fn act_each<A: Agent + ?Sized>(

@@ -22,7 +22,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::encoder::{load_encoder, Encoder, ImageBatch, PoseEncoder, POSE_DIM, POSE_GRID};
+use wmnav_planner::encoder::{load_encoder, Encoder, PoseEncoder, POSE_DIM, POSE_GRID};
 use wmnav_planner::latent_planner::{model_name, plan_lockstep, PlanJob};
 use wmnav_planner::{
     Action, CemConfig, CemPlan, GoalCost, LatentPlanner, UnicyclePrior, WorldModel,
@@ -216,24 +216,15 @@ pub fn encode_pooled(m: &LoadedModel, images: &[&RgbImage]) -> candle_core::Resu
     let FrameEncoder::Image(encoder) = &m.encoder else {
         candle_core::bail!("the pose encoder reads poses, not images");
     };
-    let Some(first) = images.first() else {
+    let Some((values, from, [b, n, d])) =
+        super::encode_frames(encoder.as_ref(), images).map_err(candle_core::Error::Msg)?
+    else {
         return Ok(Vec::new());
     };
-    let data: Vec<u8> = images.iter().flat_map(|i| i.data.iter().copied()).collect();
-    let batch = ImageBatch {
-        width: first.width,
-        height: first.height,
-        data: &data,
-    };
-    let f = encoder
-        .encode(&batch)
-        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
-    let (b, n, d) = f.tokens.dims3()?;
     let grid = m.model.config().grid;
-    let values = f.tokens.flatten_all()?.to_vec1::<f32>()?;
     (0..b)
         .map(|i| {
-            let pooled = model_features(&values[i * n * d..(i + 1) * n * d], f.grid, d, grid);
+            let pooled = model_features(&values[i * n * d..(i + 1) * n * d], from, d, grid);
             Tensor::from_vec(pooled, (grid.0 * grid.1, d), &Device::Cpu)
         })
         .collect()

@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::config::{DinoConfig, HeadInput};
-use crate::nn::{layer_norm, lin, position_resize_matrix, VitBlock};
+use crate::nn::{layer_norm, lin, position_resize_matrix, Named, VitBlock};
 use candle_nn::Linear;
 
 /// The names and shapes of every trained tensor; backbone names as Meta's
@@ -119,24 +119,16 @@ impl DinoNet {
     /// The network over `w` (as `parameter_shapes` names them); `grids` are
     /// the smaller patch-grid sides it will see (the local views').
     pub fn new(cfg: &DinoConfig, w: &HashMap<String, Tensor>, grids: &[usize]) -> Result<Self> {
-        let get = |k: &str| {
-            w.get(k)
-                .cloned()
-                .ok_or_else(|| candle_core::Error::Msg(format!("missing tensor {k}")))
-        };
-        let pair = |k: &str| -> Result<(Tensor, Tensor)> {
-            Ok((get(&format!("{k}.weight"))?, get(&format!("{k}.bias"))?))
-        };
-        let dense = |k: &str| -> Result<Linear> {
-            let (w, b) = pair(k)?;
-            Ok(Linear::new(w, Some(b)))
-        };
+        let w = Named(w);
+        let get = |k: &str| w.get(k);
+        let pair = |k: &str| w.pair(k);
+        let dense = |k: &str| w.dense(k);
         let (d, p) = (cfg.backbone.dim, cfg.backbone.patch);
         let grid = cfg.crops.global_size / p;
         let patch_w = get("patch_embed.proj.weight")?;
         let device = patch_w.device().clone();
         let blocks = (0..cfg.backbone.depth)
-            .map(|i| VitBlock::load(&get, i, false))
+            .map(|i| VitBlock::load(&w, i, false))
             .collect::<Result<Vec<_>>>()?;
         let mut resize = HashMap::new();
         for &g in grids.iter().filter(|&&g| g != grid) {

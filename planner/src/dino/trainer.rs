@@ -357,18 +357,12 @@ impl DinoTrainer {
         let mut opt = self.opt.state();
         opt.insert("center".into(), self.center.clone());
         candle_core::safetensors::save(&opt, dir.join("optimizer.safetensors"))?;
-        let json = serde_json::to_string_pretty(&self.state)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
-        std::fs::write(dir.join("dino.json"), json)?;
-        Ok(())
+        crate::nn::save_state(&dir.join("dino.json"), &self.state)
     }
 
     /// Reads a checkpoint written by `save`.
     pub fn load(dir: &Path, device: &Device) -> Result<Self> {
-        let p = dir.join("dino.json");
-        let text = std::fs::read_to_string(&p)?;
-        let state: DinoState = serde_json::from_str(&text)
-            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", p.display())))?;
+        let state: DinoState = crate::nn::load_state(&dir.join("dino.json"))?;
         let mut t = DinoTrainer::new(state.config, state.seed, device)?;
         t.student.load(dir.join("student.safetensors"))?;
         t.teacher = candle_core::safetensors::load(dir.join("teacher.safetensors"), device)?;

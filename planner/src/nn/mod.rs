@@ -1,16 +1,18 @@
 //! Network building blocks shared by the predictors (AdaLN, DINO-WM), the
 //! networks that train encoders (DINO, reach-vit) and their optimiser:
 //! attention, layer norms, RoPE, the pre-norm ViT block with DINOv2's tensor
-//! names, and AdamW. The frozen `VitEncoder` (`encoder::vit`) keeps its own
+//! names, AdamW, and the JSON state file of a trainer's checkpoint. The frozen `VitEncoder` (`encoder::vit`) keeps its own
 //! inference block on candle's fused kernels: the feature caches and the
 //! shipped models were made with it.
 
 mod attention;
 pub mod optim;
 mod rope;
+mod state_file;
 mod vit_block;
 
 pub use attention::{attend, layer_norm, lin, plain_layer_norm, self_attention, split_qkv};
 pub use optim::{AdamW, AdamWConfig};
 pub use rope::Rope;
-pub use vit_block::{position_resize_matrix, VitBlock};
+pub use state_file::{load_state, save_state};
+pub use vit_block::{position_resize_matrix, Named, VitBlock};

@@ -2,11 +2,38 @@
 //! self-distillation, reach-vit), over tensors named as DINOv2's
 //! checkpoints, and the linear map that resizes a position grid.
 
+use std::collections::HashMap;
+
 use candle_core::{Result, Tensor};
 use candle_nn::Linear;
 
 use super::{attend, layer_norm, lin, split_qkv};
 use crate::encoder::resize_positions;
+
+/// A checkpoint's tensors by name, read into layers (a missing name is an error naming it).
+pub struct Named<'a>(pub &'a HashMap<String, Tensor>);
+
+impl Named<'_> {
+    /// The tensor `k`.
+    pub fn get(&self, k: &str) -> Result<Tensor> {
+        self.0
+            .get(k)
+            .cloned()
+            .ok_or_else(|| candle_core::Error::Msg(format!("missing tensor {k}")))
+    }
+    /// `k.weight` and `k.bias`.
+    pub fn pair(&self, k: &str) -> Result<(Tensor, Tensor)> {
+        Ok((
+            self.get(&format!("{k}.weight"))?,
+            self.get(&format!("{k}.bias"))?,
+        ))
+    }
+    /// The linear layer `k` (weight and bias).
+    pub fn dense(&self, k: &str) -> Result<Linear> {
+        let (w, b) = self.pair(k)?;
+        Ok(Linear::new(w, Some(b)))
+    }
+}
 
 /// One block: `x + ls1 * proj(attn(norm1(x)))`, then
 /// `x + ls2 * fc2(gelu(fc1(norm2(x))))`; the LayerScale gains `ls1`, `ls2`
@@ -24,26 +51,19 @@ pub struct VitBlock {
 }
 
 impl VitBlock {
-    /// Block `i` of the tensors `get` finds by name (`blocks.{i}.norm1.weight`, ...),
-    /// with `ls1.gamma` and `ls2.gamma` if `layer_scale`.
-    pub fn load(get: &dyn Fn(&str) -> Result<Tensor>, i: usize, layer_scale: bool) -> Result<Self> {
+    /// Block `i` of `w` (`blocks.{i}.norm1.weight`, ...), with `ls1.gamma`
+    /// and `ls2.gamma` if `layer_scale`.
+    pub fn load(w: &Named<'_>, i: usize, layer_scale: bool) -> Result<Self> {
         let k = |s: &str| format!("blocks.{i}.{s}");
-        let pair = |s: &str| -> Result<(Tensor, Tensor)> {
-            Ok((get(&format!("{s}.weight"))?, get(&format!("{s}.bias"))?))
-        };
-        let dense = |s: &str| -> Result<Linear> {
-            let (w, b) = pair(s)?;
-            Ok(Linear::new(w, Some(b)))
-        };
-        let gain = |s: &str| layer_scale.then(|| get(&k(s))).transpose();
+        let gain = |s: &str| layer_scale.then(|| w.get(&k(s))).transpose();
         Ok(VitBlock {
-            norm1: pair(&k("norm1"))?,
-            qkv: dense(&k("attn.qkv"))?,
-            proj: dense(&k("attn.proj"))?,
+            norm1: w.pair(&k("norm1"))?,
+            qkv: w.dense(&k("attn.qkv"))?,
+            proj: w.dense(&k("attn.proj"))?,
             ls1: gain("ls1.gamma")?,
-            norm2: pair(&k("norm2"))?,
-            fc1: dense(&k("mlp.fc1"))?,
-            fc2: dense(&k("mlp.fc2"))?,
+            norm2: w.pair(&k("norm2"))?,
+            fc1: w.dense(&k("mlp.fc1"))?,
+            fc2: w.dense(&k("mlp.fc2"))?,
             ls2: gain("ls2.gamma")?,
         })
     }

@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use candle_core::{Result, Tensor};
 
 use crate::encoder::{normalise_features, VitConfig};
-use crate::nn::{layer_norm, position_resize_matrix, VitBlock};
+use crate::nn::{layer_norm, position_resize_matrix, Named, VitBlock};
 
 /// The network over one set of tensors.
 pub struct ReachNet {
@@ -30,17 +30,12 @@ pub struct ReachNet {
 impl ReachNet {
     /// The network of `cfg` over `w` (DINOv2 names, including `ls1.gamma`/`ls2.gamma`).
     pub fn new(cfg: VitConfig, w: &HashMap<String, Tensor>) -> Result<Self> {
-        let get = |k: &str| {
-            w.get(k)
-                .cloned()
-                .ok_or_else(|| candle_core::Error::Msg(format!("missing tensor {k}")))
-        };
-        let pair = |k: &str| -> Result<(Tensor, Tensor)> {
-            Ok((get(&format!("{k}.weight"))?, get(&format!("{k}.bias"))?))
-        };
+        let w = Named(w);
+        let get = |k: &str| w.get(k);
+        let pair = |k: &str| w.pair(k);
         let (d, p) = (cfg.dim, cfg.patch);
         let blocks = (0..cfg.depth)
-            .map(|i| VitBlock::load(&get, i, true))
+            .map(|i| VitBlock::load(&w, i, true))
             .collect::<Result<Vec<_>>>()?;
         let g = cfg.pos_grid;
         let n = g * g;

@@ -329,18 +329,12 @@ impl ReachTrainer {
         std::fs::create_dir_all(dir)?;
         self.vars.save(dir.join("weights.safetensors"))?;
         candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
-        let json = serde_json::to_string_pretty(&self.state)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
-        std::fs::write(dir.join("reach.json"), json)?;
-        Ok(())
+        crate::nn::save_state(&dir.join("reach.json"), &self.state)
     }
 
     /// Reads a checkpoint written by `save`.
     pub fn load(dir: &Path, device: &Device) -> Result<Self> {
-        let p = dir.join("reach.json");
-        let text = std::fs::read_to_string(&p)?;
-        let state: ReachState = serde_json::from_str(&text)
-            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", p.display())))?;
+        let state: ReachState = crate::nn::load_state(&dir.join("reach.json"))?;
         let w = candle_core::safetensors::load(dir.join("weights.safetensors"), device)?;
         let mut t = ReachTrainer::new(state.config, &w, state.seed, device)?;
         let opt = candle_core::safetensors::load(dir.join("optimizer.safetensors"), device)?;

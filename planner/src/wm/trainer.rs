@@ -342,18 +342,12 @@ impl Trainer {
         std::fs::create_dir_all(dir)?;
         self.varmap.save(dir.join("weights.safetensors"))?;
         candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
-        let json = serde_json::to_string_pretty(&self.state)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
-        std::fs::write(dir.join("trainer.json"), json)?;
-        Ok(())
+        crate::nn::save_state(&dir.join("trainer.json"), &self.state)
     }
 
     /// Reads a checkpoint written by `save`.
     pub fn load(dir: &Path, device: &Device) -> Result<Self> {
-        let text = std::fs::read_to_string(dir.join("trainer.json"))?;
-        let state: TrainerState = serde_json::from_str(&text).map_err(|e| {
-            candle_core::Error::Msg(format!("{}: {e}", dir.join("trainer.json").display()))
-        })?;
+        let state: TrainerState = crate::nn::load_state(&dir.join("trainer.json"))?;
         let mut t = Trainer::new(state.clone(), device)?;
         t.varmap.load(dir.join("weights.safetensors"))?;
         let opt_state = candle_core::safetensors::load(dir.join("optimizer.safetensors"), device)?;
