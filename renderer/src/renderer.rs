@@ -38,6 +38,18 @@ impl Default for RendererConfig {
     }
 }
 
+impl RendererConfig {
+    /// The default settings with one layer per view (`BatchLayout::Layers`),
+    /// so a view is the same bits alone or in any batch: what the closed
+    /// loop renders with (an episode's result must not depend on its batch).
+    pub fn batch_invariant() -> Self {
+        RendererConfig {
+            layout: BatchLayout::Layers,
+            ..RendererConfig::default()
+        }
+    }
+}
+
 /// Why a render failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {

@@ -132,8 +132,8 @@ impl CemRenderAgent {
             return Ok(());
         }
         if self.renderer.is_none() {
-            let r =
-                Renderer::new(crate::eval::eval_renderer_config()).map_err(|e| e.to_string())?;
+            let r = Renderer::new(wmnav_renderer::RendererConfig::batch_invariant())
+                .map_err(|e| e.to_string())?;
             self.renderer = Some(r);
         }
         self.renderer

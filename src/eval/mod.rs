@@ -348,12 +348,9 @@ pub type MeasureFactory<'a> = dyn Fn() -> Vec<Box<dyn crate::episode::Measure>> 
 pub const DEFAULT_BATCH: usize = 8;
 
 /// The renderer of evaluation workers: one layer per view, so a view is the
-/// same bits alone or in a lockstep batch.
+/// same bits alone or in a lockstep batch ([`RendererConfig::batch_invariant`]).
 pub fn eval_renderer_config() -> RendererConfig {
-    RendererConfig {
-        layout: wmnav_renderer::BatchLayout::Layers,
-        ..RendererConfig::default()
-    }
+    RendererConfig::batch_invariant()
 }
 
 /// Work units: runs of one scene, in suite order; a scene's runs are split
