@@ -287,36 +287,8 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         .map(|t| ds.load(t))
         .collect::<anyhow::Result<_>>()?;
     let c = models.iter().map(|m| m.config().context).max().unwrap_or(4);
-    let mut all: Vec<WindowRef> = Vec::new();
-    for (ti, t) in trajs.iter().enumerate() {
-        let mut cur = c - 1;
-        while cur + k < t.poses.len() {
-            all.push(WindowRef {
-                traj: ti,
-                current: cur,
-            });
-            cur += opts.stride.max(1);
-        }
-    }
-    if all.is_empty() {
-        return Err(InputError(format!(
-            "{}: no trajectory of the {} split is long enough for {c} context frames and K = {k}",
-            opts.data.display(),
-            opts.split.as_str()
-        ))
-        .into());
-    }
-    all.shuffle(&mut ChaCha8Rng::seed_from_u64(opts.seed ^ 0x0ff1));
-    all.truncate(opts.windows.max(1));
-    // Features per (encoder, grid), pooled once, as training pools them.
-    let mut feats: HashMap<(String, (usize, usize)), PooledSplit> = HashMap::new();
-    for m in &models {
-        let key = (m.state.encoder.clone(), m.config().grid);
-        if let std::collections::hash_map::Entry::Vacant(e) = feats.entry(key) {
-            let split = load_pooled_split(&ds, &e.key().0, opts.split, e.key().1)?;
-            e.insert(split);
-        }
-    }
+    let all = sample_windows(opts, &trajs, c, k)?;
+    let feats = pool_features(&ds, &models, opts.split)?;
     let plotted = opts.plot.min(all.len());
     let mut plot_windows: Vec<PlotWindow> = all[..plotted]
         .iter()
@@ -346,83 +318,9 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
             short[mi].clone()
         };
         let per = &feats[&(m.state.encoder.clone(), m.config().grid)];
-        let mc = m.config().context;
-        let bar = crate::progress::task(all.len() as u64, "windows", true);
-        bar.set_message(name.clone());
-        let mut per_window = Vec::with_capacity(all.len());
-        let mut cheapest = 0usize;
-        let mut spreads = Vec::with_capacity(all.len());
-        let mut times = Vec::with_capacity(all.len());
-        let mut landscape = Landscape::new();
-        for (wi, w) in all.iter().enumerate() {
-            let t = &trajs[w.traj];
-            let win = per
-                .window_at(w.traj, w.current, mc, k)
-                .expect("window fits");
-            // The context as the agent builds it: frames and the actions between them.
-            let nd = per.frame_len();
-            let frames: Vec<Tensor> = win
-                .context
-                .chunks(nd)
-                .map(|f| Tensor::from_vec(f.to_vec(), (per.n, per.d), &device))
-                .collect::<candle_core::Result<_>>()?;
-            let past: Vec<Action> = win.past.iter().map(|a| action_of(*a)).collect();
-            let (ctx, past) = context_tensors(&frames, &past, mc)?;
-            let goal = per.frame(w.traj, w.current + k)?;
-            let mut planner = LatentPlanner::new(opts.cem)?.with_goal_cost(opts.goal_cost);
-            let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
-            let t0 = Instant::now();
-            let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
-            times.push(t0.elapsed().as_secs_f64());
-            spreads.push(plan.first_spread);
-            let pred = dead_reckon(&plan.actions);
-            let truth = truth_waypoints(t, w.current, k);
-            // Cost monotonicity over perturbations of the recorded sequence.
-            let gt: Vec<Action> = win.plan.iter().map(|a| action_of(*a)).collect();
-            let mut seqs = vec![gt.clone()];
-            for &s in &MONOTONICITY_SIGMAS {
-                for _ in 0..2 {
-                    seqs.push(perturb(&gt, &ar1_noise(&mut rng, k, s, MCR_RHO)));
-                }
-            }
-            let dev: Vec<f64> = seqs.iter().map(|p| trajectory_distance(p, &gt)).collect();
-            let cost = plan_costs(m.predictor.as_ref(), &ctx, &past, &goal, &seqs)?;
-            if cost[1..].iter().all(|&x| x > cost[0]) {
-                cheapest += 1;
-            }
-            per_window.push(WindowFigures {
-                window: window_label(t, w),
-                errors: trajectory_errors(&pred, &truth),
-                monotonicity: Some(spearman(&dev, &cost)),
-                cem_beats_recorded: Some(plan.cost < cost[0]),
-            });
-            if wi < plotted {
-                plot_windows[wi].plans.push(pred);
-                landscape.extend(dev.iter().copied().zip(cost.iter().map(|c| c - cost[0])));
-            }
-            bar.inc(1);
-        }
-        bar.finish_and_clear();
+        let (row, landscape) =
+            evaluate_model(opts, (mi, m, name), per, (&trajs, &all), &mut plot_windows)?;
         landscapes.push(landscape);
-        let diagnostics = FeatureWindows::from_split(per.clone(), mc)
-            .fixed_windows(opts.windows.max(1), VAL_K)?
-            .map(|b| diagnose(m.predictor.as_ref(), &b, opts.cem.prior.dt))
-            .transpose()?;
-        let mut row = ModelOffline::from_windows(
-            (
-                opts.models[mi].display().to_string(),
-                name,
-                m.state.recipe.to_string(),
-                m.state.encoder.clone(),
-            ),
-            (RowKind::Model, m.state.encoder == "pose"),
-            per_window,
-            opts.seed,
-        );
-        row.recorded_cheapest = Some(cheapest as f64 / all.len() as f64);
-        row.cost_spread = Some(spreads.iter().sum::<f64>() / spreads.len() as f64);
-        row.diagnostics = diagnostics;
-        row.seconds_per_plan = crate::stats::median(times);
         rows.push(row);
     }
     if opts.controls {
@@ -438,16 +336,172 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         goal_cost: opts.goal_cost,
         models: rows,
     };
+    write_outputs(opts, &report, models.len(), &plot_windows, &landscapes)?;
+    Ok(report)
+}
+
+/// The evaluated windows: every `stride`-th window of the split with `c`
+/// context frames and `k` steps after, shuffled with the seed, the first
+/// `opts.windows` kept.
+fn sample_windows(
+    opts: &OfflineOptions,
+    trajs: &[Trajectory],
+    c: usize,
+    k: usize,
+) -> anyhow::Result<Vec<WindowRef>> {
+    let mut all: Vec<WindowRef> = Vec::new();
+    for (ti, t) in trajs.iter().enumerate() {
+        let mut cur = c - 1;
+        while cur + k < t.poses.len() {
+            all.push(WindowRef {
+                traj: ti,
+                current: cur,
+            });
+            cur += opts.stride.max(1);
+        }
+    }
+    if all.is_empty() {
+        return Err(InputError(format!(
+            "{}: no trajectory of the {} split is long enough for {c} context frames and K = {k}",
+            opts.data.display(),
+            opts.split.as_str()
+        ))
+        .into());
+    }
+    all.shuffle(&mut ChaCha8Rng::seed_from_u64(opts.seed ^ 0x0ff1));
+    all.truncate(opts.windows.max(1));
+    Ok(all)
+}
+
+/// The split's features per (encoder, grid) the models need, pooled once,
+/// as training pools them.
+fn pool_features(
+    ds: &Dataset,
+    models: &[WorldModel],
+    split: Split,
+) -> anyhow::Result<HashMap<(String, (usize, usize)), PooledSplit>> {
+    let mut feats: HashMap<(String, (usize, usize)), PooledSplit> = HashMap::new();
+    for m in models {
+        let key = (m.state.encoder.clone(), m.config().grid);
+        if let std::collections::hash_map::Entry::Vacant(e) = feats.entry(key) {
+            let pooled = load_pooled_split(ds, &e.key().0, split, e.key().1)?;
+            e.insert(pooled);
+        }
+    }
+    Ok(feats)
+}
+
+/// One model's row: a CEM plan and the cost monotonicity on every window,
+/// the rollout diagnostics, and its cost landscape on the plotted windows
+/// (whose plans go into `plot_windows`).
+fn evaluate_model(
+    opts: &OfflineOptions,
+    (mi, m, name): (usize, &WorldModel, String),
+    per: &PooledSplit,
+    (trajs, all): (&[Trajectory], &[WindowRef]),
+    plot_windows: &mut [PlotWindow],
+) -> anyhow::Result<(ModelOffline, Landscape)> {
+    let device = Device::Cpu;
+    let k = opts.cem.horizon;
+    let plotted = plot_windows.len();
+    let mc = m.config().context;
+    let bar = crate::progress::task(all.len() as u64, "windows", true);
+    bar.set_message(name.clone());
+    let mut per_window = Vec::with_capacity(all.len());
+    let mut cheapest = 0usize;
+    let mut spreads = Vec::with_capacity(all.len());
+    let mut times = Vec::with_capacity(all.len());
+    let mut landscape = Landscape::new();
+    for (wi, w) in all.iter().enumerate() {
+        let t = &trajs[w.traj];
+        let win = per
+            .window_at(w.traj, w.current, mc, k)
+            .expect("window fits");
+        // The context as the agent builds it: frames and the actions between them.
+        let nd = per.frame_len();
+        let frames: Vec<Tensor> = win
+            .context
+            .chunks(nd)
+            .map(|f| Tensor::from_vec(f.to_vec(), (per.n, per.d), &device))
+            .collect::<candle_core::Result<_>>()?;
+        let past: Vec<Action> = win.past.iter().map(|a| action_of(*a)).collect();
+        let (ctx, past) = context_tensors(&frames, &past, mc)?;
+        let goal = per.frame(w.traj, w.current + k)?;
+        let mut planner = LatentPlanner::new(opts.cem)?.with_goal_cost(opts.goal_cost);
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
+        let t0 = Instant::now();
+        let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
+        times.push(t0.elapsed().as_secs_f64());
+        spreads.push(plan.first_spread);
+        let pred = dead_reckon(&plan.actions);
+        let truth = truth_waypoints(t, w.current, k);
+        // Cost monotonicity over perturbations of the recorded sequence.
+        let gt: Vec<Action> = win.plan.iter().map(|a| action_of(*a)).collect();
+        let mut seqs = vec![gt.clone()];
+        for &s in &MONOTONICITY_SIGMAS {
+            for _ in 0..2 {
+                seqs.push(perturb(&gt, &ar1_noise(&mut rng, k, s, MCR_RHO)));
+            }
+        }
+        let dev: Vec<f64> = seqs.iter().map(|p| trajectory_distance(p, &gt)).collect();
+        let cost = plan_costs(m.predictor.as_ref(), &ctx, &past, &goal, &seqs)?;
+        if cost[1..].iter().all(|&x| x > cost[0]) {
+            cheapest += 1;
+        }
+        per_window.push(WindowFigures {
+            window: window_label(t, w),
+            errors: trajectory_errors(&pred, &truth),
+            monotonicity: Some(spearman(&dev, &cost)),
+            cem_beats_recorded: Some(plan.cost < cost[0]),
+        });
+        if wi < plotted {
+            plot_windows[wi].plans.push(pred);
+            landscape.extend(dev.iter().copied().zip(cost.iter().map(|c| c - cost[0])));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let diagnostics = FeatureWindows::from_split(per.clone(), mc)
+        .fixed_windows(opts.windows.max(1), VAL_K)?
+        .map(|b| diagnose(m.predictor.as_ref(), &b, opts.cem.prior.dt))
+        .transpose()?;
+    let mut row = ModelOffline::from_windows(
+        (
+            opts.models[mi].display().to_string(),
+            name,
+            m.state.recipe.to_string(),
+            m.state.encoder.clone(),
+        ),
+        (RowKind::Model, m.state.encoder == "pose"),
+        per_window,
+        opts.seed,
+    );
+    row.recorded_cheapest = Some(cheapest as f64 / all.len() as f64);
+    row.cost_spread = Some(spreads.iter().sum::<f64>() / spreads.len() as f64);
+    row.diagnostics = diagnostics;
+    row.seconds_per_plan = crate::stats::median(times);
+    Ok((row, landscape))
+}
+
+/// offline.json, offline.md and the plots (trajectories of the plotted
+/// windows, one cost landscape per model) under `opts.out`.
+fn write_outputs(
+    opts: &OfflineOptions,
+    report: &OfflineReport,
+    n_models: usize,
+    plot_windows: &[PlotWindow],
+    landscapes: &[Landscape],
+) -> anyhow::Result<()> {
     std::fs::write(
         opts.out.join("offline.json"),
-        serde_json::to_string_pretty(&report)?,
+        serde_json::to_string_pretty(report)?,
     )?;
-    std::fs::write(opts.out.join("offline.md"), markdown(&report))?;
-    if plotted > 0 {
+    std::fs::write(opts.out.join("offline.md"), markdown(report))?;
+    if !plot_windows.is_empty() {
         let names: Vec<String> = report
             .models
             .iter()
-            .take(models.len())
+            .take(n_models)
             .map(|m| m.name.clone())
             .collect();
         let dir = opts.out.join("plots");
@@ -458,7 +512,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
                 plots::trajectories_svg(w, &names)?,
             )?;
         }
-        for (m, l) in report.models.iter().zip(&landscapes) {
+        for (m, l) in report.models.iter().zip(landscapes) {
             std::fs::write(
                 dir.join(format!(
                     "cost-landscape-{}.svg",
@@ -468,7 +522,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
             )?;
         }
     }
-    Ok(report)
+    Ok(())
 }
 
 fn window_label(t: &Trajectory, w: &WindowRef) -> String {
