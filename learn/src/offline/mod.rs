@@ -373,14 +373,17 @@ fn sample_windows(
     Ok(all)
 }
 
+/// A split's pooled features by (encoder, grid).
+type FeaturesByInput = HashMap<(String, (usize, usize)), PooledSplit>;
+
 /// The split's features per (encoder, grid) the models need, pooled once,
 /// as training pools them.
 fn pool_features(
     ds: &Dataset,
     models: &[WorldModel],
     split: Split,
-) -> anyhow::Result<HashMap<(String, (usize, usize)), PooledSplit>> {
-    let mut feats: HashMap<(String, (usize, usize)), PooledSplit> = HashMap::new();
+) -> anyhow::Result<FeaturesByInput> {
+    let mut feats = FeaturesByInput::new();
     for m in models {
         let key = (m.state.encoder.clone(), m.config().grid);
         if let std::collections::hash_map::Entry::Vacant(e) = feats.entry(key) {
