@@ -467,18 +467,41 @@ pub fn evaluate_measured(
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let manifest = RunManifest::new(suite, &opts.agent, opts.shard)?;
     let results_path = opts.out.join("results.jsonl");
+    prepare_run_folder(opts, &manifest)?;
+    let mut results = results_file::recover(&results_path)?;
+    let (total, todo) = pending_runs(suite, opts, &manifest, &results)?;
+    let bar = progress_bar(opts.progress, total as u64, results.len() as u64);
+    let failure = run_workers(suite, opts, make, measures, &todo, &bar, &mut results)?;
+    bar.finish_and_clear();
+    if let Some(e) = failure {
+        return Err(e.context(format!(
+            "the run stopped; finished episodes are kept in {}",
+            results_path.display()
+        )));
+    }
+    let order: Vec<(String, String, u64)> = manifest.suite_runs.clone();
+    results.sort_by_key(|r| order.iter().position(|k| *k == r.key()));
+    let report = write_reports(&opts.out, &manifest, &results, opts.pictures)?;
+    Ok(Evaluation { results, report })
+}
+
+/// Writes the run manifest into a new folder; in a folder of the same
+/// inputs it does nothing (the run resumes); a folder of other inputs is
+/// refused, or with `rerun_stale` emptied of its results and pictures.
+fn prepare_run_folder(opts: &EvalOptions, manifest: &RunManifest) -> anyhow::Result<()> {
+    let results_path = opts.out.join("results.jsonl");
     let write_manifest = || -> anyhow::Result<()> {
         let p = opts.out.join("run.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&manifest)?)
+        std::fs::write(&p, serde_json::to_string_pretty(manifest)?)
             .with_context(|| format!("cannot write {}", p.display()))
     };
     match RunManifest::read(&opts.out)? {
-        Some(old) if old != manifest => {
+        Some(old) if old != *manifest => {
             if !opts.rerun_stale {
                 return Err(crate::input_error::InputError(format!(
                     "{} holds results of other inputs: {} changed; pass --rerun-stale to discard them and rerun, or choose another --out",
                     opts.out.display(),
-                    old.differences(&manifest).join(", ")
+                    old.differences(manifest).join(", ")
                 ))
                 .into());
             }
@@ -492,17 +515,26 @@ pub fn evaluate_measured(
                 std::fs::remove_dir_all(&pictures)
                     .with_context(|| format!("cannot remove {}", pictures.display()))?;
             }
-            write_manifest()?;
+            write_manifest()
         }
-        Some(_) => {}
-        None => write_manifest()?,
+        Some(_) => Ok(()),
+        None => write_manifest(),
     }
-    let mut results = results_file::recover(&results_path)?;
+}
+
+/// The shard's run count and the runs not yet in `results` (whose runs
+/// must all belong to the shard).
+fn pending_runs(
+    suite: &Suite,
+    opts: &EvalOptions,
+    manifest: &RunManifest,
+    results: &[EpisodeResult],
+) -> anyhow::Result<(usize, Vec<RunKey>)> {
     let wanted: BTreeSet<(String, String, u64)> = manifest.shard_runs().into_iter().collect();
     if let Some(r) = results.iter().find(|r| !wanted.contains(&r.key())) {
         anyhow::bail!(
             "{}: episode {}/{} seed {} is not part of this suite shard",
-            results_path.display(),
+            opts.out.join("results.jsonl").display(),
             r.scene,
             r.episode,
             r.seed
@@ -518,13 +550,26 @@ pub fn evaluate_measured(
         })
         .map(|(_, r)| r.clone())
         .collect();
+    Ok((wanted.len(), todo))
+}
 
-    let bar = progress_bar(opts.progress, wanted.len() as u64, done.len() as u64);
+/// Runs `todo` on `opts.jobs` workers (each with its own renderer), appending
+/// each result to results.jsonl and `results` as it ends. Returns the first
+/// failure (the others stop after their current episode), or None.
+fn run_workers(
+    suite: &Suite,
+    opts: &EvalOptions,
+    make: &AgentFactory<'_>,
+    measures: &MeasureFactory<'_>,
+    todo: &[RunKey],
+    bar: &crate::progress::Task,
+    results: &mut Vec<EpisodeResult>,
+) -> anyhow::Result<Option<anyhow::Error>> {
     let next = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
     let (tx, rx) = mpsc::channel::<anyhow::Result<EpisodeResult>>();
-    let units = Arc::new(work_units(&todo, opts.jobs.max(1)));
-    let mut writer = results_file::Appender::open(&results_path)?;
+    let units = Arc::new(work_units(todo, opts.jobs.max(1)));
+    let mut writer = results_file::Appender::open(&opts.out.join("results.jsonl"))?;
     let mut failure = None;
     std::thread::scope(|scope| {
         for _ in 0..opts.jobs.max(1).min(units.len().max(1)) {
@@ -589,17 +634,7 @@ pub fn evaluate_measured(
             }
         }
     });
-    bar.finish_and_clear();
-    if let Some(e) = failure {
-        return Err(e.context(format!(
-            "the run stopped; finished episodes are kept in {}",
-            results_path.display()
-        )));
-    }
-    let order: Vec<(String, String, u64)> = manifest.suite_runs.clone();
-    results.sort_by_key(|r| order.iter().position(|k| *k == r.key()));
-    let report = write_reports(&opts.out, &manifest, &results, opts.pictures)?;
-    Ok(Evaluation { results, report })
+    Ok(failure)
 }
 
 /// Writes `report.json`, `report.md` and `success_rate.svg`.
