@@ -2,7 +2,7 @@
 //! round-trip to identical outputs, and a resumed run equals an uninterrupted one.
 
 use candle_core::{Device, Result, Tensor};
-use wmnav_planner::wm::optim::AdamWConfig;
+use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::recipe::{Preset, Recipe, RECIPE_NAMES};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
