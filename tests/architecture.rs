@@ -6,6 +6,16 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+/// The source folder of every crate of the workspace.
+const CRATE_SOURCES: [&str; 6] = [
+    "src",
+    "learn/src",
+    "planner/src",
+    "scenes/src",
+    "sim/src",
+    "renderer/src",
+];
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -100,14 +110,7 @@ fn find_cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>>
 
 #[test]
 fn no_import_cycle_between_top_level_modules() {
-    for src in [
-        "src",
-        "learn/src",
-        "planner/src",
-        "scenes/src",
-        "sim/src",
-        "renderer/src",
-    ] {
+    for src in CRATE_SOURCES {
         let g = module_graph(&root().join(src));
         assert!(!g.is_empty() || src != "src", "{src}: no modules read");
         if let Some(c) = find_cycle(&g) {
@@ -138,14 +141,7 @@ fn the_learning_side_and_the_planner_never_depend_on_sim_or_renderer() {
 
 #[test]
 fn no_library_module_prints() {
-    for src in [
-        "src",
-        "learn/src",
-        "planner/src",
-        "scenes/src",
-        "sim/src",
-        "renderer/src",
-    ] {
+    for src in CRATE_SOURCES {
         let mut files = Vec::new();
         rust_files(&root().join(src), &mut files);
         for f in files {

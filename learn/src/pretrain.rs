@@ -103,6 +103,15 @@ pub fn export_encoder(
     Ok(())
 }
 
+/// A run folder's `log.jsonl`, opened for appending (created if absent):
+/// one JSON line per logged step, kept across resumes.
+pub fn open_run_log(out: &Path) -> std::io::Result<std::fs::File> {
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(out.join("log.jsonl"))
+}
+
 /// An encoder run folder's rules: resuming needs `checkpoint/MARKER`; a
 /// fresh run refuses a folder that already holds a checkpoint.
 pub fn check_run_folder(out: &Path, marker: &str, resume: bool) -> Result<(), InputError> {
@@ -166,10 +175,7 @@ pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
     let total = cfg.steps;
     let bar = crate::progress::task(total as u64, "steps", opts.progress);
     bar.set_position(trainer.state.step as u64);
-    let mut log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(opts.out.join("log.jsonl"))?;
+    let mut log = open_run_log(&opts.out)?;
     let card = |t: &DinoTrainer, seconds: f64| EncoderCard {
         encoder: "tiny-dino".into(),
         config: t.state.config,
