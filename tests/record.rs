@@ -195,3 +195,62 @@ fn record_command_refuses_other_settings_in_the_same_folder() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("recorded with other settings"));
 }
+
+#[test]
+fn authored_scene_files_are_recorded_by_name_and_a_bad_one_is_refused() {
+    let d = temp("files");
+    let lib = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/library");
+    let run = |files: &[PathBuf], out: &Path| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_wmnav"));
+        c.args([
+            "record",
+            "--trajectories",
+            "1",
+            "--steps",
+            "4",
+            "--size",
+            "16",
+        ]);
+        for f in files {
+            c.arg("--scene-file").arg(f);
+        }
+        c.arg("--out").arg(out).output().unwrap()
+    };
+    let named = [lib.join("office.toml"), lib.join("park.toml")];
+    let o = run(&named, &d);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ds = Dataset::open(&d).unwrap();
+    let mut scenes: Vec<String> = Split::ALL
+        .iter()
+        .flat_map(|&s| ds.manifest(s).unwrap().scenes)
+        .collect();
+    scenes.sort();
+    assert_eq!(scenes, ["office", "park"]);
+    // The recorded trajectory lies in the authored scene: its poses are
+    // inside the office's bounds and its frames are the office's views.
+    let office = load_scene(&named[0], &ValidateConfig::default()).unwrap();
+    let t =
+        wmnav::record::read_trajectory(&d.join("trajectories/office-t000.safetensors")).unwrap();
+    for p in &t.poses {
+        assert!(
+            p[0] >= office.bounds.min[0] && p[0] <= office.bounds.max[0],
+            "{p:?}"
+        );
+        assert!(
+            p[1] >= office.bounds.min[1] && p[1] <= office.bounds.max[1],
+            "{p:?}"
+        );
+    }
+    // A file that is not a scene: exit 2, the file named.
+    let bad = temp("bad-scene");
+    std::fs::create_dir_all(&bad).unwrap();
+    let file = bad.join("broken.toml");
+    std::fs::write(&file, "name = \"broken\"\n[bounds\n").unwrap();
+    let o = run(&[file], &bad.join("out"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("broken.toml:2:"));
+    assert!(
+        !bad.join("out").exists(),
+        "nothing is written for a bad scene file"
+    );
+}

@@ -44,7 +44,7 @@ enum Command {
     Regress(eval_cmd::RegressArgs),
     /// Run one episode and write its pictures, GIF and per-step log.
     Episode(eval_cmd::EpisodeArgs),
-    /// Record a trajectory dataset (frames, poses, actions) from generated scenes.
+    /// Record a trajectory dataset (frames, poses, actions) from generated scenes or scene files.
     Record(record_cmd::RecordArgs),
     /// Encode every frame of a dataset once with a frozen encoder into the feature cache.
     Encode(encode_cmd::EncodeArgs),

@@ -1,4 +1,5 @@
-//! `wmnav record`: record a trajectory dataset from generated scenes.
+//! `wmnav record`: record a trajectory dataset from generated scenes or
+//! authored scene files.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -33,6 +34,10 @@ pub struct RecordArgs {
     /// Image side in pixels (96 by default; 224 for DINOv2).
     #[arg(long, default_value_t = 96)]
     size: u32,
+    /// An authored scene file to record in (repeat for several); replaces the
+    /// generated scenes (`--kind` and `--scenes` are then unused).
+    #[arg(long = "scene-file", value_name = "FILE")]
+    scene_files: Vec<PathBuf>,
     /// Output folder; rerunning into it resumes.
     #[arg(long)]
     out: PathBuf,
@@ -44,7 +49,13 @@ pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
         KindArg::Outdoor => RecordKind::Outdoor,
         KindArg::Mixed => RecordKind::Mixed,
     };
-    let mut cfg = RecordConfig::new(kind, a.scenes, a.trajectories, a.steps, a.seed);
+    let scenes = if a.scene_files.is_empty() {
+        a.scenes
+    } else {
+        a.scene_files.len()
+    };
+    let mut cfg = RecordConfig::new(kind, scenes, a.trajectories, a.steps, a.seed);
+    cfg.scene_files = a.scene_files;
     if a.size == 0 || a.size > 1024 {
         return Err(super::InputError(format!(
             "--size {} is out of range: use 1 to 1024 pixels",

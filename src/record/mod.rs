@@ -1,6 +1,7 @@
-//! The trajectory dataset recorder: generates scenes, drives the noisy oracle
-//! through them, renders every pose in batches and writes one safetensors
-//! file per trajectory. Splits are by scene; resumable; deterministic per seed.
+//! The trajectory dataset recorder: generates scenes (or loads authored scene
+//! files), drives the noisy oracle through them, renders every pose in batches
+//! and writes one safetensors file per trajectory. Splits are by scene;
+//! resumable; deterministic per seed.
 
 mod driver;
 
@@ -59,6 +60,10 @@ pub struct RecordConfig {
     pub val_fraction: f64,
     /// See `val_fraction`.
     pub test_fraction: f64,
+    /// Authored scene files to record in instead of generated scenes (then
+    /// `scenes` is their count and `kind` is unused). Empty: generated.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scene_files: Vec<std::path::PathBuf>,
 }
 
 impl RecordConfig {
@@ -81,13 +86,14 @@ impl RecordConfig {
             noise: DriverNoise::default(),
             val_fraction: 0.1,
             test_fraction: 0.1,
+            scene_files: Vec::new(),
         }
     }
 }
 
 /// The split of every scene: a seeded shuffle, then test, val, train. With
-/// three or more scenes val and test get at least one each; the library's
-/// authored scenes are never recorded, so never in train.
+/// three or more scenes val and test get at least one each. (The library's
+/// authored scenes are recorded only when named with `scene_files`.)
 pub fn scene_splits(n: usize, val: f64, test: f64, seed: u64) -> Vec<Split> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
@@ -127,6 +133,26 @@ fn scene_config(cfg: &RecordConfig, i: usize) -> GenConfig {
     g
 }
 
+/// The authored scenes of a recording, every file loaded and validated
+/// before anything is written.
+fn load_scene_files(cfg: &RecordConfig) -> anyhow::Result<Vec<Scene>> {
+    cfg.scene_files
+        .iter()
+        .map(|path| {
+            wmnav_scenes::load_scene(path, &Default::default())
+                .map_err(|e| InputError(e.to_string()).into())
+        })
+        .collect()
+}
+
+/// The `i`-th scene of a recording: an authored one, or generated.
+fn scene_at(cfg: &RecordConfig, authored: &[Scene], i: usize) -> anyhow::Result<Scene> {
+    match authored.get(i) {
+        Some(scene) => Ok(scene.clone()),
+        None => Ok(generate(&scene_config(cfg, i))?),
+    }
+}
+
 /// What a recording run did.
 #[derive(Clone, Debug, Serialize)]
 pub struct RecordSummary {
@@ -144,11 +170,20 @@ pub struct RecordSummary {
 
 /// Records (or resumes) a dataset into `out`.
 pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<RecordSummary> {
+    if !cfg.scene_files.is_empty() && cfg.scenes != cfg.scene_files.len() {
+        return Err(InputError(format!(
+            "{} scene files but scenes = {}: a recording of scene files has one scene per file",
+            cfg.scene_files.len(),
+            cfg.scenes
+        ))
+        .into());
+    }
     if cfg.scenes == 0 || cfg.trajectories == 0 || cfg.steps == 0 {
         return Err(
             InputError("--scenes, --trajectories and --steps must be at least 1".into()).into(),
         );
     }
+    let authored = load_scene_files(cfg)?;
     let t0 = std::time::Instant::now();
     std::fs::create_dir_all(out.join("trajectories"))
         .with_context(|| format!("cannot create {}", out.display()))?;
@@ -188,7 +223,7 @@ pub fn record(cfg: &RecordConfig, out: &Path, progress: bool) -> anyhow::Result<
         })
         .collect();
     for (i, &split) in splits.iter().enumerate() {
-        let scene = generate(&scene_config(cfg, i))?;
+        let scene = scene_at(cfg, &authored, i)?;
         let scene_file = format!("scenes/{}.toml", scene.name);
         std::fs::write(out.join(&scene_file), scene.to_toml())?;
         let m = manifests
