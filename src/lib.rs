@@ -40,6 +40,7 @@ pub mod bench;
 pub mod episode;
 pub mod eval;
 pub mod executor;
+pub mod finishable;
 pub mod record;
 pub mod report;
 pub mod scoring;

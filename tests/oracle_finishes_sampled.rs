@@ -1,7 +1,8 @@
 //! The episode sampler and the oracle agree: every short episode sampled
 //! for a generated scene is one the privileged oracle finishes (same
-//! planning clearance, turning room at start and goal, no long detour).
-//! CI runs 12 scenes; docs/evaluation.md gives the count over 200.
+//! planning clearance, turning room at start and goal, no long detour, and
+//! last the oracle itself run on each candidate in the simulator).
+//! CI runs 13 scenes; docs/scene-format.md gives the count over 200.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -21,8 +22,14 @@ fn the_oracle_finishes_every_sampled_short_episode_of_generated_scenes() {
     let mut suite = String::from(
         "format = \"wmnav-suite/1\"\nname = \"sampled\"\nseeds = [0]\n\n[agent]\nname = \"oracle\"\n",
     );
-    for kind in ["indoor", "outdoor"] {
-        for seed in 100..106 {
+    // Six seeds of each kind, and indoor 6007, whose first short episode the
+    // oracle did not finish before the sampler ran the oracle on every
+    // candidate (it ended blocked at a doorway 5.7 m from the goal).
+    let scenes = (100..106)
+        .flat_map(|s| [("indoor", s), ("outdoor", s)])
+        .chain([("indoor", 6007)]);
+    {
+        for (kind, seed) in scenes {
             let file: PathBuf = dir.join(format!("{kind}-{seed}.toml"));
             let o = wmnav(&[
                 "scene",

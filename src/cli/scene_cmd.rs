@@ -7,12 +7,14 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use wmnav_scenes::generate::{
-    generate, number_after_existing, sample_episodes, EpisodeConfig, GenConfig,
+    generate_checked, number_after_existing, sample_episodes_checked, EpisodeConfig, GenConfig,
 };
 use wmnav_scenes::{
     load_scene, shortest_path, LoadSceneError, OccupancyGrid, Scene, SceneKind, Tier,
     ValidateConfig,
 };
+
+use wmnav::finishable::OracleCheck;
 
 use super::InputError;
 
@@ -132,7 +134,8 @@ fn gen(a: GenArgs) -> anyhow::Result<ExitCode> {
     cfg.episodes.short = a.short;
     cfg.episodes.long = a.long;
     cfg.episodes.near = a.near;
-    let scene = generate(&cfg)?;
+    let mut oracle = OracleCheck::new()?;
+    let scene = generate_checked(&cfg, &mut |s, e| oracle.finishes(s, e))?;
     let problems = wmnav_scenes::validate(&scene, &ValidateConfig::default());
     anyhow::ensure!(
         problems.is_empty(),
@@ -140,6 +143,12 @@ fn gen(a: GenArgs) -> anyhow::Result<ExitCode> {
     );
     write_file(&a.output, &scene.to_toml())?;
     println!("wrote {}: {}", a.output.display(), summary(&scene));
+    if oracle.rejected > 0 {
+        println!(
+            "({} sampled episodes the oracle does not finish were replaced)",
+            oracle.rejected
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -268,7 +277,8 @@ fn episodes(a: EpisodesArgs) -> anyhow::Result<ExitCode> {
         near: a.near,
         ..EpisodeConfig::default()
     };
-    let mut eps = sample_episodes(&scene, &cfg, a.seed);
+    let mut oracle = OracleCheck::new()?;
+    let mut eps = sample_episodes_checked(&scene, &cfg, a.seed, &mut |s, e| oracle.finishes(s, e));
     number_after_existing(&scene, &mut eps);
     if eps.len() < a.short + a.long + a.near {
         eprintln!(

@@ -88,6 +88,23 @@ pub fn number_after_existing(scene: &Scene, new: &mut [Episode]) {
 /// Samples episodes; fewer than asked when the scene has too little room for a tier.
 /// Ids are `short-NN`, `long-NN` and `near-NN`, numbered from 0 per tier.
 pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Episode> {
+    sample_episodes_checked(scene, cfg, seed, &mut |_, _| true)
+}
+
+/// A last test a sampled episode must pass, after every geometric one (for
+/// instance: the privileged oracle, run in the simulator, finishes it). It
+/// draws nothing from the sampler's random stream, so when it accepts every
+/// episode the result equals [`sample_episodes`]'s.
+pub type EpisodeCheck<'a> = &'a mut dyn FnMut(&Scene, &Episode) -> bool;
+
+/// [`sample_episodes`] keeping only the episodes `check` accepts; a rejected
+/// one is replaced by the next draw, as any other rejected candidate.
+pub fn sample_episodes_checked(
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    seed: u64,
+    check: EpisodeCheck<'_>,
+) -> Vec<Episode> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xe915_0de5);
     let grid = OccupancyGrid::build(scene, &OccupancyConfig::default());
     let planning = OccupancyGrid::build(
@@ -182,13 +199,17 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
             {
                 continue;
             }
-            out.push(Episode {
+            let episode = Episode {
                 id: format!("{}-{:02}", tier.as_str(), got),
                 tier,
                 start,
                 goal,
                 max_steps: None,
-            });
+            };
+            if !check(scene, &episode) {
+                continue;
+            }
+            out.push(episode);
             got += 1;
         }
     }
@@ -228,13 +249,17 @@ pub fn sample_episodes(scene: &Scene, cfg: &EpisodeConfig, seed: u64) -> Vec<Epi
         if !looks_out(goal) {
             continue;
         }
-        out.push(Episode {
+        let episode = Episode {
             id: format!("near-{got:02}"),
             tier: Tier::Near,
             start,
             goal,
             max_steps: None,
-        });
+        };
+        if !check(scene, &episode) {
+            continue;
+        }
+        out.push(episode);
         got += 1;
     }
     out

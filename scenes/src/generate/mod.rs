@@ -11,7 +11,9 @@ mod palette;
 
 use serde::{Deserialize, Serialize};
 
-pub use episodes::{number_after_existing, sample_episodes, EpisodeConfig};
+pub use episodes::{
+    number_after_existing, sample_episodes, sample_episodes_checked, EpisodeCheck, EpisodeConfig,
+};
 
 use crate::scene::{Scene, SceneKind};
 
@@ -69,6 +71,15 @@ pub enum GenerateError {
 
 /// Generates a scene with its episodes.
 pub fn generate(config: &GenConfig) -> Result<Scene, GenerateError> {
+    generate_checked(config, &mut |_, _| true)
+}
+
+/// [`generate`] keeping only the episodes `check` accepts (see
+/// [`sample_episodes_checked`]); the layout does not depend on `check`.
+pub fn generate_checked(
+    config: &GenConfig,
+    check: EpisodeCheck<'_>,
+) -> Result<Scene, GenerateError> {
     let [w, h] = config.size;
     let (min, max) = match config.kind {
         SceneKind::Indoor => (6.0, 60.0),
@@ -84,7 +95,7 @@ pub fn generate(config: &GenConfig) -> Result<Scene, GenerateError> {
         SceneKind::Indoor => indoor::generate(config),
         SceneKind::Outdoor => outdoor::generate(config),
     };
-    scene.episodes = sample_episodes(&scene, &config.episodes, config.seed);
+    scene.episodes = sample_episodes_checked(&scene, &config.episodes, config.seed, check);
     Ok(scene)
 }
 
@@ -97,6 +108,34 @@ pub(crate) fn cm(x: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::validate::{validate, ValidateConfig};
+
+    #[test]
+    fn the_episode_check_is_the_last_filter_and_draws_nothing() {
+        let cfg = GenConfig::new(SceneKind::Indoor, 11);
+        let plain = generate(&cfg).unwrap();
+        // Accepting everything changes nothing.
+        let all = generate_checked(&cfg, &mut |_, _| true).unwrap();
+        assert_eq!(all.to_toml(), plain.to_toml());
+        // Rejecting one episode replaces it by a later draw; ids stay contiguous.
+        let first = plain.episodes[0].clone();
+        let mut calls = 0;
+        let checked = generate_checked(&cfg, &mut |_, e| {
+            calls += 1;
+            e.start != first.start
+        })
+        .unwrap();
+        assert!(calls > plain.episodes.len());
+        assert!(checked.episodes.iter().all(|e| e.start != first.start));
+        assert_eq!(checked.episodes.len(), plain.episodes.len());
+        assert_eq!(checked.episodes[0].id, first.id);
+        assert_eq!(
+            checked.walls, plain.walls,
+            "the layout does not depend on the check"
+        );
+        // Rejecting everything leaves no episode.
+        let none = generate_checked(&cfg, &mut |_, _| false).unwrap();
+        assert!(none.episodes.is_empty());
+    }
 
     #[test]
     fn same_seed_same_bytes_other_seed_other_scene() {
