@@ -2,10 +2,12 @@
 //! agent with which settings, the executor, seeds and thresholds. A suite
 //! expands to an ordered list of runs, the unit of sharding and resuming.
 
+mod validated_scenes;
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use wmnav_scenes::{load_scene, LoadSceneError, Scene, Tier, ValidateConfig};
+use wmnav_scenes::{LoadSceneError, Scene, Tier};
 
 use crate::agent::AgentSpec;
 use crate::executor::ExecutorKind;
@@ -242,14 +244,13 @@ impl Suite {
         let mut runs = Vec::new();
         for entry in &file.scenes {
             let scene_path = base.join(&entry.file);
-            let mut scene =
-                load_scene(&scene_path, &ValidateConfig::default()).map_err(|source| {
-                    SuiteError::Scene {
-                        file: path.to_path_buf(),
-                        scene: entry.file.clone(),
-                        source,
-                    }
-                })?;
+            let mut scene = validated_scenes::load_validated(&scene_path).map_err(|source| {
+                SuiteError::Scene {
+                    file: path.to_path_buf(),
+                    scene: entry.file.clone(),
+                    source,
+                }
+            })?;
             if let Some(d) = file.task.success_distance {
                 scene.task.success_distance = d;
             }
