@@ -65,6 +65,7 @@ fn tiny_model_of(name: &str, encoder: &str, feat_dim: usize) -> PathBuf {
         encoder: encoder.into(),
         act_negatives: None,
         act_permutation: false,
+        mcr_end_pose: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),

@@ -243,6 +243,7 @@ fn a_trained_model_uses_its_actions() {
         encoder: "pose".into(),
         act_negatives: None,
         act_permutation: false,
+        mcr_end_pose: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),

@@ -190,6 +190,8 @@ pub struct TrainOptions {
     pub max_steps: Option<usize>,
     /// ACT negatives by temporal permutation instead of cyclic shift.
     pub act_permutation: bool,
+    /// The MCR phase ranks by end pose (`TrainerState::mcr_end_pose`).
+    pub mcr_end_pose: bool,
     /// Every phase's steps times this (1: the preset's schedule).
     pub schedule_scale: f64,
     /// Every phase's learning rate times this (1: the preset's).
@@ -321,6 +323,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 None
             },
             act_permutation: opts.act_permutation,
+            mcr_end_pose: opts.mcr_end_pose,
             schedule_scale: opts.schedule_scale,
             lr_scale: opts.lr_scale,
             training_data: std::iter::once(&opts.data)

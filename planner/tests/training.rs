@@ -77,6 +77,7 @@ fn state(recipe: Recipe) -> TrainerState {
         encoder: "synthetic".into(),
         act_negatives: Some(3),
         act_permutation: false,
+        mcr_end_pose: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),

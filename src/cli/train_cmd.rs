@@ -54,6 +54,11 @@ pub struct TrainArgs {
     /// ACT negatives: `cyclic` (other elements' plans) or `permutation` (the plan's steps reordered).
     #[arg(long, default_value = "cyclic")]
     act_negatives: String,
+    /// What the MCR phase ranks by: `perturbation` (the paper's eq. 5 labels)
+    /// or `end-pose` (perturbations and draws from CEM's prior, ranked by
+    /// where they end against the recorded plan's end; docs/training.md).
+    #[arg(long, default_value = "perturbation")]
+    mcr_target: String,
     /// Multiply every phase's steps (e.g. 5 for a longer run than the preset's).
     #[arg(long, default_value_t = 1.0)]
     schedule_scale: f64,
@@ -124,6 +129,16 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
         act_permutation,
+        mcr_end_pose: match a.mcr_target.as_str() {
+            "perturbation" => false,
+            "end-pose" => true,
+            o => {
+                return Err(InputError(format!(
+                    "unknown --mcr-target {o:?}: use perturbation (the paper's) or end-pose"
+                ))
+                .into())
+            }
+        },
         schedule_scale: a.schedule_scale,
         lr_scale: a.lr_scale,
         delta: a.predict == "delta",

@@ -124,6 +124,7 @@ fn seeded_model(
         encoder: "random-vit".into(),
         act_negatives: None,
         act_permutation: false,
+        mcr_end_pose: false,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),

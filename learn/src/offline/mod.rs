@@ -29,7 +29,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::latent_planner::{model_name, plan_costs};
+use wmnav_planner::latent_planner::{model_name, plan_costs, plan_costs_of};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -37,6 +37,7 @@ use wmnav_planner::se2::{dead_reckon, relative_action};
 use wmnav_planner::unicycle_prior::gaussian;
 use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
 use wmnav_planner::wm::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO};
+use wmnav_planner::wm::Predictor;
 use wmnav_planner::{Action, Cem, CemConfig, GoalCost, LatentPlanner, Waypoint, WorldModel};
 
 use crate::dataset::{Dataset, Split, Trajectory};
@@ -48,6 +49,20 @@ use crate::train::{FeatureWindows, VAL_K};
 /// Noise scales of the perturbed sequences of the monotonicity diagnostic
 /// (the MCR scales 0.05 / 0.15 / 0.35 and three more), two draws each.
 pub const MONOTONICITY_SIGMAS: [f64; 6] = [0.05, 0.1, 0.15, 0.25, 0.35, 0.5];
+
+/// Candidate ranking: how many sequences are drawn from CEM's prior (the
+/// distribution of its first iteration's candidates) per window. Each is
+/// scored by the model's planning cost and by where it truly ends: its
+/// dead-reckoned end pose against the recorded goal pose, position error
+/// plus [`RANKING_METRES_PER_RADIAN`] x heading error. The Spearman of the
+/// two is what CEM's first elite choice rests on; a model whose costs rank
+/// the candidates as their end poses do has a usable landscape whatever
+/// its rollout loss.
+pub const RANKING_DRAWS: usize = 64;
+
+/// Metres of position error one radian of heading error counts as in the
+/// candidate ranking's true distance (the reach-vit target's weight).
+pub const RANKING_METRES_PER_RADIAN: f64 = 0.5;
 
 /// What to evaluate.
 #[derive(Clone, Debug)]
@@ -102,6 +117,9 @@ pub struct Intervals {
     pub made: (f64, f64),
     /// Cost monotonicity (models only).
     pub cost_monotonicity: Option<(f64, f64)>,
+    /// Candidate ranking (models only).
+    #[serde(default)]
+    pub candidate_ranking: Option<(f64, f64)>,
 }
 
 /// One window's figures of one row.
@@ -115,6 +133,10 @@ pub struct WindowFigures {
     pub monotonicity: Option<f64>,
     /// Whether CEM's plan costs less under the model than the recorded actions.
     pub cem_beats_recorded: Option<bool>,
+    /// Spearman(model cost, true end-pose distance to the goal) over
+    /// [`RANKING_DRAWS`] draws from CEM's prior (models only).
+    #[serde(default)]
+    pub candidate_ranking: Option<f64>,
 }
 
 /// One model's figures.
@@ -139,6 +161,9 @@ pub struct ModelOffline {
     /// Mean over windows of Spearman(deviation, cost) over the perturbed
     /// sequences (None for the random row, which has no cost).
     pub cost_monotonicity: Option<f64>,
+    /// Mean over windows of the candidate ranking (models only; see [`RANKING_DRAWS`]).
+    #[serde(default)]
+    pub candidate_ranking: Option<f64>,
     /// Fraction of windows where the recorded sequence gets the lowest cost of all perturbed ones.
     pub recorded_cheapest: Option<f64>,
     /// Fraction of windows where CEM's plan costs less under the model than the recorded actions.
@@ -167,6 +192,10 @@ impl ModelOffline {
         let errs: Vec<TrajectoryErrors> = per_window.iter().map(|w| w.errors).collect();
         let ci = |v: Vec<f64>| bootstrap_mean_ci(&v, RESAMPLES, seed);
         let rhos: Vec<f64> = per_window.iter().filter_map(|w| w.monotonicity).collect();
+        let ranks: Vec<f64> = per_window
+            .iter()
+            .filter_map(|w| w.candidate_ranking)
+            .collect();
         let beats: Vec<bool> = per_window
             .iter()
             .filter_map(|w| w.cem_beats_recorded)
@@ -186,8 +215,10 @@ impl ModelOffline {
                 ade: ci(errs.iter().map(|e| e.ade).collect()),
                 made: ci(errs.iter().map(|e| e.made).collect()),
                 cost_monotonicity: (!rhos.is_empty()).then(|| ci(rhos.clone())),
+                candidate_ranking: (!ranks.is_empty()).then(|| ci(ranks.clone())),
             },
             cost_monotonicity: (!rhos.is_empty()).then(|| mean(&rhos)),
+            candidate_ranking: (!ranks.is_empty()).then(|| mean(&ranks)),
             recorded_cheapest: None,
             cem_beats_recorded: (!beats.is_empty())
                 .then(|| beats.iter().filter(|b| **b).count() as f64 / beats.len() as f64),
@@ -451,11 +482,20 @@ fn evaluate_model(
         if cost[1..].iter().all(|&x| x > cost[0]) {
             cheapest += 1;
         }
+        let ranking = candidate_ranking(
+            (m.predictor.as_ref(), opts.goal_cost),
+            (&ctx, &past, &goal),
+            &(0..RANKING_DRAWS)
+                .map(|_| opts.cem.prior.sample(&mut rng, k))
+                .collect::<Vec<_>>(),
+            truth.last().expect("k >= 1"),
+        )?;
         per_window.push(WindowFigures {
             window: window_label(t, w),
             errors: trajectory_errors(&pred, &truth),
             monotonicity: Some(spearman(&dev, &cost)),
             cem_beats_recorded: Some(plan.cost < cost[0]),
+            candidate_ranking: Some(ranking),
         });
         if wi < plotted {
             plot_windows[wi].plans.push(pred);
@@ -557,6 +597,7 @@ fn control_rows(
                     ),
                     monotonicity: None,
                     cem_beats_recorded: None,
+                    candidate_ranking: None,
                 }
             })
             .collect()
@@ -604,6 +645,27 @@ fn control_rows(
         row("null-cost CEM", RowKind::Control, false, null),
         row("end-point arc", RowKind::Reference, true, arc),
     ]
+}
+
+/// Spearman(model cost, true end-pose distance to `goal`) over `candidates`
+/// (see [`RANKING_DRAWS`]).
+fn candidate_ranking(
+    (predictor, goal_cost): (&dyn Predictor, GoalCost),
+    (ctx, past, goal): (&Tensor, &Tensor, &Tensor),
+    candidates: &[Vec<Action>],
+    goal_pose: &Waypoint,
+) -> anyhow::Result<f64> {
+    let cost = plan_costs_of(predictor, ctx, past, goal, candidates, goal_cost)?;
+    let truth: Vec<f64> = candidates
+        .iter()
+        .map(|c| {
+            let end = *dead_reckon(c).last().expect("non-empty plan");
+            (end.x - goal_pose.x).hypot(end.y - goal_pose.y)
+                + RANKING_METRES_PER_RADIAN
+                    * wmnav_scenes::wrap_angle(end.theta - goal_pose.theta).abs()
+        })
+        .collect();
+    Ok(spearman(&truth, &cost))
 }
 
 /// The recorded waypoints of frames `current + 1 ..= current + k` in the robot frame at `current`.
@@ -687,15 +749,17 @@ pub fn markdown(r: &OfflineReport) -> String {
              (the same windows for every model), against copying the last context frame and against \
              the same model under actions shifted across the batch; action sensitivity: RMS change of \
              the K-th prediction between idle, straight and turning plans over the RMS true \
-             frame-to-frame change. Cost spread: std of the cost over CEM's first-iteration candidates.\n\n\
-             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread |\n\
-             |---|---|---|---|---|---|---|---|\n",
-            d0.k, d0.windows
+             frame-to-frame change. Cost spread: std of the cost over CEM's first-iteration candidates. \
+             Candidate ranking: Spearman of the cost with the true end-pose distance to the goal \
+             (m + {} m/rad) over {} draws from CEM's prior per window, mean over the planned windows.\n\n\
+             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread | candidate ranking |\n\
+             |---|---|---|---|---|---|---|---|---|\n",
+            d0.k, d0.windows, RANKING_METRES_PER_RADIAN, RANKING_DRAWS
         );
         for m in diag {
             let d = m.diagnostics.expect("filtered");
             s += &format!(
-                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} |\n",
+                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} |\n",
                 row_label(m),
                 d.loss,
                 d.copy_last_loss,
@@ -704,6 +768,10 @@ pub fn markdown(r: &OfflineReport) -> String {
                 100.0 * d.shuffle_penalty(),
                 d.action_sensitivity,
                 m.cost_spread.map_or("-".into(), |v| format!("{v:.4}")),
+                match (m.candidate_ranking, m.intervals.candidate_ranking) {
+                    (Some(v), Some(ci)) => with_interval(v, ci, 3),
+                    _ => "-".into(),
+                },
             );
         }
     }

@@ -60,6 +60,12 @@ pub struct TrainerState {
     /// (appendix B.6's order-sensitive variant) instead of cyclic shifts across the batch.
     #[serde(default)]
     pub act_permutation: bool,
+    /// What the MCR phase ranks by: the paper's perturbation distance
+    /// (false), or the candidates' end-pose distance to the recorded end
+    /// pose, over perturbations and draws from CEM's prior (true; see
+    /// [`McrEndPose`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mcr_end_pose: bool,
     /// Every phase's steps times this (1: the preset's schedule).
     #[serde(default = "one")]
     pub schedule_scale: f64,
@@ -77,6 +83,39 @@ pub struct TrainerState {
 
 fn one() -> f64 {
     1.0
+}
+
+/// The end-pose MCR target (a choice the paper leaves open; not its eq. 5
+/// labels): besides the perturbations of the recorded plan, the phase ranks
+/// [`McrEndPose::PRIOR_DRAWS`] draws from CEM's default prior, the
+/// candidates CEM itself compares, and every candidate's distance is where
+/// it ends against where the recorded plan ends (position error plus
+/// [`McrEndPose::METRES_PER_RADIAN`] x heading error, from the actions
+/// alone: odometry, nothing privileged), times [`McrEndPose::SCALE`] so
+/// eq. 5's margins stay within the cost's range.
+pub struct McrEndPose;
+
+impl McrEndPose {
+    /// Prior draws per element.
+    pub const PRIOR_DRAWS: usize = 4;
+    /// Heading weight of the end-pose distance.
+    pub const METRES_PER_RADIAN: f64 = 0.5;
+    /// Distance scale before eq. 5's margins (0.5 x |d_i - d_j|, at least 0.02).
+    pub const SCALE: f64 = 0.1;
+
+    /// The scaled end-pose distance between two plans.
+    pub fn distance(a: &[Action], b: &[Action]) -> f64 {
+        let (Some(ea), Some(eb)) = (
+            crate::se2::dead_reckon(a).last().copied(),
+            crate::se2::dead_reckon(b).last().copied(),
+        ) else {
+            return 0.0;
+        };
+        let heading = (ea.theta - eb.theta)
+            .sin()
+            .atan2((ea.theta - eb.theta).cos());
+        Self::SCALE * ((ea.x - eb.x).hypot(ea.y - eb.y) + Self::METRES_PER_RADIAN * heading.abs())
+    }
 }
 
 /// One step's figures.
@@ -253,13 +292,13 @@ impl Trainer {
                 let mut rng = ChaCha8Rng::seed_from_u64(
                     self.state.seed ^ (step as u64).wrapping_mul(0x9e37_79b9),
                 );
-                let mut plans = vec![b.plan.clone()];
-                let mut dists = vec![vec![0.0; MCR_SIGMAS.len() + 1]; bsz];
-                for (si, &sigma) in MCR_SIGMAS.iter().enumerate() {
-                    let mut rows = Vec::with_capacity(bsz * k * 4);
-                    for (e, seq) in plan.iter().enumerate() {
-                        let gt: Vec<Action> = seq
-                            .iter()
+                let end_pose = self.state.mcr_end_pose;
+                let draws = if end_pose { McrEndPose::PRIOR_DRAWS } else { 0 };
+                let prior = crate::unicycle_prior::UnicyclePrior::default();
+                let gts: Vec<Vec<Action>> = plan
+                    .iter()
+                    .map(|seq| {
+                        seq.iter()
                             .map(|a| {
                                 Action::from_array([
                                     a[0] as f64,
@@ -268,9 +307,29 @@ impl Trainer {
                                     a[3] as f64,
                                 ])
                             })
-                            .collect();
-                        let p = perturb(&gt, &ar1_noise(&mut rng, k, sigma, MCR_RHO));
-                        dists[e][si + 1] = trajectory_distance(&p, &gt);
+                            .collect()
+                    })
+                    .collect();
+                let mut plans = vec![b.plan.clone()];
+                let mut dists = vec![vec![0.0; MCR_SIGMAS.len() + draws + 1]; bsz];
+                for (si, &sigma) in MCR_SIGMAS.iter().enumerate() {
+                    let mut rows = Vec::with_capacity(bsz * k * 4);
+                    for (e, gt) in gts.iter().enumerate() {
+                        let p = perturb(gt, &ar1_noise(&mut rng, k, sigma, MCR_RHO));
+                        dists[e][si + 1] = if end_pose {
+                            McrEndPose::distance(&p, gt)
+                        } else {
+                            trajectory_distance(&p, gt)
+                        };
+                        rows.extend(p.iter().flat_map(|a| a.to_array().map(|v| v as f32)));
+                    }
+                    plans.push(Tensor::from_vec(rows, (bsz, k, 4), b.plan.device())?);
+                }
+                for di in 0..draws {
+                    let mut rows = Vec::with_capacity(bsz * k * 4);
+                    for (e, gt) in gts.iter().enumerate() {
+                        let p = prior.sample(&mut rng, k);
+                        dists[e][MCR_SIGMAS.len() + 1 + di] = McrEndPose::distance(&p, gt);
                         rows.extend(p.iter().flat_map(|a| a.to_array().map(|v| v as f32)));
                     }
                     plans.push(Tensor::from_vec(rows, (bsz, k, 4), b.plan.device())?);
@@ -354,5 +413,43 @@ impl Trainer {
         t.opt.load_state(&opt_state, state.step)?;
         t.state = state;
         Ok(t)
+    }
+}
+
+#[cfg(test)]
+mod end_pose_tests {
+    use super::*;
+
+    #[test]
+    fn the_end_pose_distance_reads_where_plans_end_not_how() {
+        let dt = 0.5;
+        let straight: Vec<Action> = (0..4)
+            .map(|_| Action::from_unicycle(1.0, 0.0, dt))
+            .collect();
+        assert_eq!(McrEndPose::distance(&straight, &straight), 0.0);
+        // The same end point by another path (a detour left and back): distance 0.
+        let (l, r) = (
+            Action::from_unicycle(1.0, 1.0, dt),
+            Action::from_unicycle(1.0, -1.0, dt),
+        );
+        let zigzag = [l, r, r, l];
+        let zz_end = *crate::se2::dead_reckon(&zigzag).last().unwrap();
+        assert!(zz_end.theta.abs() < 1e-9 && zz_end.y.abs() < 1e-9);
+        assert!(McrEndPose::distance(&zigzag, &zigzag) == 0.0);
+        assert!(crate::wm::perturb::trajectory_distance(&zigzag, &straight) > 0.0);
+        // Stopping half-way: 1 m short of the end, scaled.
+        let half: Vec<Action> = (0..4)
+            .map(|i| Action::from_unicycle(if i < 2 { 1.0 } else { 0.0 }, 0.0, dt))
+            .collect();
+        let d = McrEndPose::distance(&half, &straight);
+        assert!((d - McrEndPose::SCALE * 1.0).abs() < 1e-9, "{d}");
+        // A heading error alone counts METRES_PER_RADIAN per radian.
+        let mut turned = straight.clone();
+        turned.push(Action::from_unicycle(0.0, 1.0, dt));
+        let mut still = straight.clone();
+        still.push(Action::from_unicycle(0.0, 0.0, dt));
+        let d = McrEndPose::distance(&turned, &still);
+        let want = McrEndPose::SCALE * McrEndPose::METRES_PER_RADIAN * 0.5;
+        assert!((d - want).abs() < 1e-9, "{d} vs {want}");
     }
 }
