@@ -26,29 +26,6 @@ const DRAWS: usize = 64;
 const K: usize = 6;
 const METRES_PER_RADIAN: f64 = 0.5;
 
-/// Globally pooled, unit-norm features of each image.
-fn pooled(
-    encoder: &dyn wmnav_planner::encoder::Encoder,
-    images: &[RgbImage],
-) -> anyhow::Result<Vec<Vec<f64>>> {
-    let refs: Vec<&RgbImage> = images.iter().collect();
-    let (v, _, [b, n, d]) = wmnav::agent::encode_frames(encoder, &refs)
-        .map_err(anyhow::Error::msg)?
-        .ok_or_else(|| anyhow::anyhow!("no images"))?;
-    Ok((0..b)
-        .map(|i| {
-            let mut m = vec![0.0f64; d];
-            for t in 0..n {
-                for (k, x) in m.iter_mut().enumerate() {
-                    *x += v[(i * n + t) * d + k] as f64;
-                }
-            }
-            let norm = m.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
-            m.iter().map(|x| x / norm).collect()
-        })
-        .collect())
-}
-
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let Some(data) = args.get(1) else {
@@ -96,9 +73,7 @@ fn main() -> anyhow::Result<()> {
                     s[1] + sy * e.x + cy * e.y,
                     s[2] + e.theta,
                 ));
-                let dh = (e.theta - goal_rel.dtheta())
-                    .sin()
-                    .atan2((e.theta - goal_rel.dtheta()).cos());
+                let dh = wmnav_scenes::wrap_angle(e.theta - goal_rel.dtheta());
                 truth.push(
                     (e.x - goal_rel.dx).hypot(e.y - goal_rel.dy) + METRES_PER_RADIAN * dh.abs(),
                 );
@@ -109,7 +84,8 @@ fn main() -> anyhow::Result<()> {
                 height: t.meta.camera.height,
                 data: t.frames[(current + K) * frame..(current + K + 1) * frame].to_vec(),
             });
-            let f = pooled(encoder.as_ref(), &images)?;
+            let f = wmnav::agent::pooled_unit_features(encoder.as_ref(), &images)
+                .map_err(anyhow::Error::msg)?;
             let goal = &f[DRAWS];
             let cost: Vec<f64> = f[..DRAWS]
                 .iter()

@@ -22,6 +22,23 @@ fn small() -> RecordConfig {
     RecordConfig::new(RecordKind::Mixed, 3, 2, 24, 7)
 }
 
+/// `wmnav record` on one-trajectory, 4-step, 16-pixel data with `args` added.
+fn record_cli(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_wmnav"))
+        .args([
+            "record",
+            "--trajectories",
+            "1",
+            "--steps",
+            "4",
+            "--size",
+            "16",
+        ])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out = Vec::new();
     for sub in ["", "scenes", "trajectories"] {
@@ -169,24 +186,14 @@ fn windows_align_actions_and_frames() {
 fn record_command_refuses_other_settings_in_the_same_folder() {
     let d = temp("cli");
     let run = |seed: &str| {
-        Command::new(env!("CARGO_BIN_EXE_wmnav"))
-            .args([
-                "record",
-                "--scenes",
-                "1",
-                "--trajectories",
-                "1",
-                "--steps",
-                "4",
-                "--size",
-                "16",
-                "--seed",
-                seed,
-                "--out",
-                d.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap()
+        record_cli(&[
+            "--scenes".as_ref(),
+            "1".as_ref(),
+            "--seed".as_ref(),
+            seed.as_ref(),
+            "--out".as_ref(),
+            d.as_os_str(),
+        ])
     };
     let o = run("1");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -201,20 +208,12 @@ fn authored_scene_files_are_recorded_by_name_and_a_bad_one_is_refused() {
     let d = temp("files");
     let lib = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/library");
     let run = |files: &[PathBuf], out: &Path| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_wmnav"));
-        c.args([
-            "record",
-            "--trajectories",
-            "1",
-            "--steps",
-            "4",
-            "--size",
-            "16",
-        ]);
+        let mut args: Vec<&std::ffi::OsStr> = Vec::new();
         for f in files {
-            c.arg("--scene-file").arg(f);
+            args.extend(["--scene-file".as_ref(), f.as_os_str()]);
         }
-        c.arg("--out").arg(out).output().unwrap()
+        args.extend(["--out".as_ref(), out.as_os_str()]);
+        record_cli(&args)
     };
     let named = [lib.join("office.toml"), lib.join("park.toml")];
     let o = run(&named, &d);

@@ -68,7 +68,10 @@ pub enum CemRenderError {
 }
 
 /// Pooled, unit-norm features of images (the planning cost's `pool`).
-fn pooled(encoder: &dyn Encoder, images: &[RgbImage]) -> Result<Vec<Vec<f64>>, String> {
+pub fn pooled_unit_features(
+    encoder: &dyn Encoder,
+    images: &[RgbImage],
+) -> Result<Vec<Vec<f64>>, String> {
     let refs: Vec<&RgbImage> = images.iter().collect();
     let Some((v, _, [b, n, d])) = super::encode_frames(encoder, &refs)? else {
         return Ok(Vec::new());
@@ -149,7 +152,7 @@ impl CemRenderAgent {
             .state
             .ok_or("the cem-render agent is privileged: it needs the true state")?;
         if self.goal.is_none() {
-            let g = pooled(self.encoder.as_ref(), std::slice::from_ref(obs.goal))?;
+            let g = pooled_unit_features(self.encoder.as_ref(), std::slice::from_ref(obs.goal))?;
             self.goal = g.into_iter().next();
         }
         let CemRenderAgent {
@@ -180,7 +183,7 @@ impl CemRenderAgent {
             let images = renderer
                 .render_views(&views, camera)
                 .map_err(|e| e.to_string())?;
-            let feats = pooled(encoder.as_ref(), &images)?;
+            let feats = pooled_unit_features(encoder.as_ref(), &images)?;
             Ok::<_, String>(
                 feats
                     .iter()

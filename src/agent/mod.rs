@@ -13,7 +13,7 @@ mod registry;
 mod wm;
 
 pub use cem_dynamics::{CemDynamicsAgent, CemDynamicsConfig};
-pub use cem_render::{CemRenderAgent, CemRenderConfig, CemRenderError};
+pub use cem_render::{pooled_unit_features, CemRenderAgent, CemRenderConfig, CemRenderError};
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
 pub use registry::{check_agent, make_agent, AgentSpec, SettingSyntax, UnknownAgent, AGENT_NAMES};
