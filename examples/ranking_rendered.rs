@@ -9,40 +9,130 @@
 //! with. Windows: every 8th frame from the 4th of each test trajectory,
 //! goal 6 steps ahead, the first N in manifest order.
 //!
-//! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER]`
+//! Besides the paper's pooled cost it scores three variants of the same
+//! rendered features (per-cell cost on 2 x 2 and 4 x 4 cells, and the
+//! pooled cost centred on the window's candidates' mean).
+//!
+//! With a MODEL (a `wmnav train` run whose encoder is ENCODER, with its
+//! feature cache in the dataset) it also scores the same candidates with the
+//! model's predicted cost from the cached context, and prints the cost
+//! fidelity: the Spearman of the model's cost with the rendered cost, the
+//! part of the ranking the learned predictor keeps.
+//!
+//! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER] [MODEL]`
 
-use candle_core::Device;
+use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use wmnav::record::{Dataset, Split};
+use wmnav_learn::model_inputs::{context_tensors, load_pooled_split, pool_grid};
 use wmnav_planner::encoder::load_encoder;
+use wmnav_planner::latent_planner::plan_costs_of;
 use wmnav_planner::metrics::{bootstrap_mean_ci, spearman};
 use wmnav_planner::se2::{dead_reckon, relative_action};
-use wmnav_planner::UnicyclePrior;
+use wmnav_planner::{Action, GoalCost, UnicyclePrior, WorldModel};
 use wmnav_renderer::{CameraConfig, Renderer, RendererConfig, RgbImage};
 use wmnav_scenes::{parse_scene, Pose2};
 
 const DRAWS: usize = 64;
-const K: usize = 6;
 const METRES_PER_RADIAN: f64 = 0.5;
+
+/// One way to score a candidate's rendered end view against the goal view.
+struct Variant {
+    label: &'static str,
+    /// Cells of the cost: `(1, 1)` is the paper's pooled vector; more cells
+    /// average the per-cell `1 - cos`.
+    cells: (usize, usize),
+    /// Subtract the mean over the window's candidates before comparing.
+    centred: bool,
+}
+
+const VARIANTS: [Variant; 4] = [
+    Variant {
+        label: "pooled (paper)",
+        cells: (1, 1),
+        centred: false,
+    },
+    Variant {
+        label: "2x2 cells",
+        cells: (2, 2),
+        centred: false,
+    },
+    Variant {
+        label: "4x4 cells",
+        cells: (4, 4),
+        centred: false,
+    },
+    Variant {
+        label: "pooled, centred on the candidates",
+        cells: (1, 1),
+        centred: true,
+    },
+];
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let Some(data) = args.get(1) else {
-        anyhow::bail!("usage: ranking_rendered DATASET [WINDOWS] [ENCODER]");
+        anyhow::bail!("usage: ranking_rendered DATASET [WINDOWS] [ENCODER] [MODEL]");
     };
+    // WMNAV_K sets the horizon (6 by default): the goal is the frame K ahead.
+    let k_env = std::env::var("WMNAV_K").ok();
+    #[allow(non_snake_case)]
+    let K: usize = k_env.as_deref().map_or(Ok(6), str::parse)?;
     let windows: usize = args.get(2).map_or(Ok(128), |s| s.parse())?;
     let name = args.get(3).map_or("tiny-dino", |s| s.as_str());
+    let model = match args.get(4) {
+        Some(dir) => Some(WorldModel::load(std::path::Path::new(dir), &Device::Cpu)?),
+        None => None,
+    };
     let ds = Dataset::open(std::path::Path::new(data))?;
-    let manifest = ds.manifest(Split::Test)?;
+    // WMNAV_SPLIT=train|val scores another split (the test split by default).
+    let split = match std::env::var("WMNAV_SPLIT").as_deref() {
+        Ok("train") => Split::Train,
+        Ok("val") => Split::Val,
+        _ => Split::Test,
+    };
+    let manifest = ds.manifest(split)?;
+    let cached = match &model {
+        Some(m) => {
+            anyhow::ensure!(
+                m.state.encoder == name,
+                "the model reads {:?}, not {name:?}",
+                m.state.encoder
+            );
+            Some(load_pooled_split(&ds, name, split, m.config().grid)?)
+        }
+        None => None,
+    };
+    // The training split's mean pooled unit vector (for the centred model costs).
+    let train_mean: Option<Vec<f64>> = match &model {
+        Some(m) => {
+            let tr = load_pooled_split(&ds, name, Split::Train, m.config().grid)?;
+            let mut sum = vec![0f64; tr.d];
+            let mut count = 0usize;
+            for t in &tr.trajectories {
+                for f in t.features.chunks(tr.frame_len()) {
+                    let u = unit_pool(f, tr.d);
+                    sum.iter_mut().zip(&u).for_each(|(s, x)| *s += x);
+                    count += 1;
+                }
+            }
+            Some(sum.into_iter().map(|x| x / count.max(1) as f64).collect())
+        }
+        None => None,
+    };
     let encoder = load_encoder(name, None, &Device::Cpu)?;
     let mut renderer = Renderer::new(RendererConfig::default())?;
     let camera = CameraConfig::default();
     let prior = UnicyclePrior::default();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut rhos = Vec::new();
+    let mut rhos: Vec<Vec<f64>> = vec![Vec::new(); VARIANTS.len()];
+    let (mut model_rho, mut fidelity, mut spread_ratio) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut pooled_err, mut copy_err, mut rendered_spread) = (Vec::new(), Vec::new(), Vec::new());
+    let mut alt: Vec<Vec<f64>> = vec![Vec::new(); 5];
+    let mut cell_fidelity = Vec::new();
     let mut uploaded = String::new();
-    'all: for meta in &manifest.trajectories {
+    'all: for (ti, meta) in manifest.trajectories.iter().enumerate() {
         let t = ds.load(meta)?;
         if uploaded != meta.scene {
             // The geometry only: the recorder's scene files may hold episodes
@@ -57,12 +147,12 @@ fn main() -> anyhow::Result<()> {
         let frame = (t.meta.camera.width * t.meta.camera.height * 3) as usize;
         let mut current = 3;
         while current + K <= t.meta.steps {
-            if rhos.len() >= windows {
+            if rhos[0].len() >= windows {
                 break 'all;
             }
             let s = t.poses[current];
             let goal_rel = relative_action(s, t.poses[current + K]);
-            let cands: Vec<_> = (0..DRAWS).map(|_| prior.sample(&mut rng, K)).collect();
+            let cands: Vec<Vec<Action>> = (0..DRAWS).map(|_| prior.sample(&mut rng, K)).collect();
             let mut ends = Vec::with_capacity(DRAWS);
             let mut truth = Vec::with_capacity(DRAWS);
             for c in &cands {
@@ -84,22 +174,257 @@ fn main() -> anyhow::Result<()> {
                 height: t.meta.camera.height,
                 data: t.frames[(current + K) * frame..(current + K + 1) * frame].to_vec(),
             });
-            let f = wmnav::agent::pooled_unit_features(encoder.as_ref(), &images)
-                .map_err(anyhow::Error::msg)?;
-            let goal = &f[DRAWS];
-            let cost: Vec<f64> = f[..DRAWS]
-                .iter()
-                .map(|e| 1.0 - e.iter().zip(goal).map(|(a, b)| a * b).sum::<f64>())
-                .collect();
-            rhos.push(spearman(&truth, &cost));
+            let refs: Vec<&RgbImage> = images.iter().collect();
+            let (v, grid, [_, n, d]) = wmnav::agent::encode_frames(encoder.as_ref(), &refs)
+                .map_err(anyhow::Error::msg)?
+                .expect("images");
+            let mut rendered_cost = Vec::new();
+            let mut rendered_cells = Vec::new();
+            for (vi, variant) in VARIANTS.iter().enumerate() {
+                let cost = variant_costs(&v, grid, (n, d), variant);
+                rhos[vi].push(spearman(&truth, &cost));
+                match vi {
+                    0 => rendered_cost = cost,
+                    1 => rendered_cells = cost,
+                    _ => {}
+                }
+            }
+            if let (Some(m), Some(per)) = (&model, &cached) {
+                let c = m.config().context;
+                let win = per.window_at(ti, current, c, K).expect("window fits");
+                let frames: Vec<Tensor> = win
+                    .context
+                    .chunks(per.frame_len())
+                    .map(|f| Tensor::from_vec(f.to_vec(), (per.n, per.d), &Device::Cpu))
+                    .collect::<candle_core::Result<_>>()?;
+                let past: Vec<Action> = win
+                    .past
+                    .iter()
+                    .map(|a| Action::from_array(a.map(f64::from)))
+                    .collect();
+                let (ctx, past) = context_tensors(&frames, &past, c)?;
+                let goal = per.frame(ti, current + K)?;
+                let cost = plan_costs_of(
+                    m.predictor.as_ref(),
+                    &ctx,
+                    &past,
+                    &goal,
+                    &cands,
+                    GoalCost::Final,
+                )?;
+                model_rho.push(spearman(&truth, &cost));
+                // The same predictions scored other ways.
+                let plan_t = {
+                    let v: Vec<f32> = cands
+                        .iter()
+                        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
+                        .collect();
+                    Tensor::from_vec(v, (cands.len(), K, 4), &Device::Cpu)?
+                };
+                let pred = m.predictor.rollout_shared(&ctx, &past, &plan_t)?;
+                let finals: Vec<f32> = pred.narrow(1, K - 1, 1)?.flatten_all()?.to_vec1()?;
+                let preds: Vec<Vec<f64>> = finals
+                    .chunks(per.frame_len())
+                    .map(|f| unit_pool(f, per.d))
+                    .collect();
+                let g = unit_pool(&goal.flatten_all()?.to_vec1::<f32>()?, per.d);
+                let mu = train_mean.as_ref().expect("model");
+                let cand_mu: Vec<f64> = (0..per.d)
+                    .map(|k| preds.iter().map(|p| p[k]).sum::<f64>() / preds.len() as f64)
+                    .collect();
+                for (vi, centre) in [None, Some(mu), Some(&cand_mu)].into_iter().enumerate() {
+                    let c: Vec<f64> = preds
+                        .iter()
+                        .map(|p| centred_cost(p, &g, centre, false))
+                        .collect();
+                    alt[vi].push(spearman(&truth, &c));
+                }
+                let c: Vec<f64> = preds
+                    .iter()
+                    .map(|p| centred_cost(p, &g, Some(mu), true))
+                    .collect();
+                alt[3].push(spearman(&truth, &c));
+                // Per cell of the model's grid: the mean of each cell's 1 - cos.
+                let goal_v = goal.flatten_all()?.to_vec1::<f32>()?;
+                let c: Vec<f64> = finals
+                    .chunks(per.frame_len())
+                    .map(|f| {
+                        f.chunks(per.d)
+                            .zip(goal_v.chunks(per.d))
+                            .map(|(a, b)| {
+                                let u = unit_pool(a, per.d);
+                                let w = unit_pool(b, per.d);
+                                1.0 - u.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>()
+                            })
+                            .sum::<f64>()
+                            / per.n as f64
+                    })
+                    .collect();
+                alt[4].push(spearman(&truth, &c));
+                cell_fidelity.push(spearman(&rendered_cells, &c));
+                // The pooled error (the cost's own metric) of the model's K-th
+                // prediction under the recorded actions, and of copying the last frame.
+                let recorded: Vec<Action> = win
+                    .plan
+                    .iter()
+                    .map(|a| Action::from_array(a.map(f64::from)))
+                    .collect();
+                let target = per.frame(ti, current + K)?;
+                let last = per.frame(ti, current)?;
+                pooled_err.push(
+                    plan_costs_of(
+                        m.predictor.as_ref(),
+                        &ctx,
+                        &past,
+                        &target,
+                        &[recorded],
+                        GoalCost::Final,
+                    )?[0],
+                );
+                let copy = wmnav_planner::wm::losses::planning_cost(
+                    &last.unsqueeze(0)?,
+                    &target.unsqueeze(0)?,
+                )?;
+                copy_err.push(f64::from(copy.to_vec1::<f32>()?[0]));
+                fidelity.push(spearman(&rendered_cost, &cost));
+                spread_ratio.push(std_dev(&cost) / std_dev(&rendered_cost).max(1e-12));
+                rendered_spread.push(std_dev(&rendered_cost));
+            }
             current += 8;
         }
     }
-    let mean = rhos.iter().sum::<f64>() / rhos.len().max(1) as f64;
-    let (lo, hi) = bootstrap_mean_ci(&rhos, 2000, 0);
+    let show = |label: &str, xs: &[f64]| {
+        let mean = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+        let (lo, hi) = bootstrap_mean_ci(xs, 2000, 0);
+        println!("{label}: {mean:.3} [{lo:.3}, {hi:.3}]");
+    };
     println!(
-        "{name}, rendered end views (perfect dynamics): candidate ranking {mean:.3} [{lo:.3}, {hi:.3}] over {} windows of {data}'s test split, {DRAWS} prior draws each",
-        rhos.len()
+        "{name}: {} windows of {data}'s {} split, {DRAWS} prior draws each; candidate ranking (Spearman with the true end-pose distance):",
+        rhos[0].len(),
+        split.as_str()
     );
+    for (variant, r) in VARIANTS.iter().zip(&rhos) {
+        show(
+            &format!("  rendered end views (perfect dynamics), {}", variant.label),
+            r,
+        );
+    }
+    if let Some(m) = &model {
+        let label = m.dir.display();
+        show(&format!("  model {label}, predicted cost"), &model_rho);
+        for (label, xs) in [
+            "candle rollout, paper cost (check)",
+            "centred on the training mean",
+            "centred on the candidates' mean",
+            "projection on the goal's centred direction",
+            "per cell of its grid (mean of each cell's 1 - cos)",
+        ]
+        .iter()
+        .zip(&alt)
+        {
+            show(&format!("  model, {label}"), xs);
+        }
+        show(
+            &format!("  cost fidelity: Spearman(model cost, rendered cost), {label}"),
+            &fidelity,
+        );
+        show(
+            &format!(
+                "  pooled error 1 - cos(pool(pred_K), pool(true_K)), recorded actions, {label}"
+            ),
+            &pooled_err,
+        );
+        show("  the same for copying the last context frame", &copy_err);
+        show(
+            "  the rendered cost's spread over the candidates (std)",
+            &rendered_spread,
+        );
+        show(&format!("  cell-cost fidelity: Spearman(model per-cell cost, rendered 2x2-cell cost), {label}"), &cell_fidelity);
+        show(
+            &format!("  spread ratio: std(model cost) / std(rendered cost), {label}"),
+            &spread_ratio,
+        );
+    }
     Ok(())
+}
+
+/// The cost of each of the first `b - 1` images' tokens against the last's
+/// (the goal), `v` holding `b` frames of an `h x w` grid of `d`-vectors.
+fn variant_costs(
+    v: &[f32],
+    grid: (usize, usize),
+    (n, d): (usize, usize),
+    variant: &Variant,
+) -> Vec<f64> {
+    let frames = v.len() / (n * d);
+    let feats: Vec<Vec<Vec<f64>>> = (0..frames)
+        .map(|i| {
+            pool_grid(&v[i * n * d..(i + 1) * n * d], grid, d, variant.cells)
+                .chunks(d)
+                .map(|c| c.iter().map(|&x| f64::from(x)).collect())
+                .collect()
+        })
+        .collect();
+    let cands = frames - 1;
+    let cells = feats[0].len();
+    let centre: Vec<Vec<f64>> = (0..cells)
+        .map(|c| {
+            (0..d)
+                .map(|k| {
+                    if variant.centred {
+                        feats[..cands].iter().map(|f| f[c][k]).sum::<f64>() / cands as f64
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let goal = &feats[cands];
+    feats[..cands]
+        .iter()
+        .map(|f| {
+            (0..cells)
+                .map(|c| {
+                    let a: Vec<f64> = f[c].iter().zip(&centre[c]).map(|(x, m)| x - m).collect();
+                    let b: Vec<f64> = goal[c].iter().zip(&centre[c]).map(|(x, m)| x - m).collect();
+                    let na = a.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
+                    let nb = b.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
+                    1.0 - a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>() / (na * nb)
+                })
+                .sum::<f64>()
+                / cells as f64
+        })
+        .collect()
+}
+
+fn std_dev(xs: &[f64]) -> f64 {
+    let m = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+    (xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / xs.len().max(1) as f64).sqrt()
+}
+
+/// The unit-norm mean of a frame's `n x d` tokens.
+fn unit_pool(f: &[f32], d: usize) -> Vec<f64> {
+    let mut m = vec![0f64; d];
+    for t in f.chunks(d) {
+        m.iter_mut().zip(t).for_each(|(s, &x)| *s += f64::from(x));
+    }
+    let norm = m.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
+    m.into_iter().map(|x| x / norm).collect()
+}
+
+/// `1 - cos(p - c, g - c)`, or with `projection` minus the length of `p - c`
+/// along the unit direction of `g - c`.
+fn centred_cost(p: &[f64], g: &[f64], centre: Option<&Vec<f64>>, projection: bool) -> f64 {
+    let zero = vec![0.0; p.len()];
+    let c = centre.unwrap_or(&zero);
+    let a: Vec<f64> = p.iter().zip(c).map(|(x, m)| x - m).collect();
+    let b: Vec<f64> = g.iter().zip(c).map(|(x, m)| x - m).collect();
+    let dot = a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+    let nb = b.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
+    if projection {
+        return -dot / nb;
+    }
+    let na = a.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
+    1.0 - dot / (na * nb)
 }

@@ -95,6 +95,72 @@ fn recording_is_deterministic_per_seed_and_resumes_exactly() {
     assert_eq!(files(&b), fa);
 }
 
+/// Mean |forward speed| and the share of steps turning faster than 1 rad/s,
+/// over every split's trajectories of a dataset.
+fn action_stats(dir: &Path) -> (f64, f64, usize) {
+    let ds = Dataset::open(dir).unwrap();
+    let (mut v, mut fast, mut n) = (0.0, 0usize, 0usize);
+    for split in [Split::Train, Split::Val, Split::Test] {
+        for meta in &ds.manifest(split).unwrap().trajectories {
+            for a in ds.load(meta).unwrap().actions {
+                v += f64::from(a[0]).abs() / 0.5;
+                fast += usize::from((f64::from(a[2]).atan2(f64::from(a[3])) / 0.5).abs() > 1.0);
+                n += 1;
+            }
+        }
+    }
+    (v / n as f64, fast as f64 / n as f64, n)
+}
+
+#[test]
+fn exploration_segments_are_seeded_and_change_the_actions() {
+    let (a, b, off) = (temp("explore-a"), temp("explore-b"), temp("explore-off"));
+    let mut cfg = small();
+    cfg.noise.p_explore = 0.3;
+    record(&cfg, &a, false).unwrap();
+    record(&cfg, &b, false).unwrap();
+    assert_eq!(
+        files(&a),
+        files(&b),
+        "the same seed records the same exploration"
+    );
+    record(&small(), &off, false).unwrap();
+    let (fa, foff) = (files(&a), files(&off));
+    // The trajectories differ; the scenes (drawn before any driving) do not.
+    let traj = |f: &[(String, Vec<u8>)]| -> Vec<Vec<u8>> {
+        f.iter()
+            .filter(|x| x.0.starts_with("trajectories"))
+            .map(|x| x.1.clone())
+            .collect()
+    };
+    assert_ne!(traj(&fa), traj(&foff));
+    let scenes = |f: &[(String, Vec<u8>)]| -> Vec<Vec<u8>> {
+        f.iter()
+            .filter(|x| x.0.starts_with("scenes"))
+            .map(|x| x.1.clone())
+            .collect()
+    };
+    assert_eq!(scenes(&fa), scenes(&foff));
+    let text = std::fs::read_to_string(a.join("dataset.json")).unwrap();
+    assert!(text.contains("\"p_explore\": 0.3"), "{text}");
+    let text = std::fs::read_to_string(off.join("dataset.json")).unwrap();
+    assert!(
+        !text.contains("p_explore"),
+        "p = 0 writes dataset.json as before: {text}"
+    );
+    // The open-loop prior draws are slower on average than the oracle's
+    // driving (v_mean 0.5 m/s, blocked near walls); both turn.
+    let ((va, _, na), (voff, _, noff)) = (action_stats(&a), action_stats(&off));
+    assert_eq!(na, noff);
+    assert!(
+        (va - voff).abs() > 0.01,
+        "exploration changed the speeds: {va} vs {voff}"
+    );
+    for d in [a, b, off] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
 #[test]
 fn splits_are_disjoint_by_scene_and_exclude_the_library() {
     let d = temp("splits");

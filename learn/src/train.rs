@@ -192,6 +192,8 @@ pub struct TrainOptions {
     pub act_permutation: bool,
     /// The MCR phase ranks by end pose (`TrainerState::mcr_end_pose`).
     pub mcr_end_pose: bool,
+    /// Weight of the pooled-direction loss term (`TrainerState::pool_weight`).
+    pub pool_weight: f64,
     /// Every phase's steps times this (1: the preset's schedule).
     pub schedule_scale: f64,
     /// Every phase's learning rate times this (1: the preset's).
@@ -324,6 +326,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             },
             act_permutation: opts.act_permutation,
             mcr_end_pose: opts.mcr_end_pose,
+            pool_weight: opts.pool_weight,
             schedule_scale: opts.schedule_scale,
             lr_scale: opts.lr_scale,
             training_data: std::iter::once(&opts.data)

@@ -78,6 +78,7 @@ fn state(recipe: Recipe) -> TrainerState {
         act_negatives: Some(3),
         act_permutation: false,
         mcr_end_pose: false,
+        pool_weight: 0.0,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),

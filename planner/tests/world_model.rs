@@ -6,7 +6,9 @@
 
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{Optimizer, ParamsAdamW, VarBuilder, VarMap};
-use wmnav_planner::wm::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss};
+use wmnav_planner::wm::losses::{
+    info_nce, mcr_loss, planning_cost, pool, pooled_direction_loss, rollout_loss,
+};
 use wmnav_planner::wm::perturb::{ar1_noise, MCR_RHO};
 use wmnav_planner::wm::{
     AdaLnPredictor, DinoWmPredictor, Predictor, PredictorConfig, PredictorKind,
@@ -130,6 +132,12 @@ fn every_parameter_gets_a_gradient_under_every_loss() {
             (rollout_loss(m, &context, &past, &plan, &targets).unwrap()
                 + mcr_loss(&costs, &dists).unwrap())
             .unwrap()
+        });
+        // The pooled-direction term alone (`--pool-weight`): it must reach every
+        // parameter by itself, not only through the token loss beside it.
+        assert_all_gradients(kind, &|m| {
+            let pred = m.rollout(&context, &past, &plan).unwrap();
+            pooled_direction_loss(&pred, &targets).unwrap()
         });
         // ACT: rollout plus InfoNCE against cyclically shifted action sequences.
         assert_all_gradients(kind, &|m| {
@@ -307,6 +315,27 @@ fn the_frame_causal_mask_is_respected() {
             "{kind:?}: the last output ignored its own frame"
         );
     }
+}
+
+#[test]
+fn the_pooled_direction_loss_reads_only_the_pooled_direction() {
+    let x = randn(&[2, 3, 4, 8], 21);
+    let v = |t: Tensor| t.to_scalar::<f32>().unwrap();
+    assert!(v(pooled_direction_loss(&x, &x).unwrap()).abs() < 1e-6);
+    // Scaling the features keeps the pooled direction: no loss.
+    assert!(v(pooled_direction_loss(&(x.clone() * 3.0).unwrap(), &x).unwrap()).abs() < 1e-6);
+    // Permuting the cells keeps their mean: no loss, though every token differs.
+    let swapped =
+        Tensor::cat(&[x.narrow(2, 2, 2).unwrap(), x.narrow(2, 0, 2).unwrap()], 2).unwrap();
+    assert!(v(rollout_like(&swapped, &x)) > 0.1);
+    assert!(v(pooled_direction_loss(&swapped, &x).unwrap()).abs() < 1e-6);
+    // Opposite pooled directions: the maximum, 2.
+    let l = v(pooled_direction_loss(&x.neg().unwrap(), &x).unwrap());
+    assert!((l - 2.0).abs() < 1e-5, "{l}");
+}
+
+fn rollout_like(pred: &Tensor, targets: &Tensor) -> Tensor {
+    wmnav_planner::wm::losses::steps_loss(pred, targets).unwrap()
 }
 
 #[test]

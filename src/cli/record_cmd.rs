@@ -38,6 +38,11 @@ pub struct RecordArgs {
     /// generated scenes (`--kind` and `--scenes` are then unused).
     #[arg(long = "scene-file", value_name = "FILE")]
     scene_files: Vec<PathBuf>,
+    /// Per-step probability that the driver starts a 6-step exploration
+    /// segment: a draw from CEM's prior executed open loop (0: the noisy
+    /// oracle alone; docs/dataset-format.md).
+    #[arg(long, default_value_t = 0.0)]
+    explore: f64,
     /// Output folder; rerunning into it resumes.
     #[arg(long)]
     out: PathBuf,
@@ -56,6 +61,14 @@ pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
     };
     let mut cfg = RecordConfig::new(kind, scenes, a.trajectories, a.steps, a.seed);
     cfg.scene_files = a.scene_files;
+    if !(0.0..=1.0).contains(&a.explore) {
+        return Err(super::InputError(format!(
+            "--explore {} is out of range: use a probability in [0, 1] (0: no exploration)",
+            a.explore
+        ))
+        .into());
+    }
+    cfg.noise.p_explore = a.explore;
     if a.size == 0 || a.size > 1024 {
         return Err(super::InputError(format!(
             "--size {} is out of range: use 1 to 1024 pixels",

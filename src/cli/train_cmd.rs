@@ -59,6 +59,11 @@ pub struct TrainArgs {
     /// where they end against the recorded plan's end; docs/training.md).
     #[arg(long, default_value = "perturbation")]
     mcr_target: String,
+    /// Weight of a pooled-direction term added to the rollout loss: 1 - cos of the
+    /// pooled prediction and target, the planning cost's own error (0: the paper's
+    /// loss; docs/training.md "Pooled-direction loss")
+    #[arg(long, default_value_t = 0.0)]
+    pool_weight: f64,
     /// Multiply every phase's steps (e.g. 5 for a longer run than the preset's).
     #[arg(long, default_value_t = 1.0)]
     schedule_scale: f64,
@@ -129,6 +134,15 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
         act_permutation,
+        pool_weight: if a.pool_weight.is_finite() && a.pool_weight >= 0.0 {
+            a.pool_weight
+        } else {
+            return Err(InputError(format!(
+                "--pool-weight {}: use a finite weight >= 0 (0 is the paper's loss)",
+                a.pool_weight
+            ))
+            .into());
+        },
         mcr_end_pose: match a.mcr_target.as_str() {
             "perturbation" => false,
             "end-pose" => true,

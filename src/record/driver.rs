@@ -31,6 +31,21 @@ pub struct DriverNoise {
     pub p_turn: f64,
     /// Probability that an intermediate goal is picked next to an obstacle.
     pub p_near_miss: f64,
+    /// Per-step probability of starting an exploration segment: a draw from
+    /// CEM's default unicycle prior, [`EXPLORE_STEPS`] speed commands executed
+    /// open loop (the guarded executor still keeps the robot off obstacles).
+    /// It shows the model the outcomes of the candidates CEM compares, whatever
+    /// the state, where the noisy oracle's actions follow from the state.
+    /// 0 (the default) records exactly as before.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub p_explore: f64,
+}
+
+/// Steps of an exploration segment (CEM's horizon, paper appendix B.5).
+pub const EXPLORE_STEPS: usize = 6;
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for DriverNoise {
@@ -42,6 +57,7 @@ impl Default for DriverNoise {
             p_stop: 0.04,
             p_turn: 0.05,
             p_near_miss: 0.25,
+            p_explore: 0.0,
         }
     }
 }
@@ -50,6 +66,8 @@ enum Mode {
     Follow,
     Stop(u32),
     Turn(u32, f64),
+    /// The remaining speeds of an exploration segment, last first.
+    Explore(Vec<(f64, f64)>),
 }
 
 /// The noisy oracle of one trajectory.
@@ -155,6 +173,11 @@ impl<'a> NoisyDriver<'a> {
                 let w = self.rng.random_range(0.5..1.5)
                     * if self.rng.random_bool(0.5) { 1.0 } else { -1.0 };
                 self.mode = Mode::Turn(self.rng.random_range(2..=4), w);
+            } else if self.noise.p_explore > 0.0 && self.rng.random_bool(self.noise.p_explore) {
+                let prior = wmnav_planner::UnicyclePrior::default();
+                let mut speeds = prior.sample_velocities(&mut self.rng, EXPLORE_STEPS);
+                speeds.reverse();
+                self.mode = Mode::Explore(speeds);
             }
         }
         let (v, w) = match self.mode {
@@ -173,6 +196,13 @@ impl<'a> NoisyDriver<'a> {
                     Mode::Follow
                 };
                 (0.0, w)
+            }
+            Mode::Explore(ref mut speeds) => {
+                let vw = speeds.pop().unwrap_or((0.0, 0.0));
+                if speeds.is_empty() {
+                    self.mode = Mode::Follow;
+                }
+                vw
             }
             Mode::Follow => {
                 let obs_frame = wmnav_renderer::RgbImage::new(1, 1, [0, 0, 0]);

@@ -54,6 +54,17 @@ pub fn steps_loss(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
     total / k as f64
 }
 
+/// The planning cost's own error of rolled-out predictions `[B, K, N, D]`
+/// against `targets`: `1 - cos(pool(pred_k), pool(target_k))` averaged over
+/// the batch and the K steps. The token losses of eq. 1 weigh every
+/// channel of every cell alike; the goal cost reads only the pooled
+/// direction, which this term weighs (a choice the paper leaves open,
+/// measured in docs/training.md "Pooled-direction loss").
+pub fn pooled_direction_loss(pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
+    let c = (pool(pred)? * pool(targets)?)?.sum(D::Minus1)?;
+    1.0 - c.mean_all()?
+}
+
 /// `pool`: the l2-normalised mean over patches, `[..., N, D] -> [..., D]`.
 pub fn pool(x: &Tensor) -> Result<Tensor> {
     let m = x.mean(D::Minus2)?;

@@ -12,7 +12,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::config::{PredictorConfig, PredictorKind};
-use super::losses::{info_nce, mcr_loss, planning_cost, pool, rollout_loss, steps_loss};
+use super::losses::{
+    info_nce, mcr_loss, planning_cost, pool, pooled_direction_loss, rollout_loss, steps_loss,
+};
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
 use super::Predictor;
@@ -66,6 +68,11 @@ pub struct TrainerState {
     /// [`McrEndPose`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mcr_end_pose: bool,
+    /// Weight of the pooled-direction term
+    /// ([`super::losses::pooled_direction_loss`]) added to the rollout and
+    /// MCR-anchor losses (0: the paper's loss alone).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub pool_weight: f64,
     /// Every phase's steps times this (1: the preset's schedule).
     #[serde(default = "one")]
     pub schedule_scale: f64,
@@ -83,6 +90,10 @@ pub struct TrainerState {
 
 fn one() -> f64 {
     1.0
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// The end-pose MCR target (a choice the paper leaves open; not its eq. 5
@@ -248,7 +259,13 @@ impl Trainer {
     pub fn loss(&self, b: &WindowBatch, phase: &Phase, step: usize) -> Result<Tensor> {
         let m = self.model.as_ref();
         match phase.objective {
-            Objective::Rollout => rollout_loss(m, &b.context, &b.past, &b.plan, &b.targets),
+            Objective::Rollout => {
+                if self.state.pool_weight == 0.0 {
+                    return rollout_loss(m, &b.context, &b.past, &b.plan, &b.targets);
+                }
+                let pred = m.rollout(&b.context, &b.past, &b.plan)?;
+                self.with_pooled_term(steps_loss(&pred, &b.targets)?, &pred, &b.targets)
+            }
             Objective::L2 => {
                 let pred = m.rollout(&b.context, &b.past, &b.plan)?;
                 (pred - &b.targets)?.sqr()?.mean_all()
@@ -339,7 +356,8 @@ impl Trainer {
                 let rep = |t: &Tensor| Tensor::cat(&vec![t.clone(); m_count], 0);
                 let pred = m.rollout(&rep(&b.context)?, &rep(&b.past)?, &all)?;
                 let gt_pred = pred.narrow(0, 0, bsz)?;
-                let anchor = steps_loss(&gt_pred, &b.targets)?;
+                let anchor =
+                    self.with_pooled_term(steps_loss(&gt_pred, &b.targets)?, &gt_pred, &b.targets)?;
                 let goal = b.targets.narrow(1, k - 1, 1)?.squeeze(1)?;
                 let finals = pred.narrow(1, k - 1, 1)?.squeeze(1)?;
                 let costs = planning_cost(&finals, &rep(&goal)?)?
@@ -348,6 +366,14 @@ impl Trainer {
                 anchor + mcr_loss(&costs, &dists)?
             }
         }
+    }
+
+    /// `loss` plus the pooled-direction term at the run's weight.
+    fn with_pooled_term(&self, loss: Tensor, pred: &Tensor, targets: &Tensor) -> Result<Tensor> {
+        if self.state.pool_weight == 0.0 {
+            return Ok(loss);
+        }
+        loss + (pooled_direction_loss(pred, targets)? * self.state.pool_weight)?
     }
 
     /// One optimisation step on a batch drawn from `src`; None when the schedule is done.
