@@ -77,8 +77,7 @@ fn main() -> anyhow::Result<()> {
     };
     // WMNAV_K sets the horizon (6 by default): the goal is the frame K ahead.
     let k_env = std::env::var("WMNAV_K").ok();
-    #[allow(non_snake_case)]
-    let K: usize = k_env.as_deref().map_or(Ok(6), str::parse)?;
+    let k: usize = k_env.as_deref().map_or(Ok(6), str::parse)?;
     let windows: usize = args.get(2).map_or(Ok(128), |s| s.parse())?;
     let name = args.get(3).map_or("tiny-dino", |s| s.as_str());
     let model = match args.get(4) {
@@ -146,17 +145,17 @@ fn main() -> anyhow::Result<()> {
         }
         let frame = (t.meta.camera.width * t.meta.camera.height * 3) as usize;
         let mut current = 3;
-        while current + K <= t.meta.steps {
+        while current + k <= t.meta.steps {
             if rhos[0].len() >= windows {
                 break 'all;
             }
             let s = t.poses[current];
-            let goal_rel = relative_action(s, t.poses[current + K]);
-            let cands: Vec<Vec<Action>> = (0..DRAWS).map(|_| prior.sample(&mut rng, K)).collect();
+            let goal_rel = relative_action(s, t.poses[current + k]);
+            let cands: Vec<Vec<Action>> = (0..DRAWS).map(|_| prior.sample(&mut rng, k)).collect();
             let mut ends = Vec::with_capacity(DRAWS);
             let mut truth = Vec::with_capacity(DRAWS);
             for c in &cands {
-                let e = *dead_reckon(c).last().expect("K >= 1");
+                let e = *dead_reckon(c).last().expect("horizon >= 1");
                 let (sy, cy) = s[2].sin_cos();
                 ends.push(Pose2::new(
                     s[0] + cy * e.x - sy * e.y,
@@ -172,7 +171,7 @@ fn main() -> anyhow::Result<()> {
             images.push(RgbImage {
                 width: t.meta.camera.width,
                 height: t.meta.camera.height,
-                data: t.frames[(current + K) * frame..(current + K + 1) * frame].to_vec(),
+                data: t.frames[(current + k) * frame..(current + k + 1) * frame].to_vec(),
             });
             let refs: Vec<&RgbImage> = images.iter().collect();
             let (v, grid, [_, n, d]) = wmnav::agent::encode_frames(encoder.as_ref(), &refs)
@@ -191,7 +190,7 @@ fn main() -> anyhow::Result<()> {
             }
             if let (Some(m), Some(per)) = (&model, &cached) {
                 let c = m.config().context;
-                let win = per.window_at(ti, current, c, K).expect("window fits");
+                let win = per.window_at(ti, current, c, k).expect("window fits");
                 let frames: Vec<Tensor> = win
                     .context
                     .chunks(per.frame_len())
@@ -203,7 +202,7 @@ fn main() -> anyhow::Result<()> {
                     .map(|a| Action::from_array(a.map(f64::from)))
                     .collect();
                 let (ctx, past) = context_tensors(&frames, &past, c)?;
-                let goal = per.frame(ti, current + K)?;
+                let goal = per.frame(ti, current + k)?;
                 let cost = plan_costs_of(
                     m.predictor.as_ref(),
                     &ctx,
@@ -219,10 +218,10 @@ fn main() -> anyhow::Result<()> {
                         .iter()
                         .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
                         .collect();
-                    Tensor::from_vec(v, (cands.len(), K, 4), &Device::Cpu)?
+                    Tensor::from_vec(v, (cands.len(), k, 4), &Device::Cpu)?
                 };
                 let pred = m.predictor.rollout_shared(&ctx, &past, &plan_t)?;
-                let finals: Vec<f32> = pred.narrow(1, K - 1, 1)?.flatten_all()?.to_vec1()?;
+                let finals: Vec<f32> = pred.narrow(1, k - 1, 1)?.flatten_all()?.to_vec1()?;
                 let preds: Vec<Vec<f64>> = finals
                     .chunks(per.frame_len())
                     .map(|f| unit_pool(f, per.d))
@@ -269,7 +268,7 @@ fn main() -> anyhow::Result<()> {
                     .iter()
                     .map(|a| Action::from_array(a.map(f64::from)))
                     .collect();
-                let target = per.frame(ti, current + K)?;
+                let target = per.frame(ti, current + k)?;
                 let last = per.frame(ti, current)?;
                 pooled_err.push(
                     plan_costs_of(
