@@ -1,7 +1,7 @@
 //! The recording policy: the privileged oracle driven with noise so that the
 //! recorded actions cover what CEM will propose: AR(1) steering noise, random
 //! intermediate goals (some next to obstacles, for near-misses), stops and
-//! turns in place.
+//! turns in place; and, with `--explore`, open-loop segments drawn from CEM's prior.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
