@@ -127,20 +127,14 @@ fn exploration_segments_are_seeded_and_change_the_actions() {
     record(&small(), &off, false).unwrap();
     let (fa, foff) = (files(&a), files(&off));
     // The trajectories differ; the scenes (drawn before any driving) do not.
-    let traj = |f: &[(String, Vec<u8>)]| -> Vec<Vec<u8>> {
+    let under = |f: &[(String, Vec<u8>)], folder: &str| -> Vec<Vec<u8>> {
         f.iter()
-            .filter(|x| x.0.starts_with("trajectories"))
+            .filter(|x| x.0.starts_with(folder))
             .map(|x| x.1.clone())
             .collect()
     };
-    assert_ne!(traj(&fa), traj(&foff));
-    let scenes = |f: &[(String, Vec<u8>)]| -> Vec<Vec<u8>> {
-        f.iter()
-            .filter(|x| x.0.starts_with("scenes"))
-            .map(|x| x.1.clone())
-            .collect()
-    };
-    assert_eq!(scenes(&fa), scenes(&foff));
+    assert_ne!(under(&fa, "trajectories"), under(&foff, "trajectories"));
+    assert_eq!(under(&fa, "scenes"), under(&foff, "scenes"));
     let text = std::fs::read_to_string(a.join("dataset.json")).unwrap();
     assert!(text.contains("\"p_explore\": 0.3"), "{text}");
     let text = std::fs::read_to_string(off.join("dataset.json")).unwrap();
