@@ -19,7 +19,12 @@
 //! fidelity: the Spearman of the model's cost with the rendered cost, the
 //! part of the ranking the learned predictor keeps.
 //!
-//! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER] [MODEL]`
+//! With more model directories after MODEL it also scores their ensemble:
+//! the mean of every model's predicted cost for the same candidates, its
+//! ranking, fidelity and spread ratio (a cheap test of whether the models'
+//! errors are independent enough for an ensemble to plan better).
+//!
+//! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER] [MODEL [MODEL...]]`
 
 use candle_core::{Device, Tensor};
 use rand::SeedableRng;
@@ -84,6 +89,12 @@ fn main() -> anyhow::Result<()> {
         Some(dir) => Some(WorldModel::load(std::path::Path::new(dir), &Device::Cpu)?),
         None => None,
     };
+    // The ensemble's other members, each with the cache at its own grid.
+    let members: Vec<WorldModel> = args
+        .iter()
+        .skip(5)
+        .map(|dir| WorldModel::load(std::path::Path::new(dir), &Device::Cpu))
+        .collect::<Result<_, _>>()?;
     let ds = Dataset::open(std::path::Path::new(data))?;
     // WMNAV_SPLIT=train|val scores another split (the test split by default).
     let split = match std::env::var("WMNAV_SPLIT").as_deref() {
@@ -103,6 +114,19 @@ fn main() -> anyhow::Result<()> {
         }
         None => None,
     };
+    let member_cached = members
+        .iter()
+        .map(|m| {
+            anyhow::ensure!(
+                m.state.encoder == name,
+                "{} reads {:?}",
+                m.dir.display(),
+                m.state.encoder
+            );
+            load_pooled_split(&ds, name, split, m.config().grid)
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let (mut ens_rho, mut ens_fidelity, mut ens_spread) = (Vec::new(), Vec::new(), Vec::new());
     // The training split's mean pooled unit vector (for the centred model costs).
     let train_mean: Option<Vec<f64>> = match &model {
         Some(m) => {
@@ -212,6 +236,38 @@ fn main() -> anyhow::Result<()> {
                     GoalCost::Final,
                 )?;
                 model_rho.push(spearman(&truth, &cost));
+                if !members.is_empty() {
+                    let mut sum = cost.clone();
+                    for (mm, mc) in members.iter().zip(&member_cached) {
+                        let mc_c = mm.config().context;
+                        let w = mc.window_at(ti, current, mc_c, k).expect("window fits");
+                        let frames: Vec<Tensor> = w
+                            .context
+                            .chunks(mc.frame_len())
+                            .map(|f| Tensor::from_vec(f.to_vec(), (mc.n, mc.d), &Device::Cpu))
+                            .collect::<candle_core::Result<_>>()?;
+                        let past: Vec<Action> = w
+                            .past
+                            .iter()
+                            .map(|a| Action::from_array(a.map(f64::from)))
+                            .collect();
+                        let (ctx, past) = context_tensors(&frames, &past, mc_c)?;
+                        let goal = mc.frame(ti, current + k)?;
+                        let c = plan_costs_of(
+                            mm.predictor.as_ref(),
+                            &ctx,
+                            &past,
+                            &goal,
+                            &cands,
+                            GoalCost::Final,
+                        )?;
+                        sum.iter_mut().zip(&c).for_each(|(s, x)| *s += x);
+                    }
+                    ens_rho.push(spearman(&truth, &sum));
+                    ens_fidelity.push(spearman(&rendered_cost, &sum));
+                    let n = (members.len() + 1) as f64;
+                    ens_spread.push(std_dev(&sum) / n / std_dev(&rendered_cost).max(1e-12));
+                }
                 // The same predictions scored other ways.
                 let plan_t = {
                     let v: Vec<f32> = cands
@@ -343,6 +399,15 @@ fn main() -> anyhow::Result<()> {
             &format!("  spread ratio: std(model cost) / std(rendered cost), {label}"),
             &spread_ratio,
         );
+        if !members.is_empty() {
+            let n = members.len() + 1;
+            show(
+                &format!("  ensemble of {n} (mean predicted cost), ranking"),
+                &ens_rho,
+            );
+            show(&format!("  ensemble of {n}, cost fidelity"), &ens_fidelity);
+            show(&format!("  ensemble of {n}, spread ratio"), &ens_spread);
+        }
     }
     Ok(())
 }
