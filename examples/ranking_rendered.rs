@@ -24,6 +24,9 @@
 //! ranking, fidelity and spread ratio (a cheap test of whether the models'
 //! errors are independent enough for an ensemble to plan better).
 //!
+//! `WMNAV_SPLIT=train|val` scores another split, `WMNAV_K=k` another horizon,
+//! `WMNAV_OMEGA_STD=w` candidates from a prior with another yaw-rate spread.
+//!
 //! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER] [MODEL [MODEL...]]`
 
 use candle_core::{Device, Tensor};
@@ -147,13 +150,22 @@ fn main() -> anyhow::Result<()> {
     let encoder = load_encoder(name, None, &Device::Cpu)?;
     let mut renderer = Renderer::new(RendererConfig::default())?;
     let camera = CameraConfig::default();
-    let prior = UnicyclePrior::default();
+    // WMNAV_OMEGA_STD draws the candidates from a prior with another yaw-rate
+    // spread (CEM's default 0.7 rad/s).
+    let mut prior = UnicyclePrior::default();
+    if let Ok(w) = std::env::var("WMNAV_OMEGA_STD") {
+        prior.omega_std = w.parse()?;
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut rhos: Vec<Vec<f64>> = vec![Vec::new(); VARIANTS.len()];
     let (mut model_rho, mut fidelity, mut spread_ratio) = (Vec::new(), Vec::new(), Vec::new());
     let (mut pooled_err, mut copy_err, mut rendered_spread) = (Vec::new(), Vec::new(), Vec::new());
     let mut alt: Vec<Vec<f64>> = vec![Vec::new(); 5];
     let mut cell_fidelity = Vec::new();
+    // By how far a candidate turns: [low half, high half] x [rendered
+    // ranking, model ranking, fidelity].
+    let mut by_turn: [[Vec<f64>; 3]; 2] = Default::default();
+    let mut median_turn = Vec::new();
     let mut uploaded = String::new();
     'all: for (ti, meta) in manifest.trajectories.iter().enumerate() {
         let t = ds.load(meta)?;
@@ -177,6 +189,10 @@ fn main() -> anyhow::Result<()> {
             let goal_rel = relative_action(s, t.poses[current + k]);
             let cands: Vec<Vec<Action>> = (0..DRAWS).map(|_| prior.sample(&mut rng, k)).collect();
             let mut ends = Vec::with_capacity(DRAWS);
+            let turns: Vec<f64> = cands
+                .iter()
+                .map(|c| dead_reckon(c).last().expect("horizon >= 1").theta.abs())
+                .collect();
             let mut truth = Vec::with_capacity(DRAWS);
             for c in &cands {
                 let e = *dead_reckon(c).last().expect("horizon >= 1");
@@ -342,6 +358,16 @@ fn main() -> anyhow::Result<()> {
                 )?;
                 copy_err.push(f64::from(copy.to_vec1::<f32>()?[0]));
                 fidelity.push(spearman(&rendered_cost, &cost));
+                let mut order: Vec<usize> = (0..cands.len()).collect();
+                order.sort_by(|&a, &b| turns[a].total_cmp(&turns[b]));
+                median_turn.push(turns[order[order.len() / 2]].to_degrees());
+                for (half, idx) in order.chunks(cands.len().div_ceil(2)).enumerate() {
+                    let pick = |xs: &[f64]| idx.iter().map(|&i| xs[i]).collect::<Vec<f64>>();
+                    let (t, r, m) = (pick(&truth), pick(&rendered_cost), pick(&cost));
+                    by_turn[half][0].push(spearman(&t, &r));
+                    by_turn[half][1].push(spearman(&t, &m));
+                    by_turn[half][2].push(spearman(&r, &m));
+                }
                 spread_ratio.push(std_dev(&cost) / std_dev(&rendered_cost).max(1e-12));
                 rendered_spread.push(std_dev(&rendered_cost));
             }
@@ -399,6 +425,19 @@ fn main() -> anyhow::Result<()> {
             &format!("  spread ratio: std(model cost) / std(rendered cost), {label}"),
             &spread_ratio,
         );
+        show(
+            "  the candidates' median |end heading change| (deg), split there",
+            &median_turn,
+        );
+        for (half, label) in ["turning least", "turning most"].iter().enumerate() {
+            let [r, m, f] = &by_turn[half];
+            show(
+                &format!("  the half of the candidates {label}: rendered ranking"),
+                r,
+            );
+            show("    model ranking", m);
+            show("    cost fidelity", f);
+        }
         if !members.is_empty() {
             let n = members.len() + 1;
             show(
