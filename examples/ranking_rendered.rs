@@ -44,6 +44,8 @@ use wmnav_scenes::{parse_scene, Pose2};
 
 const DRAWS: usize = 64;
 const METRES_PER_RADIAN: f64 = 0.5;
+/// Gains on the predicted change from the current frame, scored as costs.
+const GAINS: [f64; 4] = [1.0, 1.5, 2.0, 3.0];
 
 /// One way to score a candidate's rendered end view against the goal view.
 struct Variant {
@@ -166,6 +168,9 @@ fn main() -> anyhow::Result<()> {
     // ranking, model ranking, fidelity].
     let mut by_turn: [[Vec<f64>; 3]; 2] = Default::default();
     let mut median_turn = Vec::new();
+    // The predicted change from the current frame scaled by a gain: [ranking,
+    // fidelity] per gain.
+    let mut gains: Vec<[Vec<f64>; 2]> = vec![Default::default(); GAINS.len()];
     let mut uploaded = String::new();
     'all: for (ti, meta) in manifest.trajectories.iter().enumerate() {
         let t = ds.load(meta)?;
@@ -332,6 +337,31 @@ fn main() -> anyhow::Result<()> {
                     })
                     .collect();
                 alt[4].push(spearman(&truth, &c));
+                {
+                    let sum = |f: &[f32]| {
+                        let mut m = vec![0f64; per.d];
+                        for t in f.chunks(per.d) {
+                            m.iter_mut().zip(t).for_each(|(s, &x)| *s += f64::from(x));
+                        }
+                        m
+                    };
+                    let now = sum(&per.frame(ti, current)?.flatten_all()?.to_vec1::<f32>()?);
+                    for (gi, &gain) in GAINS.iter().enumerate() {
+                        let c: Vec<f64> = finals
+                            .chunks(per.frame_len())
+                            .map(|f| {
+                                let p: Vec<f64> = sum(f)
+                                    .iter()
+                                    .zip(&now)
+                                    .map(|(x, n)| n + gain * (x - n))
+                                    .collect();
+                                centred_cost(&p, &g, None, false)
+                            })
+                            .collect();
+                        gains[gi][0].push(spearman(&truth, &c));
+                        gains[gi][1].push(spearman(&rendered_cost, &c));
+                    }
+                }
                 cell_fidelity.push(spearman(&rendered_cells, &c));
                 // The pooled error (the cost's own metric) of the model's K-th
                 // prediction under the recorded actions, and of copying the last frame.
@@ -425,6 +455,10 @@ fn main() -> anyhow::Result<()> {
             &format!("  spread ratio: std(model cost) / std(rendered cost), {label}"),
             &spread_ratio,
         );
+        for (gain, [r, f]) in GAINS.iter().zip(&gains) {
+            show(&format!("  predicted change x {gain}: ranking"), r);
+            show("    cost fidelity", f);
+        }
         show(
             "  the candidates' median |end heading change| (deg), split there",
             &median_turn,
