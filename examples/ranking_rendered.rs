@@ -33,7 +33,7 @@ use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use wmnav::record::{Dataset, Split};
-use wmnav_learn::model_inputs::{context_tensors, load_pooled_split, pool_grid};
+use wmnav_learn::model_inputs::{context_tensors, load_pooled_split, pool_grid, PooledSplit};
 use wmnav_planner::encoder::load_encoder;
 use wmnav_planner::latent_planner::plan_costs_of;
 use wmnav_planner::metrics::{bootstrap_mean_ci, spearman};
@@ -234,54 +234,13 @@ fn main() -> anyhow::Result<()> {
                 }
             }
             if let (Some(m), Some(per)) = (&model, &cached) {
-                let c = m.config().context;
-                let win = per.window_at(ti, current, c, k).expect("window fits");
-                let frames: Vec<Tensor> = win
-                    .context
-                    .chunks(per.frame_len())
-                    .map(|f| Tensor::from_vec(f.to_vec(), (per.n, per.d), &Device::Cpu))
-                    .collect::<candle_core::Result<_>>()?;
-                let past: Vec<Action> = win
-                    .past
-                    .iter()
-                    .map(|a| Action::from_array(a.map(f64::from)))
-                    .collect();
-                let (ctx, past) = context_tensors(&frames, &past, c)?;
+                let (cost, ctx, past, recorded) = predicted_costs(m, per, ti, current, k, &cands)?;
                 let goal = per.frame(ti, current + k)?;
-                let cost = plan_costs_of(
-                    m.predictor.as_ref(),
-                    &ctx,
-                    &past,
-                    &goal,
-                    &cands,
-                    GoalCost::Final,
-                )?;
                 model_rho.push(spearman(&truth, &cost));
                 if !members.is_empty() {
                     let mut sum = cost.clone();
                     for (mm, mc) in members.iter().zip(&member_cached) {
-                        let mc_c = mm.config().context;
-                        let w = mc.window_at(ti, current, mc_c, k).expect("window fits");
-                        let frames: Vec<Tensor> = w
-                            .context
-                            .chunks(mc.frame_len())
-                            .map(|f| Tensor::from_vec(f.to_vec(), (mc.n, mc.d), &Device::Cpu))
-                            .collect::<candle_core::Result<_>>()?;
-                        let past: Vec<Action> = w
-                            .past
-                            .iter()
-                            .map(|a| Action::from_array(a.map(f64::from)))
-                            .collect();
-                        let (ctx, past) = context_tensors(&frames, &past, mc_c)?;
-                        let goal = mc.frame(ti, current + k)?;
-                        let c = plan_costs_of(
-                            mm.predictor.as_ref(),
-                            &ctx,
-                            &past,
-                            &goal,
-                            &cands,
-                            GoalCost::Final,
-                        )?;
+                        let (c, ..) = predicted_costs(mm, mc, ti, current, k, &cands)?;
                         sum.iter_mut().zip(&c).for_each(|(s, x)| *s += x);
                     }
                     ens_rho.push(spearman(&truth, &sum));
@@ -365,11 +324,6 @@ fn main() -> anyhow::Result<()> {
                 cell_fidelity.push(spearman(&rendered_cells, &c));
                 // The pooled error (the cost's own metric) of the model's K-th
                 // prediction under the recorded actions, and of copying the last frame.
-                let recorded: Vec<Action> = win
-                    .plan
-                    .iter()
-                    .map(|a| Action::from_array(a.map(f64::from)))
-                    .collect();
                 let target = per.frame(ti, current + k)?;
                 let last = per.frame(ti, current)?;
                 pooled_err.push(
@@ -483,6 +437,43 @@ fn main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// A model's predicted cost of each candidate for the window at `current`
+/// of trajectory `ti` (context, past actions and goal built as
+/// `offline-eval` builds them, the goal the frame `k` steps ahead), with the
+/// context and past-action tensors and the recorded plan of the `k` steps.
+fn predicted_costs(
+    m: &WorldModel,
+    per: &PooledSplit,
+    ti: usize,
+    current: usize,
+    k: usize,
+    cands: &[Vec<Action>],
+) -> anyhow::Result<(Vec<f64>, Tensor, Tensor, Vec<Action>)> {
+    let c = m.config().context;
+    let win = per.window_at(ti, current, c, k).expect("window fits");
+    let frames: Vec<Tensor> = win
+        .context
+        .chunks(per.frame_len())
+        .map(|f| Tensor::from_vec(f.to_vec(), (per.n, per.d), &Device::Cpu))
+        .collect::<candle_core::Result<_>>()?;
+    let to_actions = |xs: &[[f32; 4]]| -> Vec<Action> {
+        xs.iter()
+            .map(|a| Action::from_array(a.map(f64::from)))
+            .collect()
+    };
+    let (ctx, past) = context_tensors(&frames, &to_actions(&win.past), c)?;
+    let goal = per.frame(ti, current + k)?;
+    let cost = plan_costs_of(
+        m.predictor.as_ref(),
+        &ctx,
+        &past,
+        &goal,
+        cands,
+        GoalCost::Final,
+    )?;
+    Ok((cost, ctx, past, to_actions(&win.plan)))
 }
 
 /// The cost of each of the first `b - 1` images' tokens against the last's
