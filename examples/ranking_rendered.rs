@@ -168,6 +168,11 @@ fn main() -> anyhow::Result<()> {
     // ranking, model ranking, fidelity].
     let mut by_turn: [[Vec<f64>; 3]; 2] = Default::default();
     let mut median_turn = Vec::new();
+    // Mean cosines over a window's candidates: [prediction to its own rendered
+    // end view, prediction to the recorded future, rendered end view to the
+    // recorded future, current frame to the recorded future, prediction to
+    // the current frame, rendered end view to the current frame].
+    let mut pull: [Vec<f64>; 6] = Default::default();
     // The predicted change from the current frame scaled by a gain: [ranking,
     // fidelity] per gain.
     let mut gains: Vec<[Vec<f64>; 2]> = vec![Default::default(); GAINS.len()];
@@ -263,6 +268,27 @@ fn main() -> anyhow::Result<()> {
                     .map(|f| unit_pool(f, per.d))
                     .collect();
                 let g = unit_pool(&goal.flatten_all()?.to_vec1::<f32>()?, per.d);
+                {
+                    let vv: &[f32] = &v;
+                    let rendered: Vec<Vec<f64>> =
+                        vv.chunks(n * d).map(|f| unit_pool(f, d)).collect();
+                    let (views, future) = rendered.split_at(cands.len());
+                    let cos =
+                        |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+                    let mean = |xs: Vec<f64>| xs.iter().sum::<f64>() / xs.len() as f64;
+                    pull[0].push(mean(
+                        preds.iter().zip(views).map(|(p, r)| cos(p, r)).collect(),
+                    ));
+                    pull[1].push(mean(preds.iter().map(|p| cos(p, &g)).collect()));
+                    pull[2].push(mean(views.iter().map(|r| cos(r, &future[0])).collect()));
+                    let now = unit_pool(
+                        &per.frame(ti, current)?.flatten_all()?.to_vec1::<f32>()?,
+                        per.d,
+                    );
+                    pull[3].push(cos(&now, &g));
+                    pull[4].push(mean(preds.iter().map(|p| cos(p, &now)).collect()));
+                    pull[5].push(mean(views.iter().map(|r| cos(r, &now)).collect()));
+                }
                 let mu = train_mean.as_ref().expect("model");
                 let cand_mu: Vec<f64> = (0..per.d)
                     .map(|k| preds.iter().map(|p| p[k]).sum::<f64>() / preds.len() as f64)
@@ -409,6 +435,19 @@ fn main() -> anyhow::Result<()> {
             &format!("  spread ratio: std(model cost) / std(rendered cost), {label}"),
             &spread_ratio,
         );
+        for (label, xs) in [
+            "cos(prediction, its own rendered end view)",
+            "cos(prediction, the recorded future frame)",
+            "cos(rendered end view, the recorded future frame)",
+            "cos(current frame, the recorded future frame)",
+            "cos(prediction, the current frame)",
+            "cos(rendered end view, the current frame)",
+        ]
+        .iter()
+        .zip(&pull)
+        {
+            show(&format!("  mean over candidates, {label}"), xs);
+        }
         for (gain, [r, f]) in GAINS.iter().zip(&gains) {
             show(&format!("  predicted change x {gain}: ranking"), r);
             show("    cost fidelity", f);
