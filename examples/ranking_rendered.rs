@@ -199,13 +199,11 @@ fn main() -> anyhow::Result<()> {
             let goal_rel = relative_action(s, t.poses[current + k]);
             let cands: Vec<Vec<Action>> = (0..DRAWS).map(|_| prior.sample(&mut rng, k)).collect();
             let mut ends = Vec::with_capacity(DRAWS);
-            let turns: Vec<f64> = cands
-                .iter()
-                .map(|c| dead_reckon(c).last().expect("horizon >= 1").theta.abs())
-                .collect();
+            let mut turns = Vec::with_capacity(DRAWS);
             let mut truth = Vec::with_capacity(DRAWS);
             for c in &cands {
                 let e = *dead_reckon(c).last().expect("horizon >= 1");
+                turns.push(e.theta.abs());
                 let (sy, cy) = s[2].sin_cos();
                 ends.push(Pose2::new(
                     s[0] + cy * e.x - sy * e.y,
@@ -241,6 +239,8 @@ fn main() -> anyhow::Result<()> {
             if let (Some(m), Some(per)) = (&model, &cached) {
                 let (cost, ctx, past, recorded) = predicted_costs(m, per, ti, current, k, &cands)?;
                 let goal = per.frame(ti, current + k)?;
+                let last = per.frame(ti, current)?;
+                let last_sum = pooled_sum(&last.flatten_all()?.to_vec1::<f32>()?, per.d);
                 model_rho.push(spearman(&truth, &cost));
                 if !members.is_empty() {
                     let mut sum = cost.clone();
@@ -267,27 +267,22 @@ fn main() -> anyhow::Result<()> {
                     .chunks(per.frame_len())
                     .map(|f| unit_pool(f, per.d))
                     .collect();
-                let g = unit_pool(&goal.flatten_all()?.to_vec1::<f32>()?, per.d);
+                let goal_v = goal.flatten_all()?.to_vec1::<f32>()?;
+                let g = unit_pool(&goal_v, per.d);
                 {
-                    let vv: &[f32] = &v;
                     let rendered: Vec<Vec<f64>> =
-                        vv.chunks(n * d).map(|f| unit_pool(f, d)).collect();
+                        v.chunks(n * d).map(|f| unit_pool(f, d)).collect();
                     let (views, future) = rendered.split_at(cands.len());
-                    let cos =
-                        |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+                    let now = unit(last_sum.clone());
                     let mean = |xs: Vec<f64>| xs.iter().sum::<f64>() / xs.len() as f64;
                     pull[0].push(mean(
-                        preds.iter().zip(views).map(|(p, r)| cos(p, r)).collect(),
+                        preds.iter().zip(views).map(|(p, r)| dot(p, r)).collect(),
                     ));
-                    pull[1].push(mean(preds.iter().map(|p| cos(p, &g)).collect()));
-                    pull[2].push(mean(views.iter().map(|r| cos(r, &future[0])).collect()));
-                    let now = unit_pool(
-                        &per.frame(ti, current)?.flatten_all()?.to_vec1::<f32>()?,
-                        per.d,
-                    );
-                    pull[3].push(cos(&now, &g));
-                    pull[4].push(mean(preds.iter().map(|p| cos(p, &now)).collect()));
-                    pull[5].push(mean(views.iter().map(|r| cos(r, &now)).collect()));
+                    pull[1].push(mean(preds.iter().map(|p| dot(p, &g)).collect()));
+                    pull[2].push(mean(views.iter().map(|r| dot(r, &future[0])).collect()));
+                    pull[3].push(dot(&now, &g));
+                    pull[4].push(mean(preds.iter().map(|p| dot(p, &now)).collect()));
+                    pull[5].push(mean(views.iter().map(|r| dot(r, &now)).collect()));
                 }
                 let mu = train_mean.as_ref().expect("model");
                 let cand_mu: Vec<f64> = (0..per.d)
@@ -306,7 +301,6 @@ fn main() -> anyhow::Result<()> {
                     .collect();
                 alt[3].push(spearman(&truth, &c));
                 // Per cell of the model's grid: the mean of each cell's 1 - cos.
-                let goal_v = goal.flatten_all()?.to_vec1::<f32>()?;
                 let c: Vec<f64> = finals
                     .chunks(per.frame_len())
                     .map(|f| {
@@ -315,56 +309,48 @@ fn main() -> anyhow::Result<()> {
                             .map(|(a, b)| {
                                 let u = unit_pool(a, per.d);
                                 let w = unit_pool(b, per.d);
-                                1.0 - u.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>()
+                                1.0 - dot(&u, &w)
                             })
                             .sum::<f64>()
                             / per.n as f64
                     })
                     .collect();
                 alt[4].push(spearman(&truth, &c));
-                {
-                    let sum = |f: &[f32]| {
-                        let mut m = vec![0f64; per.d];
-                        for t in f.chunks(per.d) {
-                            m.iter_mut().zip(t).for_each(|(s, &x)| *s += f64::from(x));
-                        }
-                        m
-                    };
-                    let now = sum(&per.frame(ti, current)?.flatten_all()?.to_vec1::<f32>()?);
-                    for (gi, &gain) in GAINS.iter().enumerate() {
-                        let c: Vec<f64> = finals
-                            .chunks(per.frame_len())
-                            .map(|f| {
-                                let p: Vec<f64> = sum(f)
-                                    .iter()
-                                    .zip(&now)
-                                    .map(|(x, n)| n + gain * (x - n))
-                                    .collect();
-                                centred_cost(&p, &g, None, false)
-                            })
-                            .collect();
-                        gains[gi][0].push(spearman(&truth, &c));
-                        gains[gi][1].push(spearman(&rendered_cost, &c));
-                    }
+                let final_sums: Vec<Vec<f64>> = finals
+                    .chunks(per.frame_len())
+                    .map(|f| pooled_sum(f, per.d))
+                    .collect();
+                for (&gain, [r, f]) in GAINS.iter().zip(&mut gains) {
+                    let c: Vec<f64> = final_sums
+                        .iter()
+                        .map(|p| {
+                            let scaled: Vec<f64> = p
+                                .iter()
+                                .zip(&last_sum)
+                                .map(|(x, n)| n + gain * (x - n))
+                                .collect();
+                            centred_cost(&scaled, &g, None, false)
+                        })
+                        .collect();
+                    r.push(spearman(&truth, &c));
+                    f.push(spearman(&rendered_cost, &c));
                 }
                 cell_fidelity.push(spearman(&rendered_cells, &c));
                 // The pooled error (the cost's own metric) of the model's K-th
                 // prediction under the recorded actions, and of copying the last frame.
-                let target = per.frame(ti, current + k)?;
-                let last = per.frame(ti, current)?;
                 pooled_err.push(
                     plan_costs_of(
                         m.predictor.as_ref(),
                         &ctx,
                         &past,
-                        &target,
+                        &goal,
                         &[recorded],
                         GoalCost::Final,
                     )?[0],
                 );
                 let copy = wmnav_planner::wm::losses::planning_cost(
                     &last.unsqueeze(0)?,
-                    &target.unsqueeze(0)?,
+                    &goal.unsqueeze(0)?,
                 )?;
                 copy_err.push(f64::from(copy.to_vec1::<f32>()?[0]));
                 fidelity.push(spearman(&rendered_cost, &cost));
@@ -572,12 +558,26 @@ fn std_dev(xs: &[f64]) -> f64 {
 
 /// The unit-norm mean of a frame's `n x d` tokens.
 fn unit_pool(f: &[f32], d: usize) -> Vec<f64> {
+    unit(pooled_sum(f, d))
+}
+
+/// The sum of a frame's `d`-vectors (the pooled vector up to its length).
+fn pooled_sum(f: &[f32], d: usize) -> Vec<f64> {
     let mut m = vec![0f64; d];
     for t in f.chunks(d) {
         m.iter_mut().zip(t).for_each(|(s, &x)| *s += f64::from(x));
     }
-    let norm = m.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
-    m.into_iter().map(|x| x / norm).collect()
+    m
+}
+
+/// `v` scaled to unit length.
+fn unit(v: Vec<f64>) -> Vec<f64> {
+    let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
+    v.into_iter().map(|x| x / norm).collect()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// `1 - cos(p - c, g - c)`, or with `projection` minus the length of `p - c`
