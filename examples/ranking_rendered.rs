@@ -25,7 +25,9 @@
 //! errors are independent enough for an ensemble to plan better).
 //!
 //! `WMNAV_SPLIT=train|val` scores another split, `WMNAV_K=k` another horizon,
-//! `WMNAV_OMEGA_STD=w` candidates from a prior with another yaw-rate spread.
+//! `WMNAV_OMEGA_STD=w` candidates from a prior with another yaw-rate spread,
+//! `WMNAV_CONTEXT=still` a context of the current frame alone (padded as an
+//! episode's first step is).
 //!
 //! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER] [MODEL [MODEL...]]`
 
@@ -168,6 +170,13 @@ fn main() -> anyhow::Result<()> {
     // ranking, model ranking, fidelity].
     let mut by_turn: [[Vec<f64>; 3]; 2] = Default::default();
     let mut median_turn = Vec::new();
+    // How far the candidates drive: [Spearman(rendered cost, distance),
+    // Spearman(model cost, distance), distance of the rendered cost's
+    // cheapest candidate, of the model's cheapest, of the truth's].
+    let mut by_distance: [Vec<f64>; 5] = Default::default();
+    // Standing still for the horizon: the share of the candidates cheaper
+    // than it, [rendered (its end view is the current frame), model].
+    let mut beat_idle: [Vec<f64>; 2] = Default::default();
     // Mean cosines over a window's candidates: [prediction to its own rendered
     // end view, prediction to the recorded future, rendered end view to the
     // recorded future, current frame to the recorded future, prediction to
@@ -201,6 +210,10 @@ fn main() -> anyhow::Result<()> {
             let mut ends = Vec::with_capacity(DRAWS);
             let mut turns = Vec::with_capacity(DRAWS);
             let mut truth = Vec::with_capacity(DRAWS);
+            let driven: Vec<f64> = cands
+                .iter()
+                .map(|c| c.iter().map(|a| a.dx.hypot(a.dy)).sum())
+                .collect();
             for c in &cands {
                 let e = *dead_reckon(c).last().expect("horizon >= 1");
                 turns.push(e.theta.abs());
@@ -353,6 +366,19 @@ fn main() -> anyhow::Result<()> {
                     &goal.unsqueeze(0)?,
                 )?;
                 copy_err.push(f64::from(copy.to_vec1::<f32>()?[0]));
+                let idle = plan_costs_of(
+                    m.predictor.as_ref(),
+                    &ctx,
+                    &past,
+                    &goal,
+                    &[vec![Action::IDLE; k]],
+                    GoalCost::Final,
+                )?[0];
+                let share = |xs: &[f64], x: f64| {
+                    xs.iter().filter(|&&c| c < x).count() as f64 / xs.len() as f64
+                };
+                beat_idle[0].push(share(&rendered_cost, *copy_err.last().expect("pushed")));
+                beat_idle[1].push(share(&cost, idle));
                 fidelity.push(spearman(&rendered_cost, &cost));
                 let mut order: Vec<usize> = (0..cands.len()).collect();
                 order.sort_by(|&a, &b| turns[a].total_cmp(&turns[b]));
@@ -365,6 +391,11 @@ fn main() -> anyhow::Result<()> {
                     by_turn[half][2].push(spearman(&r, &m));
                 }
                 spread_ratio.push(std_dev(&cost) / std_dev(&rendered_cost).max(1e-12));
+                by_distance[0].push(spearman(&rendered_cost, &driven));
+                by_distance[1].push(spearman(&cost, &driven));
+                for (slot, xs) in [(2, &rendered_cost), (3, &cost), (4, &truth)] {
+                    by_distance[slot].push(driven[argmin(xs)]);
+                }
                 rendered_spread.push(std_dev(&rendered_cost));
             }
             current += 8;
@@ -451,6 +482,23 @@ fn main() -> anyhow::Result<()> {
             show("    model ranking", m);
             show("    cost fidelity", f);
         }
+        for (label, xs) in [
+            "Spearman(rendered cost, distance driven)",
+            "Spearman(model cost, distance driven)",
+            "distance driven by the rendered cost's cheapest candidate (m)",
+            "distance driven by the model's cheapest candidate (m)",
+            "distance driven by the candidate nearest the goal pose (m)",
+        ]
+        .iter()
+        .zip(&by_distance)
+        {
+            show(&format!("  {label}"), xs);
+        }
+        show(
+            "  share of the candidates cheaper than standing still, rendered",
+            &beat_idle[0],
+        );
+        show("    model", &beat_idle[1]);
         if !members.is_empty() {
             let n = members.len() + 1;
             show(
@@ -488,7 +536,13 @@ fn predicted_costs(
             .map(|a| Action::from_array(a.map(f64::from)))
             .collect()
     };
-    let (ctx, past) = context_tensors(&frames, &to_actions(&win.past), c)?;
+    // WMNAV_CONTEXT=still gives the model the current frame alone, padded
+    // as an episode's first step is (the robot stood still before).
+    let (ctx, past) = if std::env::var("WMNAV_CONTEXT").as_deref() == Ok("still") {
+        context_tensors(&frames[c - 1..], &[], c)?
+    } else {
+        context_tensors(&frames, &to_actions(&win.past), c)?
+    };
     let goal = per.frame(ti, current + k)?;
     let cost = plan_costs_of(
         m.predictor.as_ref(),
@@ -549,6 +603,12 @@ fn variant_costs(
                 / cells as f64
         })
         .collect()
+}
+
+fn argmin(xs: &[f64]) -> usize {
+    (0..xs.len())
+        .min_by(|&a, &b| xs[a].total_cmp(&xs[b]))
+        .expect("candidates")
 }
 
 fn std_dev(xs: &[f64]) -> f64 {

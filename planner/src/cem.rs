@@ -9,7 +9,9 @@
 //! the `elites` cheapest. The first iteration's mean and std are the prior's
 //! (or, with warm start, the previous plan shifted by one step). The plan
 //! returned is the cheapest sequence of the final iteration (section 3.4:
-//! "the best action from the final iteration is executed").
+//! "the best action from the final iteration is executed"), or with
+//! `execute = mean` the final iteration's elite mean, which averages a noisy
+//! learned cost's errors instead of picking the candidate it favours most.
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -36,6 +38,21 @@ pub struct CemConfig {
     pub min_std: f64,
     /// The sampling prior: initial mean and std, AR(1) rho, speed limits, step time.
     pub prior: UnicyclePrior,
+    /// Which sequence the plan returns (paper: the best of the final iteration).
+    pub execute: Execute,
+}
+
+/// Which sequence of a finished search is the plan.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Execute {
+    /// The cheapest candidate of the final iteration (paper section 3.4).
+    #[default]
+    Best,
+    /// The mean of the final iteration's elites: under a noisy cost the
+    /// cheapest candidate is mostly the one the cost's error favours most,
+    /// and the elites' mean averages those errors out.
+    Mean,
 }
 
 impl Default for CemConfig {
@@ -48,6 +65,7 @@ impl Default for CemConfig {
             warm_start: true,
             min_std: 0.02,
             prior: UnicyclePrior::default(),
+            execute: Execute::Best,
         }
     }
 }
@@ -144,11 +162,13 @@ impl CemConfig {
 /// A plan and how the search went.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CemPlan {
-    /// The cheapest sequence of the final iteration, as actions.
+    /// The sequence executed, as actions: the cheapest of the final
+    /// iteration, or its elites' mean with [`Execute::Mean`].
     pub actions: Vec<Action>,
     /// The same as (v, omega) per step.
     pub velocities: Vec<(f64, f64)>,
-    /// Its cost.
+    /// The cheapest candidate's cost (also with [`Execute::Mean`], whose
+    /// sequence is not scored; STOP reads this).
     pub cost: f64,
     /// Per iteration, the mean cost of the elites (falls as CEM converges).
     pub elite_costs: Vec<f64>,
@@ -229,10 +249,14 @@ impl Cem {
     pub fn finish(&mut self, search: CemSearch) -> CemPlan {
         assert!(search.done(), "finish a search after its last iteration");
         let dt = search.config.prior.dt;
+        let velocities = match search.config.execute {
+            Execute::Best => search.best.1,
+            Execute::Mean => search.mean.clone(),
+        };
         self.previous = Some(search.mean);
         CemPlan {
-            actions: to_actions(&search.best.1, dt),
-            velocities: search.best.1,
+            actions: to_actions(&velocities, dt),
+            velocities,
             cost: search.best.0,
             elite_costs: search.elite_costs,
             first_spread: search.first_spread,
@@ -352,6 +376,36 @@ mod tests {
             first.cost,
             plan.cost
         );
+    }
+
+    #[test]
+    fn execute_mean_returns_the_final_elites_mean() {
+        // With `execute = mean` the plan is the final iteration's elite mean
+        // (the centre the next warm start shifts), not its cheapest candidate.
+        let cfg = CemConfig {
+            execute: Execute::Mean,
+            ..CemConfig::default()
+        };
+        let mut cem = Cem::new(cfg).unwrap();
+        let mut rng = UnicyclePrior::rng(3);
+        let plan = cem.plan(&mut rng, quadratic((2.0, 0.0))).unwrap();
+        let centre = cem.previous.clone().unwrap();
+        assert_eq!(plan.velocities, centre, "the plan is the final mean");
+        let best = Cem::new(CemConfig::default())
+            .unwrap()
+            .plan(&mut UnicyclePrior::rng(3), quadratic((2.0, 0.0)))
+            .unwrap();
+        assert_ne!(plan.velocities, best.velocities, "mean and best differ");
+        // Both reach the target: the mean of converged elites is a good plan.
+        let end = *dead_reckon(&plan.actions).last().unwrap();
+        assert!(
+            (end.x - 2.0).hypot(end.y) < 0.15,
+            "the elites' mean ends at ({:.2}, {:.2})",
+            end.x,
+            end.y
+        );
+        // The reported cost stays the cheapest candidate's.
+        assert!(plan.cost <= *plan.elite_costs.last().unwrap());
     }
 
     #[test]

@@ -45,7 +45,7 @@ pub mod se2;
 pub mod unicycle_prior;
 pub mod wm;
 
-pub use cem::{Cem, CemConfig, CemPlan, CemSearch};
+pub use cem::{Cem, CemConfig, CemPlan, CemSearch, Execute};
 pub use latent_planner::{LatentPlanner, ModelError, WorldModel};
 pub use se2::{Action, Waypoint};
 pub use unicycle_prior::UnicyclePrior;
