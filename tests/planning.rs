@@ -653,7 +653,7 @@ fn run_in(scene: &wmnav::scenes::Scene, agent: &mut dyn Agent) -> wmnav::episode
 }
 
 #[test]
-fn cem_with_perfect_dynamics_reaches_the_near_goal_and_the_pose_model_heads_for_it() {
+fn cem_with_perfect_dynamics_and_the_shipped_pose_model_reach_the_near_goal() {
     let scene = empty_room_near();
     // The wm agent's CEM and cost with a perfect predictor: it must arrive.
     let mut perfect =
@@ -664,23 +664,33 @@ fn cem_with_perfect_dynamics_reaches_the_near_goal_and_the_pose_model_heads_for_
         res.steps >= 2,
         "a 1.8 m goal takes more than one step: {res:?}"
     );
-    // The shipped pose-feature model in the same loop. It does not reach
-    // this goal (it ends about 1 m short, oscillating; docs/table1.md), so
-    // the test holds it to what it does: it heads for the goal and ends
-    // nearer than it started, without touching anything.
-    let mut agent = WmAgent::new(WmConfig {
-        model: repo("models/pose"),
-        cem: CemConfig::default(),
-        stop: false,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-    })
-    .unwrap();
-    assert!(agent.privileged());
-    let res = run_in(&scene, &mut agent);
-    assert_eq!(res.collisions, 0, "{res:?}");
-    assert!(res.final_distance < 0.8 * res.geodesic_distance, "{res:?}");
+    // The shipped pose-feature model in the same loop reaches it, with the
+    // paper's CEM and with the ceiling suite's settings (the horizon-mean
+    // cost, every search from the prior: scenes/suites/near-pose.toml).
+    for (cem, goal_cost) in [
+        (CemConfig::default(), wmnav_planner::GoalCost::Final),
+        (
+            CemConfig {
+                warm_start: false,
+                ..CemConfig::default()
+            },
+            wmnav_planner::GoalCost::Mean,
+        ),
+    ] {
+        let mut agent = WmAgent::new(WmConfig {
+            model: repo("models/pose"),
+            cem,
+            stop: false,
+            stop_cost: None,
+            encoder_weights: None,
+            goal_cost,
+        })
+        .unwrap();
+        assert!(agent.privileged());
+        let res = run_in(&scene, &mut agent);
+        assert!(res.success && res.collisions == 0, "{goal_cost:?}: {res:?}");
+        assert!(res.steps >= 2, "{res:?}");
+    }
 }
 
 #[test]

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Rebuilds models/pose (the privileged pose-feature world model, the ceiling
 # of the closed-loop tables) from scratch on a CPU, from the repository root:
-# about 40 minutes on 2 cores.
+# about 66 minutes on 2 cores.
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
@@ -9,7 +9,7 @@ WMNAV=${WMNAV:-target/release/wmnav}
 [ -d data/extra ] || $WMNAV record --seed 1 --scenes 40 --out data/extra
 $WMNAV encode --encoder pose --data data/default
 $WMNAV encode --encoder pose --data data/extra
-$WMNAV train --preset cpu --data data/default --extra-data data/extra --encoder pose --grid 2x2 --seed 0 --recipe base --out runs/pose-base
+$WMNAV train --preset cpu --data data/default --extra-data data/extra --encoder pose --grid 2x2 --seed 0 --recipe base --schedule-scale 2 --out runs/pose-base
 mkdir -p models/pose
 cp runs/pose-base/checkpoint/weights.safetensors runs/pose-base/checkpoint/trainer.json runs/pose-base/checkpoint/stop.json models/pose/
 sha256sum models/pose/weights.safetensors
