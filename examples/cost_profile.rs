@@ -14,7 +14,12 @@
 //! RxC averages the per-cell cost over that grid of cells instead of the
 //! pooled vector's)
 
+#[path = "ranking_rendered/vectors.rs"]
+#[allow(dead_code)]
+mod vectors;
+
 use candle_core::Device;
+use vectors::{dot, mean, unit_pool};
 use wmnav_learn::model_inputs::pool_grid;
 use wmnav_planner::encoder::{load_encoder, PoseEncoder, POSE_DIM};
 use wmnav_renderer::{CameraConfig, Renderer, RendererConfig, RgbImage};
@@ -22,14 +27,6 @@ use wmnav_scenes::{load_scene, Pose2, Tier};
 
 const DISTANCES: [f64; 8] = [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0];
 const TURNS_DEG: [f64; 7] = [0.0, 10.0, 20.0, 30.0, 45.0, 60.0, 90.0];
-const SCENES: [&str; 6] = [
-    "office",
-    "apartment",
-    "warehouse",
-    "park",
-    "campus",
-    "parking_lot",
-];
 
 fn main() -> anyhow::Result<()> {
     let name = std::env::args()
@@ -57,8 +54,13 @@ fn main() -> anyhow::Result<()> {
     // Per episode: costs relative to the start view's, and raw.
     let (mut by_dist, mut by_turn) = (Vec::new(), Vec::new());
     let (mut raw_dist, mut raw_turn) = (Vec::new(), Vec::new());
-    for scene_name in SCENES {
-        let path = std::path::PathBuf::from(format!("scenes/library/{scene_name}.toml"));
+    // Every library scene, in name order.
+    let mut paths: Vec<std::path::PathBuf> = std::fs::read_dir("scenes/library")?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<_, _>>()?;
+    paths.retain(|p| p.extension().is_some_and(|x| x == "toml"));
+    paths.sort();
+    for path in paths {
         let scene = load_scene(&path, &Default::default())?;
         renderer.upload_scene(&scene);
         for ep in scene.episodes.iter().filter(|e| e.tier == Tier::Near) {
@@ -151,24 +153,6 @@ fn main() -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The unit-norm mean of a frame's (or cell's) `d`-vectors.
-fn unit_pool(f: &[f32], d: usize) -> Vec<f64> {
-    let mut m = vec![0f64; d];
-    for t in f.chunks(d) {
-        m.iter_mut().zip(t).for_each(|(s, &x)| *s += f64::from(x));
-    }
-    let norm = m.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-12;
-    m.into_iter().map(|x| x / norm).collect()
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-fn mean(xs: &[f64]) -> f64 {
-    xs.iter().sum::<f64>() / xs.len().max(1) as f64
 }
 
 fn median(mut xs: Vec<f64>) -> f64 {
