@@ -149,22 +149,11 @@ fn walk(d: &Path) -> Vec<PathBuf> {
     out
 }
 
-#[test]
-fn the_shipped_default_model_plans_on_a_rendered_frame() {
-    let dir = repo("models/default");
-    assert!(
-        dir.join("trainer.json").exists() && dir.join("weights.safetensors").exists(),
-        "models/default must ship trainer.json and weights.safetensors"
-    );
-    let mut agent = WmAgent::new(WmConfig {
-        model: dir,
-        cem: CemConfig::default(),
-        stop: false,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-    })
-    .unwrap();
+/// Starts `agent` on the office's first episode (seed 3); returns its
+/// start frame and goal image.
+fn office_first_episode(
+    agent: &mut WmAgent,
+) -> (wmnav::renderer::RgbImage, wmnav::renderer::RgbImage) {
     let scene = wmnav::scenes::load_scene(
         &repo("scenes/library/office.toml"),
         &wmnav::scenes::ValidateConfig::default(),
@@ -185,6 +174,27 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
         step_dt: 0.5,
         camera: cam,
     });
+    (frame, goal)
+}
+
+#[test]
+fn the_shipped_default_model_plans_on_a_rendered_frame() {
+    let dir = repo("models/default");
+    assert!(
+        dir.join("trainer.json").exists() && dir.join("weights.safetensors").exists(),
+        "models/default must ship trainer.json and weights.safetensors"
+    );
+    let mut agent = WmAgent::new(WmConfig {
+        model: dir,
+        cem: CemConfig::default(),
+        stop: false,
+        stop_cost: None,
+        encoder_weights: None,
+        goal_cost: Default::default(),
+        execute_steps: 1,
+    })
+    .unwrap();
+    let (frame, goal) = office_first_episode(&mut agent);
     let d = agent.act(&Observation {
         step: 0,
         frame: &frame,
@@ -208,6 +218,56 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
             "{a:?}"
         );
     }
+}
+
+#[test]
+fn execute_steps_carries_out_a_plan_before_planning_again() {
+    let config = |execute_steps| WmConfig {
+        model: repo("models/default"),
+        cem: CemConfig {
+            samples: 16,
+            iterations: 2,
+            ..CemConfig::default()
+        },
+        stop: false,
+        stop_cost: None,
+        encoder_weights: None,
+        goal_cost: Default::default(),
+        execute_steps,
+    };
+    for bad in [0, 7] {
+        let err = WmAgent::new(config(bad))
+            .err()
+            .expect("outside 1..=horizon");
+        assert!(err.to_string().contains("execute_steps"), "{err}");
+    }
+    let mut agent = WmAgent::new(config(3)).unwrap();
+    let (frame, goal) = office_first_episode(&mut agent);
+    let mut plans = Vec::new();
+    let mut searched = Vec::new();
+    for step in 0..4 {
+        let d = agent.act(&Observation {
+            step,
+            frame: &frame,
+            goal: &goal,
+            state: None,
+            odometry: None,
+        });
+        let Decision::Plan(plan) = d else {
+            panic!("expected a plan, got {d:?}")
+        };
+        plans.push(plan);
+        searched.push(agent.last_plan().unwrap().actions.clone());
+    }
+    // Steps 1 and 2 hand on the rest of step 0's plan without a search.
+    assert_eq!(plans[0].len(), 6);
+    assert_eq!(plans[1], plans[0][1..]);
+    assert_eq!(plans[2], plans[0][2..]);
+    assert_eq!(searched[1], searched[0]);
+    assert_eq!(searched[2], searched[0]);
+    // Step 3 searches again (the same frame, but the rng has moved on).
+    assert_eq!(plans[3].len(), 6);
+    assert_ne!(plans[3], plans[0]);
 }
 
 #[test]
@@ -477,6 +537,7 @@ fn near_run(
         stop_cost,
         encoder_weights: None,
         goal_cost: Default::default(),
+        execute_steps: 1,
     })
     .unwrap();
     let mut r = Renderer::new(RendererConfig::default()).unwrap();
@@ -555,6 +616,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         stop_cost: None,
         encoder_weights: None,
         goal_cost: Default::default(),
+        execute_steps: 1,
     })
     .unwrap();
     assert_eq!(agent.stop_threshold(), Some(t));
@@ -579,6 +641,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         stop_cost: None,
         encoder_weights: None,
         goal_cost: Default::default(),
+        execute_steps: 1,
     })
     .err()
     .expect("a stale stop.json is refused")
@@ -684,6 +747,7 @@ fn cem_with_perfect_dynamics_and_the_shipped_pose_model_reach_the_near_goal() {
             stop_cost: None,
             encoder_weights: None,
             goal_cost,
+            execute_steps: 1,
         })
         .unwrap();
         assert!(agent.privileged());

@@ -135,6 +135,53 @@ fn train_resume_and_mcr_from_base() {
 }
 
 #[test]
+fn a_one_frame_context_trains_resumes_and_is_kept() {
+    let data = dataset("context");
+    let run = temp("context1");
+    let d = data.to_str().unwrap();
+    let r = run.to_str().unwrap();
+    let zero = temp("context0");
+    let train = |out: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--recipe",
+            "base",
+            "--data",
+            d,
+            "--encoder",
+            "pixels",
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        wmnav(&args)
+    };
+    let o = train(
+        r,
+        &["--context", "1", "--max-steps", "2", "--val-every", "1"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["config"]["context"], 1, "{cfg}");
+    let l = log(&run);
+    assert!(l.iter().all(|x| x.loss.is_finite()), "{:?}", l);
+    let diag = l[0].diagnostics.expect("diagnostics at step 1");
+    assert!(
+        diag.loss.is_finite() && diag.copy_last_loss > 0.0,
+        "{diag:?}"
+    );
+    // Resuming without the flag keeps the run's one frame.
+    let o = train(r, &["--max-steps", "1", "--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(log(&run).len(), 3);
+    // No frame at all is refused, naming the flag.
+    let o = train(zero.to_str().unwrap(), &["--context", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--context 0"));
+}
+
+#[test]
 fn bad_input_is_named() {
     let data = dataset("bad");
     let out = temp("bad");

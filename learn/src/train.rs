@@ -180,6 +180,9 @@ pub struct TrainOptions {
     pub from: Option<PathBuf>,
     /// Predictor grid (features are pooled to it).
     pub grid: (usize, usize),
+    /// Context frames of a new run (the paper's S = 4, appendix B); a resumed
+    /// run keeps its own.
+    pub context: usize,
     /// Seed.
     pub seed: u64,
     /// Validation every this many steps.
@@ -266,9 +269,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let ds = Dataset::open(&opts.data)?;
     let dev = Device::Cpu;
     let ckpt = checkpoint_dir(&opts.out);
-    let context = 4;
-    let mut train_src = training_windows(&ds, opts, context)?;
-    let mut trainer = if opts.resume {
+    let resumed = if opts.resume {
         anyhow::ensure!(
             ckpt.join("trainer.json").exists(),
             InputError(format!(
@@ -276,8 +277,23 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 opts.out.display()
             ))
         );
-        let t = Trainer::load(&ckpt, &dev)
-            .with_context(|| format!("cannot load {}", ckpt.display()))?;
+        Some(
+            Trainer::load(&ckpt, &dev)
+                .with_context(|| format!("cannot load {}", ckpt.display()))?,
+        )
+    } else {
+        None
+    };
+    let context = resumed
+        .as_ref()
+        .map_or(opts.context, |t| t.state.config.context);
+    if context == 0 {
+        return Err(
+            InputError("--context 0: the predictor needs at least one frame".into()).into(),
+        );
+    }
+    let mut train_src = training_windows(&ds, opts, context)?;
+    let mut trainer = if let Some(t) = resumed {
         if t.state.recipe != opts.recipe || t.state.encoder != opts.encoder {
             return Err(InputError(format!(
                 "{} was trained with recipe {} on {:?}; resume it with the same --recipe and --encoder",
@@ -341,7 +357,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 .with_context(|| format!("cannot load the run {}", from.display()))?;
             if src.state.encoder != opts.encoder || src.state.config != t.state.config {
                 return Err(InputError(format!(
-                    "{} was trained on {:?} with another predictor shape; --from needs the same encoder, preset and grid",
+                    "{} was trained on {:?} with another predictor shape; --from needs the same encoder, preset, grid and context",
                     from.display(),
                     src.state.encoder
                 ))

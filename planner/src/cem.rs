@@ -220,6 +220,18 @@ impl Cem {
         Ok(self.finish(search))
     }
 
+    /// The robot carried out `steps` more actions of the last plan than the
+    /// one the warm start assumes (an agent that commits to several steps of
+    /// a plan): the next search starts that much further along it, the last
+    /// step repeated.
+    pub fn skip(&mut self, steps: usize) {
+        if let Some(prev) = &mut self.previous {
+            let (n, last) = (prev.len(), *prev.last().expect("plans are non-empty"));
+            prev.drain(..steps.min(n));
+            prev.resize(n, last);
+        }
+    }
+
     /// Starts a search (what `plan` does step by step, so that several
     /// searches can run in lockstep and score their candidates together).
     pub fn begin(&self) -> CemSearch {
@@ -444,6 +456,27 @@ mod tests {
                 prev[t + 1].1
             );
         }
+    }
+
+    #[test]
+    fn skip_moves_the_warm_start_along_the_plan() {
+        let cfg = CemConfig::default();
+        let mut cem = Cem::new(cfg).unwrap();
+        cem.plan(&mut UnicyclePrior::rng(4), quadratic((2.0, 0.8)))
+            .unwrap();
+        let prev = cem.previous.clone().unwrap();
+        cem.skip(2);
+        let mean = cem.begin().mean;
+        // Three steps along (two skipped, one the receding horizon's), the last repeated.
+        let want: Vec<_> = prev[3..].iter().copied().chain([prev[5]; 3]).collect();
+        assert_eq!(mean, want);
+        // Without a previous plan there is nothing to move.
+        let mut fresh = Cem::new(cfg).unwrap();
+        fresh.skip(2);
+        assert_eq!(
+            fresh.begin().mean,
+            vec![(cfg.prior.v_mean, 0.0); cfg.horizon]
+        );
     }
 
     #[test]

@@ -185,6 +185,33 @@ pub fn plan_costs_batch(
     if requests.is_empty() {
         return Ok(Vec::new());
     }
+    // A longer context than the model reads (a caller that builds one
+    // context for several models) is cut to the model's last C frames.
+    let c = model.context();
+    let own: Vec<(Tensor, Tensor)> = requests
+        .iter()
+        .map(|r| -> candle_core::Result<_> {
+            let have = r.context.dim(1)?;
+            if have > c {
+                Ok((
+                    r.context.narrow(1, have - c, c)?,
+                    r.past.narrow(1, have - c, c - 1)?,
+                ))
+            } else {
+                Ok((r.context.clone(), r.past.clone()))
+            }
+        })
+        .collect::<candle_core::Result<_>>()?;
+    let requests: Vec<PlanRequest<'_>> = requests
+        .iter()
+        .zip(&own)
+        .map(|(r, (context, past))| PlanRequest {
+            context,
+            past,
+            ..*r
+        })
+        .collect();
+    let requests = requests.as_slice();
     if let Some(fast) = model.packed() {
         let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
         type Flat = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>);
@@ -278,6 +305,12 @@ impl LatentPlanner {
     /// Forgets the warm start (a new episode).
     pub fn reset(&mut self) {
         self.cem.reset();
+    }
+
+    /// The robot carries out `steps` more actions of the last plan before
+    /// the next search ([`Cem::skip`]).
+    pub fn skip(&mut self, steps: usize) {
+        self.cem.skip(steps);
     }
 
     /// A plan from the context (`context [1, C, N, D]`, `past [1, C - 1, 4]`) to `goal [N, D]`.

@@ -76,7 +76,12 @@ fn configs() -> Vec<PredictorConfig> {
         }),
         ..small
     };
-    vec![small, shipped]
+    // One context frame (`wmnav train --context 1`): no shared frames, no past actions.
+    let one_frame = PredictorConfig {
+        context: 1,
+        ..shipped
+    };
+    vec![small, shipped, one_frame]
 }
 
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
@@ -298,4 +303,52 @@ fn the_mean_goal_cost_is_the_same_on_both_paths() {
             .any(|(a, b)| (a - b).abs() > 1e-3),
         "the mean cost equals the final cost"
     );
+}
+
+/// A context longer than the model reads (one context built for several
+/// models) is cut to the model's last frames, on both paths: a one-frame
+/// model scores a four-frame context as its last frame alone.
+#[test]
+fn a_longer_context_is_cut_to_the_models_own() {
+    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
+    use wmnav_planner::wm::fast_adaln::PackedAdaLn;
+    use wmnav_planner::{Action, GoalCost};
+    let cfg = configs()[2];
+    assert_eq!(cfg.context, 1);
+    let (n, fd, h) = (cfg.tokens(), cfg.feat_dim, 4);
+    let long = tensor(&[1, 4, n, fd], 1);
+    let long_past = tensor(&[1, 3, 4], 2);
+    let last = long.narrow(1, 3, 1).unwrap();
+    let no_past = Tensor::zeros((1, 0, 4), DType::F32, &Device::Cpu).unwrap();
+    let goal = tensor(&[n, fd], 3);
+    let plans: Vec<Vec<Action>> = (0..5)
+        .map(|i| {
+            (0..h)
+                .map(|k| Action::from_unicycle(0.2 * i as f64, 0.3 * k as f64 - 0.4, 0.5))
+                .collect()
+        })
+        .collect();
+    let req = |context, past| PlanRequest {
+        context,
+        past,
+        goal: &goal,
+        plans: &plans,
+        cost: GoalCost::Final,
+    };
+    let first = long.narrow(1, 0, 1).unwrap();
+    let candle = random_model(cfg);
+    let packed = PackedAdaLn::new(random_model(cfg)).unwrap();
+    for m in [&candle as &dyn Predictor, &packed] {
+        let cut = plan_costs_batch(m, &[req(&long, &long_past)]).unwrap();
+        let own = plan_costs_batch(m, &[req(&last, &no_past)]).unwrap();
+        for (a, b) in cut[0].iter().zip(&own[0]) {
+            assert!((a - b).abs() < 1e-6, "cut {a} vs own {b}");
+        }
+        // The first frame alone scores differently: the cut kept the last.
+        let other = plan_costs_batch(m, &[req(&first, &no_past)]).unwrap();
+        assert!(other[0]
+            .iter()
+            .zip(&own[0])
+            .any(|(a, b)| (a - b).abs() > 1e-4));
+    }
 }

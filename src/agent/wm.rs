@@ -1,8 +1,9 @@
 //! The world-model agent (paper section 3.4): encodes each frame with the
 //! model's frozen encoder, keeps the last C frames and the actions it issued
 //! as context, plans with CEM over latent rollouts against the goal image's
-//! features every step (receding horizon), and hands the first action of the
-//! plan to the executor. It says STOP when the current frame's cost to the
+//! features every step (receding horizon; or every `execute_steps` steps,
+//! carrying out that many actions of each plan), and hands the plan to the
+//! executor, which carries out its first action. It says STOP when the current frame's cost to the
 //! goal falls below the model's calibrated threshold (`stop.json`, see
 //! `stop_calibration`) or the suite's `stop_cost`.
 //!
@@ -59,10 +60,23 @@ pub struct WmConfig {
     /// section 3.4) or `mean` (the mean over the horizon).
     #[serde(default)]
     pub goal_cost: GoalCost,
+    /// How many actions of a plan the robot carries out before the agent
+    /// plans again: 1 (default) is the receding horizon of section 3.4 ("the
+    /// best action from the final iteration is executed"); more commits to
+    /// the plan as the paper's robot does (appendix "Real-World Robot Platform and
+    /// Deployment Details": the plan becomes a waypoint that the navigation
+    /// stack drives to before replanning). At
+    /// most the CEM horizon. STOP is still checked on every frame.
+    #[serde(default = "default_execute_steps")]
+    pub execute_steps: usize,
 }
 
 fn default_stop() -> bool {
     true
+}
+
+fn default_execute_steps() -> usize {
+    1
 }
 
 /// A model and its encoder, loaded once per process and shared by every
@@ -134,6 +148,14 @@ pub enum WmAgentError {
     /// The folder's stop.json cannot be read.
     #[error("{0}")]
     Stop(String),
+    /// `execute_steps` is outside 1..=horizon.
+    #[error("execute_steps = {steps}: use 1 (replan every step, the paper's) up to the CEM horizon {horizon}")]
+    ExecuteSteps {
+        /// The setting.
+        steps: usize,
+        /// The CEM horizon.
+        horizon: usize,
+    },
     /// The encoder's width does not match the model's.
     #[error(
         "{model}: the model predicts {want}-d features but its encoder {encoder:?} gives {got}-d"
@@ -264,12 +286,21 @@ pub struct WmAgent {
     actions: Vec<Action>,
     goal: Option<Tensor>,
     last_plan: Option<CemPlan>,
+    /// The rest of the plan being carried out, and how many of its actions
+    /// are still to be carried out before the next search (`execute_steps` > 1).
+    pending: (Vec<Action>, usize),
     error_reported: bool,
 }
 
 impl WmAgent {
     /// Loads the model (once per process) and builds the planner.
     pub fn new(config: WmConfig) -> Result<Self, WmAgentError> {
+        if config.execute_steps == 0 || config.execute_steps > config.cem.horizon {
+            return Err(WmAgentError::ExecuteSteps {
+                steps: config.execute_steps,
+                horizon: config.cem.horizon,
+            });
+        }
         let loaded = load_model(&config.model, config.encoder_weights.as_deref())?;
         let planner = LatentPlanner::new(config.cem)
             .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?
@@ -283,6 +314,7 @@ impl WmAgent {
             actions: Vec::new(),
             goal: None,
             last_plan: None,
+            pending: (Vec::new(), 0),
             error_reported: false,
         })
     }
@@ -359,6 +391,14 @@ impl WmAgent {
                 return Ok(Prepared::Decided(Decision::Stop));
             }
         }
+        if self.pending.1 > 0 {
+            // Still carrying out the last plan: hand on its rest.
+            let rest = self.pending.0.clone();
+            self.pending.0.remove(0);
+            self.pending.1 -= 1;
+            self.actions.push(rest[0]);
+            return Ok(Prepared::Decided(Decision::Plan(rest)));
+        }
         let (context, past) = context_tensors(&self.frames, &self.actions, c)?;
         Ok(Prepared::Plan { context, past })
     }
@@ -367,6 +407,9 @@ impl WmAgent {
     fn commit(&mut self, plan: CemPlan) -> Decision {
         self.actions.push(plan.actions[0]);
         let actions = plan.actions.clone();
+        let more = (self.config.execute_steps - 1).min(actions.len() - 1);
+        self.pending = (actions[1..].to_vec(), more);
+        self.planner.skip(more);
         self.last_plan = Some(plan);
         Decision::Plan(actions)
     }
@@ -472,6 +515,7 @@ impl Agent for WmAgent {
         self.actions.clear();
         self.goal = None;
         self.last_plan = None;
+        self.pending = (Vec::new(), 0);
     }
     fn act(&mut self, obs: &Observation<'_>) -> Decision {
         match self.decide(obs) {

@@ -39,6 +39,10 @@ pub struct TrainArgs {
     /// Predictor grid RxC; features are average-pooled to it.
     #[arg(long, default_value = "2x2")]
     grid: String,
+    /// Context frames the predictor reads (the paper's S = 4; a resumed run
+    /// keeps its own; docs/training.md "One context frame").
+    #[arg(long, default_value_t = 4)]
+    context: usize,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -129,6 +133,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         resume: a.resume,
         from: a.from,
         grid,
+        context: a.context,
         seed: a.seed,
         val_every: a.val_every,
         checkpoint_every: a.checkpoint_every,

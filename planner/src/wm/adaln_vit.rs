@@ -320,7 +320,11 @@ impl Predictor for AdaLnPredictor {
     fn rollout(&self, context: &Tensor, past: &Tensor, plan: &Tensor) -> Result<Tensor> {
         let c = context.dim(1)?;
         let mut cache = self.empty_cache();
-        let acts = Tensor::cat(&[past, &plan.narrow(1, 0, 1)?], 1)?;
+        let acts = if c > 1 {
+            Tensor::cat(&[past, &plan.narrow(1, 0, 1)?], 1)?
+        } else {
+            plan.narrow(1, 0, 1)?
+        };
         let first = self
             .advance(&mut cache, context, &acts)?
             .narrow(1, c - 1, 1)?;
