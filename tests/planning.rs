@@ -192,6 +192,7 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
         encoder_weights: None,
         goal_cost: Default::default(),
         execute_steps: 1,
+        cost_head: None,
     })
     .unwrap();
     let (frame, goal) = office_first_episode(&mut agent);
@@ -234,6 +235,7 @@ fn execute_steps_carries_out_a_plan_before_planning_again() {
         encoder_weights: None,
         goal_cost: Default::default(),
         execute_steps,
+        cost_head: None,
     };
     for bad in [0, 7] {
         let err = WmAgent::new(config(bad))
@@ -268,6 +270,70 @@ fn execute_steps_carries_out_a_plan_before_planning_again() {
     // Step 3 searches again (the same frame, but the rng has moved on).
     assert_eq!(plans[3].len(), 6);
     assert_ne!(plans[3], plans[0]);
+}
+
+#[test]
+fn a_cost_head_that_does_not_fit_is_refused_by_name() {
+    let config = |cost_head: PathBuf| WmConfig {
+        model: repo("models/default"),
+        cem: CemConfig::default(),
+        stop: false,
+        stop_cost: None,
+        encoder_weights: None,
+        goal_cost: Default::default(),
+        execute_steps: 1,
+        cost_head: Some(cost_head),
+    };
+    let missing = temp("no-such-head").join("head.safetensors");
+    let err = WmAgent::new(config(missing.clone()))
+        .err()
+        .expect("no file");
+    assert!(
+        err.to_string().contains(&missing.display().to_string()),
+        "{err}"
+    );
+    // models/default reads 2 x 2 cells of 128: a head of 100 inputs does not fit.
+    let dir = temp("narrow-head");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("head.safetensors");
+    candle_core::Tensor::zeros((8, 100), candle_core::DType::F32, &candle_core::Device::Cpu)
+        .unwrap()
+        .save_safetensors("w", &file)
+        .unwrap();
+    let err = WmAgent::new(config(file)).err().expect("wrong width");
+    assert!(
+        err.to_string().contains("reads 100 values per frame"),
+        "{err}"
+    );
+    // The mean-pooling head is the paper's cost: the same plan, the same cost.
+    let file = dir.join("pooled.safetensors");
+    wmnav_planner::cost_head::CostHead::mean_pool(4, 128)
+        .save(&file)
+        .unwrap();
+    let mut plans = Vec::new();
+    for head in [None, Some(file)] {
+        let mut agent = WmAgent::new(WmConfig {
+            cost_head: head,
+            cem: CemConfig {
+                samples: 32,
+                iterations: 2,
+                ..CemConfig::default()
+            },
+            ..config(PathBuf::new())
+        })
+        .unwrap();
+        let (frame, goal) = office_first_episode(&mut agent);
+        agent.act(&Observation {
+            step: 0,
+            frame: &frame,
+            goal: &goal,
+            state: None,
+            odometry: None,
+        });
+        plans.push(agent.last_plan().unwrap().clone());
+    }
+    assert_eq!(plans[0].actions, plans[1].actions);
+    assert!((plans[0].cost - plans[1].cost).abs() < 1e-5, "{plans:?}");
 }
 
 #[test]
@@ -538,6 +604,7 @@ fn near_run(
         encoder_weights: None,
         goal_cost: Default::default(),
         execute_steps: 1,
+        cost_head: None,
     })
     .unwrap();
     let mut r = Renderer::new(RendererConfig::default()).unwrap();
@@ -617,6 +684,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         encoder_weights: None,
         goal_cost: Default::default(),
         execute_steps: 1,
+        cost_head: None,
     })
     .unwrap();
     assert_eq!(agent.stop_threshold(), Some(t));
@@ -642,6 +710,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         encoder_weights: None,
         goal_cost: Default::default(),
         execute_steps: 1,
+        cost_head: None,
     })
     .err()
     .expect("a stale stop.json is refused")
@@ -748,6 +817,7 @@ fn cem_with_perfect_dynamics_and_the_shipped_pose_model_reach_the_near_goal() {
             encoder_weights: None,
             goal_cost,
             execute_steps: 1,
+            cost_head: None,
         })
         .unwrap();
         assert!(agent.privileged());

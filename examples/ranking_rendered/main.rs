@@ -27,10 +27,13 @@
 //! `WMNAV_SPLIT=train|val` scores another split, `WMNAV_K=k` another horizon,
 //! `WMNAV_OMEGA_STD=w` candidates from a prior with another yaw-rate spread,
 //! `WMNAV_CONTEXT=still` a context of the current frame alone (padded as an
-//! episode's first step is).
+//! episode's first step is), `WMNAV_HEAD=FILE` a learned linear cost metric
+//! on 2 x 2 cells (`examples/cost_head.rs`) on the rendered views and the
+//! model's predictions.
 //!
 //! `cargo run --release --example ranking_rendered -- data/default [N] [ENCODER] [MODEL [MODEL...]]`
 
+mod head;
 mod model;
 mod rendered;
 mod vectors;
@@ -121,6 +124,15 @@ fn main() -> anyhow::Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut rhos: Vec<Vec<f64>> = vec![Vec::new(); VARIANTS.len()];
     let mut scores = ModelScores::default();
+    let head = match std::env::var("WMNAV_HEAD") {
+        Ok(p) => Some(wmnav_planner::cost_head::CostHead::load(
+            std::path::Path::new(&p),
+            4,
+            128,
+        )?),
+        Err(_) => None,
+    };
+    let mut head_scores = head::HeadScores::default();
     let mut uploaded = String::new();
     'all: for (ti, meta) in manifest.trajectories.iter().enumerate() {
         let t = ds.load(meta)?;
@@ -160,6 +172,9 @@ fn main() -> anyhow::Result<()> {
             if let Some(s) = &scored {
                 scores.add(s, (ti, current, k), &cands, &rendered)?;
             }
+            if let Some(h) = &head {
+                head_scores.add(h, scored.as_ref(), (ti, current, k), &cands, &rendered)?;
+            }
             current += 8;
         }
     }
@@ -181,6 +196,9 @@ fn main() -> anyhow::Result<()> {
     }
     if let Some(s) = &scored {
         scores.print(&s.model.dir.display().to_string(), s.members.len(), &show);
+    }
+    if head.is_some() {
+        head_scores.print(&show);
     }
     Ok(())
 }

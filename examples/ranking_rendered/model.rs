@@ -336,6 +336,36 @@ impl ModelScores {
     }
 }
 
+/// The model's final predictions `[N * D]` for each candidate of the
+/// window (the context built as [`predicted_costs`] builds it) and the
+/// goal frame's cached features.
+pub fn final_predictions(
+    s: &Scored<'_>,
+    (ti, current, k): (usize, usize, usize),
+    plans: &[Vec<Action>],
+) -> anyhow::Result<(Vec<Vec<f32>>, Vec<f32>)> {
+    let (m, per) = (s.model, s.cached);
+    let (_, ctx, past, _) = predicted_costs(m, per, (ti, current, k), plans, s.still_context)?;
+    let v: Vec<f32> = plans
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
+        .collect();
+    let plan_t = Tensor::from_vec(v, (plans.len(), k, 4), &Device::Cpu)?;
+    let pred = m.predictor.rollout_shared(&ctx, &past, &plan_t)?;
+    let finals: Vec<f32> = pred.narrow(1, k - 1, 1)?.flatten_all()?.to_vec1()?;
+    let goal = per
+        .frame(ti, current + k)?
+        .flatten_all()?
+        .to_vec1::<f32>()?;
+    Ok((
+        finals
+            .chunks(per.frame_len())
+            .map(<[f32]>::to_vec)
+            .collect(),
+        goal,
+    ))
+}
+
 /// A model's predicted cost of each candidate for the window at `current`
 /// of trajectory `ti` (context, past actions and goal built as
 /// `offline-eval` builds them, the goal the frame `k` steps ahead), with the

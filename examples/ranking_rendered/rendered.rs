@@ -106,7 +106,8 @@ pub struct RenderedWindow {
     /// Features of the candidates' end views and, last, the goal frame
     /// (`DRAWS + 1` frames of `n x d`).
     pub features: Vec<f32>,
-    /// Tokens per frame and width.
+    /// The encoder's token grid, tokens per frame and width.
+    pub grid: (usize, usize),
     pub n: usize,
     pub d: usize,
     /// Per variant of [`VARIANTS`], the candidates' costs.
@@ -134,6 +135,7 @@ impl RenderedWindow {
             .collect();
         Ok(RenderedWindow {
             features,
+            grid,
             n,
             d,
             costs,

@@ -9,6 +9,7 @@ use candle_nn::VarBuilder;
 use rand_chacha::ChaCha8Rng;
 
 use crate::cem::{Cem, CemConfig, CemConfigError, CemPlan};
+use crate::cost_head::CostHead;
 use crate::se2::Action;
 use crate::wm::fast_adaln::Query;
 use crate::wm::losses::{planning_cost, GoalCost};
@@ -153,6 +154,7 @@ pub fn plan_costs_of(
             goal,
             plans,
             cost,
+            head: None,
         }],
     )?
     .remove(0))
@@ -172,6 +174,9 @@ pub struct PlanRequest<'a> {
     pub plans: &'a [Vec<Action>],
     /// Which predictions the cost reads.
     pub cost: GoalCost,
+    /// A learned metric the cost reads instead of the pooled cosine
+    /// ([`CostHead`]; None: the paper's).
+    pub head: Option<&'a CostHead>,
 }
 
 /// [`plan_costs`] of several episodes at once: with the packed rollout all
@@ -238,7 +243,8 @@ pub fn plan_costs_batch(
             .collect();
         let goals: Vec<&[f32]> = data.iter().map(|d| d.3.as_slice()).collect();
         let kinds: Vec<GoalCost> = requests.iter().map(|r| r.cost).collect();
-        return Ok(fast.costs_of(&queries, &goals, &kinds));
+        let heads: Vec<Option<&CostHead>> = requests.iter().map(|r| r.head).collect();
+        return Ok(fast.costs_with(&queries, &goals, &kinds, &heads));
     }
     requests
         .iter()
@@ -246,8 +252,16 @@ pub fn plan_costs_batch(
             let plan = actions_tensor(r.plans, r.context.device())?;
             let h = plan.dim(1)?;
             let pred = model.rollout_shared(r.context, r.past, &plan)?;
+            let goal_head = match r.head {
+                Some(h) => Some(h.embed(&r.goal.flatten_all()?.to_vec1::<f32>()?)),
+                None => None,
+            };
             let cost_at = |k: usize| -> candle_core::Result<Vec<f64>> {
                 let x = pred.narrow(1, k, 1)?.squeeze(1)?;
+                if let (Some(h), Some(g)) = (r.head, &goal_head) {
+                    let v = x.flatten_all()?.to_vec1::<f32>()?;
+                    return Ok(v.chunks(h.input_width()).map(|f| h.cost(f, g)).collect());
+                }
                 let goal = r.goal.unsqueeze(0)?.broadcast_as(x.dims())?;
                 Ok(planning_cost(&x, &goal)?
                     .to_vec1::<f32>()?
@@ -275,6 +289,7 @@ pub fn plan_costs_batch(
 pub struct LatentPlanner {
     cem: Cem,
     cost: GoalCost,
+    head: Option<std::sync::Arc<CostHead>>,
 }
 
 impl LatentPlanner {
@@ -283,7 +298,14 @@ impl LatentPlanner {
         Ok(LatentPlanner {
             cem: Cem::new(config)?,
             cost: GoalCost::Final,
+            head: None,
         })
+    }
+
+    /// The same planner scoring with a learned metric ([`CostHead`]) instead of the pooled cosine.
+    pub fn with_cost_head(mut self, head: Option<std::sync::Arc<CostHead>>) -> Self {
+        self.head = head;
+        self
     }
 
     /// The same planner with another goal cost (default: the paper's final-prediction cost).
@@ -322,9 +344,20 @@ impl LatentPlanner {
         past: &Tensor,
         goal: &Tensor,
     ) -> candle_core::Result<CemPlan> {
-        let cost = self.cost;
+        let (cost, head) = (self.cost, self.head.clone());
         self.cem.plan(rng, |plans| {
-            plan_costs_of(model, context, past, goal, plans, cost)
+            Ok(plan_costs_batch(
+                model,
+                &[PlanRequest {
+                    context,
+                    past,
+                    goal,
+                    plans,
+                    cost,
+                    head: head.as_deref(),
+                }],
+            )?
+            .remove(0))
         })
     }
 }
@@ -373,6 +406,7 @@ pub fn plan_lockstep(
                 goal: jobs[i].goal,
                 plans: &candidates[i],
                 cost: jobs[i].planner.cost,
+                head: jobs[i].planner.head.as_deref(),
             })
             .collect();
         let costs = plan_costs_batch(model, &requests)?;

@@ -35,6 +35,7 @@
 //! ```
 
 pub mod cem;
+pub mod cost_head;
 pub mod dino;
 pub mod encoder;
 pub mod latent_planner;

@@ -246,6 +246,7 @@ fn the_mean_goal_cost_is_the_same_on_both_paths() {
         goal: &goal,
         plans: &plans,
         cost,
+        head: None,
     };
     let candle_mean = plan_costs_batch(&m, &[req(GoalCost::Mean)])
         .unwrap()
@@ -334,6 +335,7 @@ fn a_longer_context_is_cut_to_the_models_own() {
         goal: &goal,
         plans: &plans,
         cost: GoalCost::Final,
+        head: None,
     };
     let first = long.narrow(1, 0, 1).unwrap();
     let candle = random_model(cfg);
@@ -350,5 +352,83 @@ fn a_longer_context_is_cut_to_the_models_own() {
             .iter()
             .zip(&own[0])
             .any(|(a, b)| (a - b).abs() > 1e-4));
+    }
+}
+
+/// A learned cost head: the mean-pooling head gives the paper's cost, and
+/// any head scores the same on the packed and the candle paths.
+#[test]
+fn a_cost_head_scores_the_same_on_both_paths() {
+    use wmnav_planner::cost_head::CostHead;
+    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
+    use wmnav_planner::wm::fast_adaln::PackedAdaLn;
+    use wmnav_planner::{Action, GoalCost};
+    let cfg = configs()[1];
+    let (c, n, fd, h) = (cfg.context, cfg.tokens(), cfg.feat_dim, 5);
+    let context = tensor(&[1, c, n, fd], 1);
+    let past = tensor(&[1, c - 1, 4], 2);
+    let goal = tensor(&[n, fd], 3);
+    let plans: Vec<Vec<Action>> = (0..7)
+        .map(|i| {
+            (0..h)
+                .map(|k| Action::from_unicycle(0.15 * i as f64, 0.5 - 0.2 * k as f64, 0.5))
+                .collect()
+        })
+        .collect();
+    let pooled_head = CostHead::mean_pool(n, fd);
+    let random_head = CostHead::new(values(24 * n * fd, 40, 0.3), 24, n * fd);
+    let candle = random_model(cfg);
+    let packed = PackedAdaLn::new(random_model(cfg)).unwrap();
+    let fast = FastAdaLn::new(&candle).unwrap();
+    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let (cv, pv, gv) = (flat(&context), flat(&past), flat(&goal));
+    let plv: Vec<f32> = plans
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
+        .collect();
+    let query = || Query {
+        context: &cv,
+        past: &pv,
+        plans: &plv,
+        horizon: h,
+    };
+    for cost in [GoalCost::Final, GoalCost::Mean] {
+        let req = |head| PlanRequest {
+            context: &context,
+            past: &past,
+            goal: &goal,
+            plans: &plans,
+            cost,
+            head,
+        };
+        for m in [&candle as &dyn Predictor, &packed] {
+            let paper = plan_costs_batch(m, &[req(None)]).unwrap().remove(0);
+            let pooled = plan_costs_batch(m, &[req(Some(&pooled_head))])
+                .unwrap()
+                .remove(0);
+            for (a, b) in pooled.iter().zip(&paper) {
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "{cost:?}: mean-pool head {a} vs paper {b}"
+                );
+            }
+            let other = plan_costs_batch(m, &[req(Some(&random_head))])
+                .unwrap()
+                .remove(0);
+            assert!(
+                other.iter().zip(&paper).any(|(a, b)| (a - b).abs() > 1e-3),
+                "another head, another cost"
+            );
+        }
+        // The same weights on both paths.
+        let on_candle = plan_costs_batch(&candle, &[req(Some(&random_head))])
+            .unwrap()
+            .remove(0);
+        let on_packed = fast
+            .costs_with(&[query()], &[&gv], &[cost], &[Some(&random_head)])
+            .remove(0);
+        for (a, b) in on_candle.iter().zip(&on_packed) {
+            assert!((a - b).abs() < 1e-5, "{cost:?}: candle {a} vs packed {b}");
+        }
     }
 }

@@ -23,6 +23,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::{load_encoder, Encoder, PoseEncoder, POSE_DIM, POSE_GRID};
 use wmnav_planner::latent_planner::{model_name, plan_lockstep, PlanJob};
 use wmnav_planner::{
@@ -69,6 +70,12 @@ pub struct WmConfig {
     /// most the CEM horizon. STOP is still checked on every frame.
     #[serde(default = "default_execute_steps")]
     pub execute_steps: usize,
+    /// A learned linear metric the planning cost reads instead of the
+    /// paper's pooled cosine (`wmnav_planner::cost_head`, made by
+    /// `examples/cost_head.rs`); STOP keeps the pooled cost its threshold
+    /// was calibrated on. None: the paper's cost.
+    #[serde(default)]
+    pub cost_head: Option<PathBuf>,
 }
 
 fn default_stop() -> bool {
@@ -148,6 +155,9 @@ pub enum WmAgentError {
     /// The folder's stop.json cannot be read.
     #[error("{0}")]
     Stop(String),
+    /// The cost head does not load or does not fit the model.
+    #[error(transparent)]
+    CostHead(#[from] wmnav_planner::cost_head::CostHeadError),
     /// `execute_steps` is outside 1..=horizon.
     #[error("execute_steps = {steps}: use 1 (replan every step, the paper's) up to the CEM horizon {horizon}")]
     ExecuteSteps {
@@ -302,9 +312,17 @@ impl WmAgent {
             });
         }
         let loaded = load_model(&config.model, config.encoder_weights.as_deref())?;
+        let head = match &config.cost_head {
+            Some(file) => {
+                let cfg = loaded.model.config();
+                Some(Arc::new(CostHead::load(file, cfg.tokens(), cfg.feat_dim)?))
+            }
+            None => None,
+        };
         let planner = LatentPlanner::new(config.cem)
             .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?
-            .with_goal_cost(config.goal_cost);
+            .with_goal_cost(config.goal_cost)
+            .with_cost_head(head);
         Ok(WmAgent {
             config,
             loaded,

@@ -23,6 +23,7 @@ use super::config::PredictorConfig;
 use super::losses::GoalCost;
 use super::packed_linear::PackedLinear;
 use super::Predictor;
+use crate::cost_head::CostHead;
 
 struct FastBlock {
     ada: PackedLinear,
@@ -683,13 +684,35 @@ impl FastAdaLn {
         goals: &[&[f32]],
         kinds: &[GoalCost],
     ) -> Vec<Vec<f64>> {
+        self.costs_with(queries, goals, kinds, &vec![None; queries.len()])
+    }
+
+    /// As [`FastAdaLn::costs_of`], each query scored with its own learned
+    /// metric where it has one ([`CostHead`]), else the pooled cosine.
+    pub fn costs_with(
+        &self,
+        queries: &[Query<'_>],
+        goals: &[&[f32]],
+        kinds: &[GoalCost],
+        heads: &[Option<&CostHead>],
+    ) -> Vec<Vec<f64>> {
         let (n, fd) = (self.cfg.tokens(), self.cfg.feat_dim);
-        let pooled: Vec<Vec<f32>> = goals.iter().map(|g| pool(g, n, fd)).collect();
+        let embedded: Vec<Vec<f32>> = goals
+            .iter()
+            .zip(heads)
+            .map(|(g, h)| match h {
+                Some(h) => h.embed(g),
+                None => pool(g, n, fd),
+            })
+            .collect();
         let every = |qi: usize| kinds[qi] == GoalCost::Mean;
-        self.run(queries, false, every, |qi, last| {
-            let p = pool(last, n, fd);
-            let c: f32 = p.iter().zip(&pooled[qi]).map(|(a, b)| a * b).sum();
-            f64::from(1.0 - c)
+        self.run(queries, false, every, |qi, last| match heads[qi] {
+            Some(h) => h.cost(last, &embedded[qi]),
+            None => {
+                let p = pool(last, n, fd);
+                let c: f32 = p.iter().zip(&embedded[qi]).map(|(a, b)| a * b).sum();
+                f64::from(1.0 - c)
+            }
         })
         .0
     }
