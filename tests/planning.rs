@@ -851,4 +851,12 @@ fn cem_with_perfect_dynamics_and_a_rendered_image_cost_heads_for_the_near_goal()
         .unwrap_err()
         .to_string();
     assert!(err.contains("not an image encoder"), "{err}");
+    // A cost head that is not there is named.
+    let mut s = spec("tiny-dino");
+    s.settings.insert(
+        "cost_head".into(),
+        toml::Value::String("/no/such/head.safetensors".into()),
+    );
+    let err = wmnav::agent::make_agent(&s).err().expect("no head file");
+    assert!(err.to_string().contains("/no/such/head.safetensors"), "{err}");
 }

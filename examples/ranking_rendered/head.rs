@@ -9,6 +9,7 @@ use wmnav_planner::metrics::spearman;
 
 use crate::model::{final_predictions, Scored};
 use crate::rendered::{Candidates, RenderedWindow};
+use crate::vectors::argmin;
 use crate::Show;
 
 /// The head's cost of each candidate's cells against the goal's.
@@ -24,6 +25,10 @@ pub struct HeadScores {
     rendered: Vec<f64>,
     model: Vec<f64>,
     fidelity: Vec<f64>,
+    /// The true end-pose distance (m + 0.5 m/rad) of the cheapest candidate
+    /// under: [rendered pooled, rendered head, model pooled, model head,
+    /// the nearest candidate, the median candidate].
+    cheapest: [Vec<f64>; 6],
 }
 
 impl HeadScores {
@@ -44,11 +49,21 @@ impl HeadScores {
         let (goal, ends) = cells.split_last().expect("goal frame");
         let r = costs(head, ends, goal);
         self.rendered.push(spearman(&cands.truth, &r));
+        let truth_of = |c: &[f64]| cands.truth[argmin(c)];
+        self.cheapest[0].push(truth_of(rendered.pooled_cost()));
+        self.cheapest[1].push(truth_of(&r));
+        let mut sorted = cands.truth.clone();
+        sorted.sort_by(f64::total_cmp);
+        self.cheapest[4].push(sorted[0]);
+        self.cheapest[5].push(sorted[sorted.len() / 2]);
         if let Some(s) = scored {
             let (preds, goal) = final_predictions(s, window, &cands.plans)?;
             let m = costs(head, &preds, &goal);
             self.model.push(spearman(&cands.truth, &m));
             self.fidelity.push(spearman(&r, &m));
+            let pooled = costs(&CostHead::mean_pool(4, s.cached.d), &preds, &goal);
+            self.cheapest[2].push(truth_of(&pooled));
+            self.cheapest[3].push(truth_of(&m));
         }
         Ok(())
     }
@@ -64,6 +79,24 @@ impl HeadScores {
                 "  learned head, cost fidelity (model vs rendered)",
                 &self.fidelity,
             );
+        }
+        let labels = [
+            "rendered, pooled (paper)",
+            "rendered, learned head",
+            "model, pooled (paper)",
+            "model, learned head",
+            "the nearest candidate (best possible)",
+            "the median candidate",
+        ];
+        for (label, v) in labels.iter().zip(&self.cheapest) {
+            if !v.is_empty() {
+                show(
+                    &format!(
+                        "  end-pose distance (m + 0.5 m/rad) of the cheapest candidate, {label}"
+                    ),
+                    v,
+                );
+            }
         }
     }
 }

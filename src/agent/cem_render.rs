@@ -19,6 +19,7 @@ use std::path::PathBuf;
 use candle_core::Device;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::{load_encoder, Encoder};
 use wmnav_planner::se2::dead_reckon;
 use wmnav_planner::{Action, Cem, CemConfig, UnicyclePrior};
@@ -39,6 +40,10 @@ pub struct CemRenderConfig {
     pub encoder: String,
     /// Its weights file, where it has one (default: the encoder's own default).
     pub encoder_weights: Option<PathBuf>,
+    /// A learned metric on the 2 x 2 cells of the encoder's tokens
+    /// (`wmnav_planner::cost_head`) the cost reads instead of the pooled
+    /// cosine, as the `wm` agent's `cost_head` setting does for predictions.
+    pub cost_head: Option<PathBuf>,
 }
 
 impl Default for CemRenderConfig {
@@ -47,6 +52,7 @@ impl Default for CemRenderConfig {
             cem: CemConfig::default(),
             encoder: "tiny-dino".to_string(),
             encoder_weights: None,
+            cost_head: None,
         }
     }
 }
@@ -57,6 +63,9 @@ pub enum CemRenderError {
     /// Bad CEM counts.
     #[error(transparent)]
     Cem(#[from] wmnav_planner::cem::CemConfigError),
+    /// The cost head does not load or does not fit the encoder.
+    #[error(transparent)]
+    CostHead(#[from] wmnav_planner::cost_head::CostHeadError),
     /// The encoder cannot be built.
     #[error("encoder {name:?}: {source}")]
     Encoder {
@@ -91,10 +100,33 @@ pub fn pooled_unit_features(
         .collect())
 }
 
+/// The unit vectors the cost compares: pooled (the paper's) or, with a
+/// cost head, `W x / |W x|` of the tokens pooled to 2 x 2 cells.
+fn unit_features(
+    encoder: &dyn Encoder,
+    head: Option<&CostHead>,
+    images: &[RgbImage],
+) -> Result<Vec<Vec<f64>>, String> {
+    let Some(head) = head else {
+        return pooled_unit_features(encoder, images);
+    };
+    let refs: Vec<&RgbImage> = images.iter().collect();
+    let Some((v, grid, [_, n, d])) = super::encode_frames(encoder, &refs)? else {
+        return Ok(Vec::new());
+    };
+    Ok(v.chunks(n * d)
+        .map(|f| {
+            let cells = crate::model_inputs::pool_grid(f, grid, d, (2, 2));
+            head.embed(&cells).into_iter().map(f64::from).collect()
+        })
+        .collect())
+}
+
 /// CEM on the true dynamics with a rendered-and-encoded cost.
 pub struct CemRenderAgent {
     cem: Cem,
     encoder: Box<dyn Encoder>,
+    head: Option<CostHead>,
     name: String,
     rng: ChaCha8Rng,
     renderer: Option<Renderer>,
@@ -116,9 +148,14 @@ impl CemRenderAgent {
             name: config.encoder.clone(),
             source: Box::new(source),
         })?;
+        let head = match &config.cost_head {
+            Some(f) => Some(CostHead::load(f, 4, encoder.dim())?),
+            None => None,
+        };
         Ok(CemRenderAgent {
             cem: Cem::new(config.cem)?,
             encoder,
+            head,
             name: config.encoder,
             rng: UnicyclePrior::rng(0),
             renderer: None,
@@ -152,12 +189,17 @@ impl CemRenderAgent {
             .state
             .ok_or("the cem-render agent is privileged: it needs the true state")?;
         if self.goal.is_none() {
-            let g = pooled_unit_features(self.encoder.as_ref(), std::slice::from_ref(obs.goal))?;
+            let g = unit_features(
+                self.encoder.as_ref(),
+                self.head.as_ref(),
+                std::slice::from_ref(obs.goal),
+            )?;
             self.goal = g.into_iter().next();
         }
         let CemRenderAgent {
             cem,
             encoder,
+            head,
             rng,
             renderer,
             camera,
@@ -183,7 +225,7 @@ impl CemRenderAgent {
             let images = renderer
                 .render_views(&views, camera)
                 .map_err(|e| e.to_string())?;
-            let feats = pooled_unit_features(encoder.as_ref(), &images)?;
+            let feats = unit_features(encoder.as_ref(), head.as_ref(), &images)?;
             Ok::<_, String>(
                 feats
                     .iter()
