@@ -858,5 +858,8 @@ fn cem_with_perfect_dynamics_and_a_rendered_image_cost_heads_for_the_near_goal()
         toml::Value::String("/no/such/head.safetensors".into()),
     );
     let err = wmnav::agent::make_agent(&s).err().expect("no head file");
-    assert!(err.to_string().contains("/no/such/head.safetensors"), "{err}");
+    assert!(
+        err.to_string().contains("/no/such/head.safetensors"),
+        "{err}"
+    );
 }

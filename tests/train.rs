@@ -135,7 +135,7 @@ fn train_resume_and_mcr_from_base() {
 }
 
 #[test]
-fn a_one_frame_context_trains_resumes_and_is_kept() {
+fn a_one_frame_context_and_another_width_train_and_are_kept() {
     let data = dataset("context");
     let run = temp("context1");
     let d = data.to_str().unwrap();
@@ -175,10 +175,28 @@ fn a_one_frame_context_trains_resumes_and_is_kept() {
     let o = train(r, &["--max-steps", "1", "--resume"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(log(&run).len(), 3);
-    // No frame at all is refused, naming the flag.
+    // No frame at all is refused, naming the flag; so is a width the heads do not divide.
     let o = train(zero.to_str().unwrap(), &["--context", "0"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--context 0"));
+    let o = train(zero.to_str().unwrap(), &["--width", "100"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("multiple of 32"));
+    // Another width and depth are kept in the run.
+    let wide = temp("wide");
+    let o = train(
+        wide.to_str().unwrap(),
+        &["--width", "64", "--depth", "1", "--max-steps", "1"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(wide.join("config.json")).unwrap()).unwrap();
+    let c = &cfg["config"];
+    assert_eq!(
+        (c["dim"].as_u64(), c["depth"].as_u64(), c["heads"].as_u64()),
+        (Some(64), Some(1), Some(2)),
+        "{cfg}"
+    );
 }
 
 #[test]

@@ -183,6 +183,11 @@ pub struct TrainOptions {
     /// Context frames of a new run (the paper's S = 4, appendix B); a resumed
     /// run keeps its own.
     pub context: usize,
+    /// Predictor width of a new run instead of the preset's (heads: width /
+    /// 32, the head width of both presets).
+    pub width: Option<usize>,
+    /// Predictor depth (blocks) of a new run instead of the preset's.
+    pub depth: Option<usize>,
     /// Seed.
     pub seed: u64,
     /// Validation every this many steps.
@@ -323,6 +328,22 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         };
         let mut cfg = opts.preset.predictor(kind, probe.dim(), opts.grid);
         cfg.context = context;
+        if let Some(w) = opts.width {
+            if w == 0 || w % 32 != 0 {
+                return Err(InputError(format!(
+                    "--width {w}: use a multiple of 32 (heads of width 32, as both presets)"
+                ))
+                .into());
+            }
+            cfg.dim = w;
+            cfg.heads = w / 32;
+        }
+        if let Some(d) = opts.depth {
+            if d == 0 {
+                return Err(InputError("--depth 0: the predictor needs a block".into()).into());
+            }
+            cfg.depth = d;
+        }
         cfg.delta = opts.delta && kind == PredictorKind::AdaLn;
         if opts.action_norm {
             cfg.action_norm = Some(ActionNorm::measure(&train_src.actions()));

@@ -3,8 +3,8 @@
 //! as context, plans with CEM over latent rollouts against the goal image's
 //! features every step (receding horizon; or every `execute_steps` steps,
 //! carrying out that many actions of each plan), and hands the plan to the
-//! executor, which carries out its first action. It says STOP when the current frame's cost to the
-//! goal falls below the model's calibrated threshold (`stop.json`, see
+//! executor, which carries out its first action. It says STOP when the
+//! current frame's cost to the goal falls below the model's calibrated threshold (`stop.json`, see
 //! `stop_calibration`) or the suite's `stop_cost`.
 //!
 //! Before C frames have been seen, the context repeats the first frame with
@@ -64,10 +64,10 @@ pub struct WmConfig {
     /// How many actions of a plan the robot carries out before the agent
     /// plans again: 1 (default) is the receding horizon of section 3.4 ("the
     /// best action from the final iteration is executed"); more commits to
-    /// the plan as the paper's robot does (appendix "Real-World Robot Platform and
-    /// Deployment Details": the plan becomes a waypoint that the navigation
-    /// stack drives to before replanning). At
-    /// most the CEM horizon. STOP is still checked on every frame.
+    /// the plan as the paper's robot does (appendix "Real-World Robot
+    /// Platform and Deployment Details": the plan becomes a waypoint that the
+    /// navigation stack drives to before replanning). At most the CEM
+    /// horizon. STOP is still checked on every frame.
     #[serde(default = "default_execute_steps")]
     pub execute_steps: usize,
     /// A learned linear metric the planning cost reads instead of the
@@ -286,6 +286,14 @@ enum Prepared {
     Plan { context: Tensor, past: Tensor },
 }
 
+/// The rest of a plan being carried out and how many of its actions are
+/// still to be carried out before the next search.
+#[derive(Default)]
+struct Pending {
+    rest: Vec<Action>,
+    left: usize,
+}
+
 /// The world-model agent.
 pub struct WmAgent {
     config: WmConfig,
@@ -296,9 +304,8 @@ pub struct WmAgent {
     actions: Vec<Action>,
     goal: Option<Tensor>,
     last_plan: Option<CemPlan>,
-    /// The rest of the plan being carried out, and how many of its actions
-    /// are still to be carried out before the next search (`execute_steps` > 1).
-    pending: (Vec<Action>, usize),
+    /// The plan being carried out (`execute_steps` > 1).
+    pending: Pending,
     error_reported: bool,
 }
 
@@ -332,7 +339,7 @@ impl WmAgent {
             actions: Vec::new(),
             goal: None,
             last_plan: None,
-            pending: (Vec::new(), 0),
+            pending: Pending::default(),
             error_reported: false,
         })
     }
@@ -409,11 +416,11 @@ impl WmAgent {
                 return Ok(Prepared::Decided(Decision::Stop));
             }
         }
-        if self.pending.1 > 0 {
+        if self.pending.left > 0 {
             // Still carrying out the last plan: hand on its rest.
-            let rest = self.pending.0.clone();
-            self.pending.0.remove(0);
-            self.pending.1 -= 1;
+            let rest = self.pending.rest.clone();
+            self.pending.rest.remove(0);
+            self.pending.left -= 1;
             self.actions.push(rest[0]);
             return Ok(Prepared::Decided(Decision::Plan(rest)));
         }
@@ -425,9 +432,12 @@ impl WmAgent {
     fn commit(&mut self, plan: CemPlan) -> Decision {
         self.actions.push(plan.actions[0]);
         let actions = plan.actions.clone();
-        let more = (self.config.execute_steps - 1).min(actions.len() - 1);
-        self.pending = (actions[1..].to_vec(), more);
-        self.planner.skip(more);
+        let left = (self.config.execute_steps - 1).min(actions.len() - 1);
+        self.pending = Pending {
+            rest: actions[1..].to_vec(),
+            left,
+        };
+        self.planner.skip(left);
         self.last_plan = Some(plan);
         Decision::Plan(actions)
     }
@@ -533,7 +543,7 @@ impl Agent for WmAgent {
         self.actions.clear();
         self.goal = None;
         self.last_plan = None;
-        self.pending = (Vec::new(), 0);
+        self.pending = Pending::default();
     }
     fn act(&mut self, obs: &Observation<'_>) -> Decision {
         match self.decide(obs) {

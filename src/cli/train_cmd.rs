@@ -43,6 +43,13 @@ pub struct TrainArgs {
     /// keeps its own; docs/training.md "One context frame").
     #[arg(long, default_value_t = 4)]
     context: usize,
+    /// Predictor width instead of the preset's (cpu 128, paper 384; a
+    /// multiple of 32, heads of width 32).
+    #[arg(long)]
+    width: Option<usize>,
+    /// Predictor depth (blocks) instead of the preset's (cpu 4, paper 6).
+    #[arg(long)]
+    depth: Option<usize>,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -134,6 +141,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         from: a.from,
         grid,
         context: a.context,
+        width: a.width,
+        depth: a.depth,
         seed: a.seed,
         val_every: a.val_every,
         checkpoint_every: a.checkpoint_every,
