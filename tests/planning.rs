@@ -395,6 +395,10 @@ fn offline_eval_writes_metrics_and_plots() {
         assert!(ade > 0.0 && made >= ade, "{e}");
         let rho = m["cost_monotonicity"].as_f64().unwrap();
         assert!((-1.0..=1.0).contains(&rho), "{m}");
+        // The draw the cost picks is no nearer than the nearest draw.
+        let c = &m["cheapest_draw"];
+        let (picked, nearest) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+        assert!(nearest >= 0.0 && picked >= nearest, "{c}");
     }
     // The same seed gives the same figures (both models share weights and seed).
     assert_eq!(models[0]["errors"], models[1]["errors"]);

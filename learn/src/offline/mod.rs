@@ -120,6 +120,9 @@ pub struct Intervals {
     /// Candidate ranking (models only).
     #[serde(default)]
     pub candidate_ranking: Option<(f64, f64)>,
+    /// The cheapest draw's true end-pose distance (models only).
+    #[serde(default)]
+    pub cheapest_draw: Option<(f64, f64)>,
 }
 
 /// One window's figures of one row.
@@ -137,6 +140,10 @@ pub struct WindowFigures {
     /// [`RANKING_DRAWS`] draws from CEM's prior (models only).
     #[serde(default)]
     pub candidate_ranking: Option<f64>,
+    /// The true end-pose distance (m + 0.5 m/rad) to the goal of the draw
+    /// the model's cost ranks cheapest, and of the nearest draw (models only).
+    #[serde(default)]
+    pub cheapest_draw: Option<(f64, f64)>,
 }
 
 /// One model's figures.
@@ -164,6 +171,10 @@ pub struct ModelOffline {
     /// Mean over windows of the candidate ranking (models only; see [`RANKING_DRAWS`]).
     #[serde(default)]
     pub candidate_ranking: Option<f64>,
+    /// Mean over windows of the true end-pose distance of the draw the
+    /// cost ranks cheapest, and of the nearest draw (what CEM's choice could be).
+    #[serde(default)]
+    pub cheapest_draw: Option<(f64, f64)>,
     /// Fraction of windows where the recorded sequence gets the lowest cost of all perturbed ones.
     pub recorded_cheapest: Option<f64>,
     /// Fraction of windows where CEM's plan costs less under the model than the recorded actions.
@@ -196,6 +207,7 @@ impl ModelOffline {
             .iter()
             .filter_map(|w| w.candidate_ranking)
             .collect();
+        let cheapest: Vec<(f64, f64)> = per_window.iter().filter_map(|w| w.cheapest_draw).collect();
         let beats: Vec<bool> = per_window
             .iter()
             .filter_map(|w| w.cem_beats_recorded)
@@ -216,9 +228,15 @@ impl ModelOffline {
                 made: ci(errs.iter().map(|e| e.made).collect()),
                 cost_monotonicity: (!rhos.is_empty()).then(|| ci(rhos.clone())),
                 candidate_ranking: (!ranks.is_empty()).then(|| ci(ranks.clone())),
+                cheapest_draw: (!cheapest.is_empty())
+                    .then(|| ci(cheapest.iter().map(|c| c.0).collect())),
             },
             cost_monotonicity: (!rhos.is_empty()).then(|| mean(&rhos)),
             candidate_ranking: (!ranks.is_empty()).then(|| mean(&ranks)),
+            cheapest_draw: (!cheapest.is_empty()).then(|| {
+                let (a, b): (Vec<f64>, Vec<f64>) = cheapest.iter().copied().unzip();
+                (mean(&a), mean(&b))
+            }),
             recorded_cheapest: None,
             cem_beats_recorded: (!beats.is_empty())
                 .then(|| beats.iter().filter(|b| **b).count() as f64 / beats.len() as f64),
@@ -482,7 +500,7 @@ fn evaluate_model(
         if cost[1..].iter().all(|&x| x > cost[0]) {
             cheapest += 1;
         }
-        let ranking = candidate_ranking(
+        let (ranking, cheapest_draw) = candidate_ranking(
             (m.predictor.as_ref(), opts.goal_cost),
             (&ctx, &past, &goal),
             &(0..RANKING_DRAWS)
@@ -496,6 +514,7 @@ fn evaluate_model(
             monotonicity: Some(spearman(&dev, &cost)),
             cem_beats_recorded: Some(plan.cost < cost[0]),
             candidate_ranking: Some(ranking),
+            cheapest_draw: Some(cheapest_draw),
         });
         if wi < plotted {
             plot_windows[wi].plans.push(pred);
@@ -598,6 +617,7 @@ fn control_rows(
                     monotonicity: None,
                     cem_beats_recorded: None,
                     candidate_ranking: None,
+                    cheapest_draw: None,
                 }
             })
             .collect()
@@ -648,13 +668,14 @@ fn control_rows(
 }
 
 /// Spearman(model cost, true end-pose distance to `goal`) over `candidates`
-/// (see [`RANKING_DRAWS`]).
+/// (see [`RANKING_DRAWS`]), and the true distance of the candidate the cost
+/// ranks cheapest and of the nearest candidate.
 fn candidate_ranking(
     (predictor, goal_cost): (&dyn Predictor, GoalCost),
     (ctx, past, goal): (&Tensor, &Tensor, &Tensor),
     candidates: &[Vec<Action>],
     goal_pose: &Waypoint,
-) -> anyhow::Result<f64> {
+) -> anyhow::Result<(f64, (f64, f64))> {
     let cost = plan_costs_of(predictor, ctx, past, goal, candidates, goal_cost)?;
     let truth: Vec<f64> = candidates
         .iter()
@@ -665,7 +686,11 @@ fn candidate_ranking(
                     * wmnav_scenes::wrap_angle(end.theta - goal_pose.theta).abs()
         })
         .collect();
-    Ok(spearman(&truth, &cost))
+    let cheapest = (0..cost.len())
+        .min_by(|&a, &b| cost[a].total_cmp(&cost[b]))
+        .expect("candidates");
+    let nearest = truth.iter().copied().fold(f64::INFINITY, f64::min);
+    Ok((spearman(&truth, &cost), (truth[cheapest], nearest)))
 }
 
 /// The recorded waypoints of frames `current + 1 ..= current + k` in the robot frame at `current`.
@@ -751,15 +776,17 @@ pub fn markdown(r: &OfflineReport) -> String {
              the K-th prediction between idle, straight and turning plans over the RMS true \
              frame-to-frame change. Cost spread: std of the cost over CEM's first-iteration candidates. \
              Candidate ranking: Spearman of the cost with the true end-pose distance to the goal \
-             (m + {} m/rad) over {} draws from CEM's prior per window, mean over the planned windows.\n\n\
-             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread | candidate ranking |\n\
-             |---|---|---|---|---|---|---|---|---|\n",
+             (m + {} m/rad) over {} draws from CEM's prior per window, mean over the planned windows; \
+             cheapest draw: that distance (m) of the draw the cost ranks cheapest, what CEM acts on, \
+             against the nearest draw's (in brackets after it: the best any cost could pick).\n\n\
+             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread | candidate ranking | cheapest draw (nearest) |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
             d0.k, d0.windows, RANKING_METRES_PER_RADIAN, RANKING_DRAWS
         );
         for m in diag {
             let d = m.diagnostics.expect("filtered");
             s += &format!(
-                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} |\n",
+                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} | {} |\n",
                 row_label(m),
                 d.loss,
                 d.copy_last_loss,
@@ -770,6 +797,11 @@ pub fn markdown(r: &OfflineReport) -> String {
                 m.cost_spread.map_or("-".into(), |v| format!("{v:.4}")),
                 match (m.candidate_ranking, m.intervals.candidate_ranking) {
                     (Some(v), Some(ci)) => with_interval(v, ci, 3),
+                    _ => "-".into(),
+                },
+                match (m.cheapest_draw, m.intervals.cheapest_draw) {
+                    (Some((v, best)), Some(ci)) =>
+                        format!("{} ({best:.3})", with_interval(v, ci, 3)),
                     _ => "-".into(),
                 },
             );
