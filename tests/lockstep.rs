@@ -99,3 +99,27 @@ fn agents_on_the_default_batch_loop_give_the_same_results_in_any_batch_and_worke
         assert_eq!(one, four, "{agent}");
     }
 }
+
+/// With `execute_steps`, episodes in one batch plan on different steps
+/// (some hand on the rest of a plan while others search): each result is
+/// still the one it gets alone.
+#[test]
+fn committed_plans_give_the_same_results_alone_and_in_a_batch() {
+    let dir = temp("wm-commit");
+    let model = root().join("models/default");
+    let s = suite(
+        &dir,
+        "wm",
+        &format!(
+            "{{ model = {:?}, execute_steps = 3 }}",
+            model.to_str().unwrap()
+        ),
+        &["near-07", "near-09", "near-04"],
+    );
+    let alone = eval(&s, &dir.join("b1"), 1, 1);
+    // Two at a time: the third joins when the first ends, out of step with
+    // the one still running.
+    let joined = eval(&s, &dir.join("b2"), 2, 1);
+    assert_eq!(alone.len(), 3);
+    assert_eq!(alone, joined);
+}
