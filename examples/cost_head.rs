@@ -15,7 +15,8 @@
 //!
 //! It prints, on the held-out test split of data/default (scenes no
 //! training frame came from), the mean per-anchor Spearman of each cost with
-//! the pose distance, for the paper's pooled cost and the trained head, with
+//! the pose distance, for a random head (a control), the paper's pooled
+//! cost and the trained head, with
 //! bootstrap 95 % intervals, and writes the head to OUT (safetensors, `w`
 //! `[128, 512]`).
 //!
@@ -29,6 +30,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wmnav::record::{Dataset, Split};
 use wmnav_learn::model_inputs::load_pooled_split;
+use wmnav_learn::offline::RANKING_METRES_PER_RADIAN;
 use wmnav_planner::metrics::{bootstrap_mean_ci, spearman};
 use wmnav_planner::nn::{AdamW, AdamWConfig};
 
@@ -40,17 +42,15 @@ struct SceneFrames {
 
 const RADIUS_M: f64 = 4.0;
 const MAX_TURN: f64 = 2.094; // 120 deg
-const HEADING_M_PER_RAD: f64 = 0.5;
 const CANDIDATES: usize = 32;
 const ANCHORS: usize = 32;
 
+/// Position and |heading| difference of two recorded poses.
 fn pose_distance(a: &[f64; 3], b: &[f64; 3]) -> (f64, f64) {
-    let dp = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-    let mut dy = (a[2] - b[2]).rem_euclid(std::f64::consts::TAU);
-    if dy > std::f64::consts::PI {
-        dy = std::f64::consts::TAU - dy;
-    }
-    (dp, dy)
+    (
+        (a[0] - b[0]).hypot(a[1] - b[1]),
+        wmnav_scenes::wrap_angle(a[2] - b[2]).abs(),
+    )
 }
 
 fn load(datasets: &[(&str, &[Split])]) -> anyhow::Result<Vec<SceneFrames>> {
@@ -86,7 +86,7 @@ fn neighbours(s: &SceneFrames, anchor: usize, m: usize, rng: &mut ChaCha8Rng) ->
         .filter(|&j| j != anchor)
         .filter_map(|j| {
             let (dp, dy) = pose_distance(&s.poses[anchor], &s.poses[j]);
-            (dp <= RADIUS_M && dy <= MAX_TURN).then_some((j, dp + HEADING_M_PER_RAD * dy))
+            (dp <= RADIUS_M && dy <= MAX_TURN).then_some((j, dp + RANKING_METRES_PER_RADIAN * dy))
         })
         .collect();
     near.shuffle(rng);
@@ -181,6 +181,14 @@ fn main() -> anyhow::Result<()> {
         let (lo, hi) = bootstrap_mean_ci(v, 1000, 0);
         println!("  {name}: {m:.3} [{lo:.3}, {hi:.3}] ({} anchors)", v.len());
     };
+    // Control: a random head of the same shape (seeded), a metric that knows nothing of poses.
+    let mut ctl = ChaCha8Rng::seed_from_u64(5);
+    let random: Vec<f32> = (0..d * cells * d)
+        .map(|_| ctl.random_range(-1.0f32..1.0) / (cells * d) as f32)
+        .collect();
+    let random = Tensor::from_vec(random, (d, cells * d), &dev)?;
+    println!("control, a random head:");
+    show("test", &evaluate(&random, &test, &dev)?);
     println!("before training (the paper's pooled cosine):");
     show("test", &evaluate(w.as_tensor(), &test, &dev)?);
     show("val", &evaluate(w.as_tensor(), &val, &dev)?);

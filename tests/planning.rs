@@ -185,14 +185,8 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
         "models/default must ship trainer.json and weights.safetensors"
     );
     let mut agent = WmAgent::new(WmConfig {
-        model: dir,
-        cem: CemConfig::default(),
         stop: false,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-        execute_steps: 1,
-        cost_head: None,
+        ..WmConfig::new(dir)
     })
     .unwrap();
     let (frame, goal) = office_first_episode(&mut agent);
@@ -224,18 +218,14 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
 #[test]
 fn execute_steps_carries_out_a_plan_before_planning_again() {
     let config = |execute_steps| WmConfig {
-        model: repo("models/default"),
         cem: CemConfig {
             samples: 16,
             iterations: 2,
             ..CemConfig::default()
         },
         stop: false,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
         execute_steps,
-        cost_head: None,
+        ..WmConfig::new(repo("models/default"))
     };
     for bad in [0, 7] {
         let err = WmAgent::new(config(bad))
@@ -275,14 +265,9 @@ fn execute_steps_carries_out_a_plan_before_planning_again() {
 #[test]
 fn a_cost_head_that_does_not_fit_is_refused_by_name() {
     let config = |cost_head: PathBuf| WmConfig {
-        model: repo("models/default"),
-        cem: CemConfig::default(),
         stop: false,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-        execute_steps: 1,
         cost_head: Some(cost_head),
+        ..WmConfig::new(repo("models/default"))
     };
     let missing = temp("no-such-head").join("head.safetensors");
     let err = WmAgent::new(config(missing.clone()))
@@ -597,18 +582,13 @@ fn near_run(
         ep.start = wmnav::scenes::Pose::new(ep.goal.x + 0.1, ep.goal.y, ep.goal.yaw_deg);
     }
     let mut agent = WmAgent::new(WmConfig {
-        model: model.to_path_buf(),
         cem: CemConfig {
             samples: 8,
             iterations: 1,
             ..CemConfig::default()
         },
-        stop: true,
         stop_cost,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-        execute_steps: 1,
-        cost_head: None,
+        ..WmConfig::new(model)
     })
     .unwrap();
     let mut r = Renderer::new(RendererConfig::default()).unwrap();
@@ -680,17 +660,7 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         .as_f64()
         .expect("pose features give a threshold");
     assert!(t > 0.0 && c["precision"].as_f64().unwrap() >= 0.95, "{c}");
-    let agent = WmAgent::new(WmConfig {
-        model: model.clone(),
-        cem: CemConfig::default(),
-        stop: true,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-        execute_steps: 1,
-        cost_head: None,
-    })
-    .unwrap();
+    let agent = WmAgent::new(WmConfig::new(model.clone())).unwrap();
     assert_eq!(agent.stop_threshold(), Some(t));
     // A calibration of another training step is refused with the fix (in a
     // copy: models are loaded once per process).
@@ -706,19 +676,10 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
     let mut stale = c.clone();
     stale["model_step"] = serde_json::json!(99);
     std::fs::write(copy.join("checkpoint/stop.json"), stale.to_string()).unwrap();
-    let err = WmAgent::new(WmConfig {
-        model: copy,
-        cem: CemConfig::default(),
-        stop: true,
-        stop_cost: None,
-        encoder_weights: None,
-        goal_cost: Default::default(),
-        execute_steps: 1,
-        cost_head: None,
-    })
-    .err()
-    .expect("a stale stop.json is refused")
-    .to_string();
+    let err = WmAgent::new(WmConfig::new(copy))
+        .err()
+        .expect("a stale stop.json is refused")
+        .to_string();
     assert!(err.contains("calibrate-stop"), "{err}");
 }
 
@@ -814,14 +775,10 @@ fn cem_with_perfect_dynamics_and_the_shipped_pose_model_reach_the_near_goal() {
         ),
     ] {
         let mut agent = WmAgent::new(WmConfig {
-            model: repo("models/pose"),
             cem,
             stop: false,
-            stop_cost: None,
-            encoder_weights: None,
             goal_cost,
-            execute_steps: 1,
-            cost_head: None,
+            ..WmConfig::new(repo("models/pose"))
         })
         .unwrap();
         assert!(agent.privileged());

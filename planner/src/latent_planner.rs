@@ -146,18 +146,15 @@ pub fn plan_costs_of(
     plans: &[Vec<Action>],
     cost: GoalCost,
 ) -> candle_core::Result<Vec<f64>> {
-    Ok(plan_costs_batch(
-        model,
-        &[PlanRequest {
-            context,
-            past,
-            goal,
-            plans,
-            cost,
-            head: None,
-        }],
-    )?
-    .remove(0))
+    PlanRequest {
+        context,
+        past,
+        goal,
+        plans,
+        cost,
+        head: None,
+    }
+    .costs(model)
 }
 
 /// One episode's candidates to score: its context (`[1, C, N, D]`), past
@@ -177,6 +174,13 @@ pub struct PlanRequest<'a> {
     /// A learned metric the cost reads instead of the pooled cosine
     /// ([`CostHead`]; None: the paper's).
     pub head: Option<&'a CostHead>,
+}
+
+impl PlanRequest<'_> {
+    /// This request's costs alone ([`plan_costs_batch`] of one).
+    pub fn costs(&self, model: &dyn Predictor) -> candle_core::Result<Vec<f64>> {
+        Ok(plan_costs_batch(model, std::slice::from_ref(self))?.remove(0))
+    }
 }
 
 /// [`plan_costs`] of several episodes at once: with the packed rollout all
@@ -344,20 +348,17 @@ impl LatentPlanner {
         past: &Tensor,
         goal: &Tensor,
     ) -> candle_core::Result<CemPlan> {
-        let (cost, head) = (self.cost, self.head.clone());
+        let (cost, head) = (self.cost, self.head.as_deref());
         self.cem.plan(rng, |plans| {
-            Ok(plan_costs_batch(
-                model,
-                &[PlanRequest {
-                    context,
-                    past,
-                    goal,
-                    plans,
-                    cost,
-                    head: head.as_deref(),
-                }],
-            )?
-            .remove(0))
+            PlanRequest {
+                context,
+                past,
+                goal,
+                plans,
+                cost,
+                head,
+            }
+            .costs(model)
         })
     }
 }

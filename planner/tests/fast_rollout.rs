@@ -84,6 +84,19 @@ fn configs() -> Vec<PredictorConfig> {
     vec![small, shipped, one_frame]
 }
 
+/// A tensor's values, flat.
+fn flat(t: &Tensor) -> Vec<f32> {
+    t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+}
+
+/// Plans as the packed rollout's flat `[B * H * 4]` buffer.
+fn plan_values(plans: &[Vec<wmnav_planner::Action>]) -> Vec<f32> {
+    plans
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
+        .collect()
+}
+
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
     a.iter()
@@ -251,12 +264,8 @@ fn the_mean_goal_cost_is_the_same_on_both_paths() {
     let candle_mean = plan_costs_batch(&m, &[req(GoalCost::Mean)])
         .unwrap()
         .remove(0);
-    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     let (cv, pv, gv) = (flat(&context), flat(&past), flat(&goal));
-    let plv: Vec<f32> = plans
-        .iter()
-        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
-        .collect();
+    let plv = plan_values(&plans);
     let packed = |kind| {
         let q = Query {
             context: &cv,
@@ -380,12 +389,8 @@ fn a_cost_head_scores_the_same_on_both_paths() {
     let candle = random_model(cfg);
     let packed = PackedAdaLn::new(random_model(cfg)).unwrap();
     let fast = FastAdaLn::new(&candle).unwrap();
-    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     let (cv, pv, gv) = (flat(&context), flat(&past), flat(&goal));
-    let plv: Vec<f32> = plans
-        .iter()
-        .flat_map(|p| p.iter().flat_map(|a| a.to_array().map(|x| x as f32)))
-        .collect();
+    let plv = plan_values(&plans);
     let query = || Query {
         context: &cv,
         past: &pv,

@@ -78,6 +78,23 @@ pub struct WmConfig {
     pub cost_head: Option<PathBuf>,
 }
 
+impl WmConfig {
+    /// The settings a suite gets when it names only `model`: the paper's
+    /// CEM and cost, STOP on, one action per plan, no cost head.
+    pub fn new(model: impl Into<PathBuf>) -> Self {
+        WmConfig {
+            model: model.into(),
+            cem: CemConfig::default(),
+            stop: default_stop(),
+            stop_cost: None,
+            encoder_weights: None,
+            goal_cost: GoalCost::default(),
+            execute_steps: default_execute_steps(),
+            cost_head: None,
+        }
+    }
+}
+
 fn default_stop() -> bool {
     true
 }
