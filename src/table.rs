@@ -209,10 +209,10 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
     }
     // The controls and the reference follow the models in the offline report.
     for m in &offline.models[present.len()..] {
-        let closed_loop = if m.name == "random" {
-            run_loop(AgentSpec::named("random"), "random")?
-        } else {
-            None
+        // The rows with an agent of their own also run the closed loop.
+        let closed_loop = match m.name.as_str() {
+            "random" | "cem-dynamics" => run_loop(AgentSpec::named(&m.name), &m.name)?,
+            _ => None,
         };
         rows.push(TableRow {
             name: crate::offline::row_label(m),
@@ -260,7 +260,7 @@ fn previous_offline(opts: &OfflineOptions) -> Option<crate::offline::OfflineRepo
         && r.seed == opts.seed
         && r.horizon == opts.cem.horizon
         && r.goal_cost == opts.goal_cost
-        && r.models.len() == models.len() + 4
+        && r.models.len() == models.len() + crate::offline::CONTROL_ROWS
         && r.models.iter().zip(&models).all(|(m, p)| &m.model == p);
     same.then_some(r)
 }

@@ -346,16 +346,25 @@ fn offline_eval_writes_metrics_and_plots() {
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap();
     let all = r["models"].as_array().unwrap();
-    assert_eq!(all.len(), 6, "two models, three controls, one reference");
+    assert_eq!(all.len(), 7, "two models, three controls, two references");
     let names: Vec<&str> = all.iter().map(|m| m["name"].as_str().unwrap()).collect();
     assert_eq!(
         &names[2..],
-        ["random", "straight", "null-cost CEM", "end-point arc"]
+        [
+            "random",
+            "straight",
+            "null-cost CEM",
+            "end-point arc",
+            "cem-dynamics"
+        ]
     );
     assert_eq!(all[5]["privileged"], true);
+    assert_eq!(all[6]["privileged"], true);
     let ade = |m: &serde_json::Value| m["errors"]["ade"].as_f64().unwrap();
     // The arc through the recorded end point is closer than driving straight or at random.
     assert!(ade(&all[5]) < ade(&all[2]).max(ade(&all[3])), "{all:?}");
+    // So is CEM on the true dynamics toward the recorded end pose.
+    assert!(ade(&all[6]) < ade(&all[2]), "{all:?}");
     for m in all {
         assert_eq!(
             m["per_window"].as_array().unwrap().len(),
@@ -525,10 +534,13 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
             "straight",
             "null-cost CEM",
             "end-point arc (privileged)",
+            "cem-dynamics (privileged)",
             "oracle (privileged)"
         ]
     );
     assert_eq!(t["missing"].as_array().unwrap().len(), 6);
+    // The perfect-dynamics reference runs its agent in the loop too.
+    assert_eq!(t["rows"][5]["closed_loop"]["episodes"], 1);
     // Offline-only controls have no closed loop; the random agent has both.
     assert!(t["rows"][2]["closed_loop"].is_null());
     assert_eq!(t["rows"][1]["closed_loop"]["episodes"], 1);
@@ -540,13 +552,13 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
         ade["intervals"]["ade"][1].as_f64().unwrap(),
     );
     assert!(lo <= v && v <= hi, "{lo} {v} {hi}");
-    let oracle = &t["rows"][5]["closed_loop"];
+    let oracle = &t["rows"][6]["closed_loop"];
     assert_eq!(oracle["episodes"], 1);
     assert_eq!(
         oracle["success_rate"], 1.0,
         "the oracle reaches the goal: {oracle}"
     );
-    assert!(t["rows"][5]["offline"].is_null());
+    assert!(t["rows"][6]["offline"].is_null());
     assert!(t["rows"][0]["offline"]["errors"]["ade"].as_f64().unwrap() > 0.0);
     let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
     assert!(

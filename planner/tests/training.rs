@@ -155,3 +155,62 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
     assert_ne!(outputs(&fresh), outputs(&a));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn act_negatives_in_one_rollout_equal_one_rollout_per_shift() {
+    use wmnav_planner::wm::losses::{pool, shifted_negatives};
+    let mut t = Trainer::new(state(Recipe::Act), &Device::Cpu).unwrap();
+    // A few steps, so that the zero-initialised action pathway is open.
+    for _ in 0..5 {
+        t.train_step(&mut Synthetic).unwrap();
+    }
+    let b = Synthetic.sample(5, 3, 77).unwrap();
+    let m = t.model();
+    let n = 3;
+    let batched = shifted_negatives(m, (&b.context, &b.past, &b.plan), n).unwrap();
+    assert_eq!(batched.dims(), &[5, n, 8]);
+    for s in 1..=n {
+        let shifted = Tensor::cat(
+            &[
+                b.plan.narrow(0, s, 5 - s).unwrap(),
+                b.plan.narrow(0, 0, s).unwrap(),
+            ],
+            0,
+        )
+        .unwrap();
+        let pred = m.rollout(&b.context, &b.past, &shifted).unwrap();
+        let one = pool(&pred.narrow(1, 2, 1).unwrap().squeeze(1).unwrap()).unwrap();
+        let got = batched.narrow(1, s - 1, 1).unwrap().squeeze(1).unwrap();
+        let diff = (one - got)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(diff < 1e-5, "shift {s}: {diff}");
+    }
+    // The negatives differ from the positive (the plans are not all the same).
+    let pos = pool(
+        &m.rollout(&b.context, &b.past, &b.plan)
+            .unwrap()
+            .narrow(1, 2, 1)
+            .unwrap()
+            .squeeze(1)
+            .unwrap(),
+    )
+    .unwrap();
+    let first = batched.narrow(1, 0, 1).unwrap().squeeze(1).unwrap();
+    assert!(
+        (pos - first)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+            > 1e-6
+    );
+}

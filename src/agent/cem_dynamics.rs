@@ -9,7 +9,7 @@
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::encoder::{PoseEncoder, POSE_DIM};
+use wmnav_planner::encoder::PoseEncoder;
 use wmnav_planner::se2::dead_reckon;
 use wmnav_planner::{Cem, CemConfig, UnicyclePrior};
 
@@ -41,23 +41,6 @@ impl CemDynamicsAgent {
     }
 }
 
-/// The pooled, unit-norm pose features of a pose (the planning cost's `pool`).
-fn pooled(encoder: &PoseEncoder, pose: [f64; 3]) -> Vec<f64> {
-    let f = encoder.features(pose);
-    let tokens = f.len() / POSE_DIM;
-    let mut m: Vec<f64> = (0..POSE_DIM)
-        .map(|k| {
-            (0..tokens)
-                .map(|t| f64::from(f[t * POSE_DIM + k]))
-                .sum::<f64>()
-                / tokens as f64
-        })
-        .collect();
-    let n = m.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-8;
-    m.iter_mut().for_each(|x| *x /= n);
-    m
-}
-
 impl Agent for CemDynamicsAgent {
     fn reads_frames(&self) -> bool {
         false
@@ -78,7 +61,7 @@ impl Agent for CemDynamicsAgent {
         };
         let here = [s.pose.x, s.pose.y, s.pose.yaw];
         let encoder = &self.encoder;
-        let goal = pooled(encoder, [s.goal.x, s.goal.y, s.goal.yaw]);
+        let goal = encoder.pooled([s.goal.x, s.goal.y, s.goal.yaw]);
         let (sn, cs) = here[2].sin_cos();
         let score = |plans: &[Vec<wmnav_planner::Action>]| {
             Ok::<_, std::convert::Infallible>(
@@ -91,7 +74,7 @@ impl Agent for CemDynamicsAgent {
                             here[1] + sn * w.x + cs * w.y,
                             here[2] + w.theta,
                         ];
-                        let e = pooled(encoder, end);
+                        let e = encoder.pooled(end);
                         1.0 - e.iter().zip(&goal).map(|(a, b)| a * b).sum::<f64>()
                     })
                     .collect(),

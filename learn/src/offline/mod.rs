@@ -29,6 +29,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use wmnav_planner::encoder::PoseEncoder;
 use wmnav_planner::latent_planner::{model_name, plan_costs, plan_costs_of};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
@@ -63,6 +64,10 @@ pub const RANKING_DRAWS: usize = 64;
 /// Metres of position error one radian of heading error counts as in the
 /// candidate ranking's true distance (the reach-vit target's weight).
 pub const RANKING_METRES_PER_RADIAN: f64 = 0.5;
+
+/// Rows `--controls` adds after the models: four controls and references
+/// plus the privileged `cem-dynamics` (see [`control_rows`]).
+pub const CONTROL_ROWS: usize = 5;
 
 /// What to evaluate.
 #[derive(Clone, Debug)]
@@ -595,7 +600,9 @@ fn window_label(t: &Trajectory, w: &WindowRef) -> String {
 /// prior's mean motion (`straight`), CEM on a null cost (a fixed random
 /// linear function of the candidates' actions, drawn per window), and the
 /// privileged `end-point arc`: the one constant-speed arc that ends at the
-/// recorded end point after K steps.
+/// recorded end point after K steps; and the privileged `cem-dynamics`: the
+/// same CEM on the true dynamics with the `pose` features' cost (a perfect
+/// predictor on a perfect encoder, what this search can reach).
 fn control_rows(
     opts: &OfflineOptions,
     trajs: &[Trajectory],
@@ -651,6 +658,46 @@ fn control_rows(
         let (v, omega) = end.to_unicycle(k as f64 * prior.dt);
         vec![Action::from_unicycle(v, omega, prior.dt); k]
     });
+    // CEM on the true dynamics and the pose features' cost: what a perfect
+    // predictor on a perfect encoder reaches with this search (the
+    // `cem-dynamics` agent's cost, the goal the recorded pose K steps on).
+    let pose = PoseEncoder::new();
+    let perfect = figures(&|wi, w| {
+        let t = &trajs[w.traj];
+        let here = t.poses[w.current];
+        let g = t.poses[w.current + k];
+        let goal = pose.pooled(g);
+        let (sn, cs) = here[2].sin_cos();
+        let cost_at = |p: &Waypoint| {
+            let end = [
+                here[0] + cs * p.x - sn * p.y,
+                here[1] + sn * p.x + cs * p.y,
+                here[2] + p.theta,
+            ];
+            1.0 - pose
+                .pooled(end)
+                .iter()
+                .zip(&goal)
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+        };
+        let mut rng = rng_of(wi);
+        let mut cem = Cem::new(opts.cem).expect("validated");
+        cem.plan(&mut rng, |plans: &[Vec<Action>]| -> Result<Vec<f64>, ()> {
+            Ok(plans
+                .iter()
+                .map(|p| {
+                    let path = dead_reckon(p);
+                    match opts.goal_cost {
+                        GoalCost::Final => cost_at(path.last().expect("k >= 1")),
+                        GoalCost::Mean => path.iter().map(cost_at).sum::<f64>() / path.len() as f64,
+                    }
+                })
+                .collect())
+        })
+        .expect("infallible")
+        .actions
+    });
     let row = |name: &str, kind, privileged, f| {
         ModelOffline::from_windows(
             ("-".into(), name.into(), "-".into(), "-".into()),
@@ -664,6 +711,7 @@ fn control_rows(
         row("straight", RowKind::Control, false, straight),
         row("null-cost CEM", RowKind::Control, false, null),
         row("end-point arc", RowKind::Reference, true, arc),
+        row("cem-dynamics", RowKind::Reference, true, perfect),
     ]
 }
 

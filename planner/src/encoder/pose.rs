@@ -80,6 +80,24 @@ impl PoseEncoder {
         }
         out
     }
+
+    /// The planning cost's `pool` of a pose's features: their mean over
+    /// tokens, scaled to unit norm (so `1 - dot` of two is the cost).
+    pub fn pooled(&self, pose: [f64; 3]) -> Vec<f64> {
+        let f = self.features(pose);
+        let tokens = f.len() / POSE_DIM;
+        let mut m: Vec<f64> = (0..POSE_DIM)
+            .map(|k| {
+                (0..tokens)
+                    .map(|t| f64::from(f[t * POSE_DIM + k]))
+                    .sum::<f64>()
+                    / tokens as f64
+            })
+            .collect();
+        let n = m.iter().map(|x| x * x).sum::<f64>().sqrt() + 1e-8;
+        m.iter_mut().for_each(|x| *x /= n);
+        m
+    }
 }
 
 #[cfg(test)]

@@ -127,6 +127,37 @@ pub fn mcr_loss(costs: &Tensor, dists: &[Vec<f64>]) -> Result<Tensor> {
     Tensor::stack(&terms, 0)?.sum_all()? / n
 }
 
+/// The ACT negatives (appendix B.6): the pooled final prediction `[B, n, D]`
+/// of every window under the plans of the windows `1..=n` places further
+/// along the batch (cyclic shifts: each scene under a foreign plan). All
+/// shifts go through one rollout of `n x B` elements, element-wise the same
+/// rollouts as one per shift with larger and fewer matrix products.
+pub fn shifted_negatives(
+    model: &dyn Predictor,
+    (context, past, plan): (&Tensor, &Tensor, &Tensor),
+    n: usize,
+) -> Result<Tensor> {
+    let bsz = plan.dim(0)?;
+    let k = plan.dim(1)?;
+    let mut shifted = Vec::with_capacity(n);
+    for s in 1..=n {
+        let s = s % bsz;
+        shifted.push(Tensor::cat(
+            &[plan.narrow(0, s, bsz - s)?, plan.narrow(0, 0, s)?],
+            0,
+        )?);
+    }
+    let repeat = |t: &Tensor| Tensor::cat(&vec![t; n], 0);
+    let pred = model.rollout(
+        &repeat(context)?,
+        &repeat(past)?,
+        &Tensor::cat(&shifted, 0)?,
+    )?;
+    let last = pool(&pred.narrow(1, k - 1, 1)?.squeeze(1)?)?;
+    let d = last.dim(1)?;
+    last.reshape((n, bsz, d))?.transpose(0, 1)?.contiguous()
+}
+
 /// Eq. 7 (appendix B.6): InfoNCE with temperature `tau` over pooled,
 /// l2-normalised vectors: `goal [B, D]`, `positive [B, D]`, `negatives [B, M, D]`.
 pub fn info_nce(goal: &Tensor, positive: &Tensor, negatives: &Tensor, tau: f64) -> Result<Tensor> {

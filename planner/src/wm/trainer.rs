@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{
-    info_nce, mcr_loss, planning_cost, pool, pooled_direction_loss, rollout_loss, steps_loss,
+    info_nce, mcr_loss, planning_cost, pool, pooled_direction_loss, rollout_loss,
+    shifted_negatives, steps_loss,
 };
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
@@ -287,14 +288,7 @@ impl Trainer {
                 let last = |p: &Tensor| p.narrow(1, k - 1, 1)?.squeeze(1);
                 let positive = pool(&last(&pred)?)?;
                 let goal = pool(&last(&b.targets)?)?;
-                let mut negs = Vec::with_capacity(n_neg);
-                for s in 1..=n_neg {
-                    // Cyclic shift of the action sequences across the batch: each scene under a foreign plan.
-                    let shifted =
-                        Tensor::cat(&[b.plan.narrow(0, s, bsz - s)?, b.plan.narrow(0, 0, s)?], 0)?;
-                    negs.push(pool(&last(&m.rollout(&b.context, &b.past, &shifted)?)?)?);
-                }
-                let negs = Tensor::stack(&negs, 1)?;
+                let negs = shifted_negatives(m, (&b.context, &b.past, &b.plan), n_neg)?;
                 loss + (info_nce(&goal, &positive, &negs, 0.1)? * 0.25)?
             }
             Objective::Mcr => {
