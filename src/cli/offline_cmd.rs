@@ -26,8 +26,9 @@ pub struct WindowArgs {
 
 #[derive(Args, Debug)]
 pub struct OfflineArgs {
-    /// World model folder (a `wmnav train` run or models/default); repeat to compare models.
-    #[arg(long = "model", required = true)]
+    /// World model folder (a `wmnav train` run or models/default); repeat to
+    /// compare models. May be left out with `--controls` (the controls alone).
+    #[arg(long = "model", required_unless_present = "controls")]
     models: Vec<PathBuf>,
     /// Dataset folder with the models' feature caches.
     #[arg(long)]
@@ -44,9 +45,19 @@ pub struct OfflineArgs {
     #[arg(long)]
     out: PathBuf,
     /// Add the control rows (one draw from CEM's prior, straight ahead,
-    /// CEM on a null cost) and the privileged end-point-arc reference.
+    /// CEM on a null cost) and the privileged references (the end-point
+    /// arc, CEM on the true dynamics with the pose features' cost).
     #[arg(long, alias = "random")]
     controls: bool,
+    /// CEM samples per iteration (default: the paper's 128).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// CEM iterations (default: the paper's 6).
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// CEM elites (default: the paper's 4).
+    #[arg(long)]
+    elites: Option<usize>,
     /// Which predictions the planning cost reads: the final one (the paper's) or the mean over the horizon.
     #[arg(long, value_enum, default_value = "final")]
     goal_cost: GoalCostArg,
@@ -56,6 +67,15 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
     if a.sample.windows == 0 {
         return Err(InputError("--windows must be at least 1".into()).into());
     }
+    let paper = CemConfig::default();
+    let cem = CemConfig {
+        samples: a.samples.unwrap_or(paper.samples),
+        iterations: a.iterations.unwrap_or(paper.iterations),
+        elites: a.elites.unwrap_or(paper.elites),
+        ..paper
+    };
+    cem.validate()
+        .map_err(|e| InputError(format!("--samples / --iterations / --elites: {e}")))?;
     let report = offline_eval(&OfflineOptions {
         data: a.data,
         split: a.split,
@@ -63,7 +83,7 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
         windows: a.sample.windows,
         stride: a.sample.stride,
         seed: a.sample.seed,
-        cem: CemConfig::default(),
+        cem,
         goal_cost: a.goal_cost.into(),
         plot: a.plot,
         out: a.out.clone(),
