@@ -377,6 +377,49 @@ fn offline_eval_writes_metrics_and_plots() {
         );
         assert!(lo <= ade(m) && ade(m) <= hi, "{m}");
     }
+    // The controls alone (no model), at a larger CEM budget: the same
+    // model-free rows, and the perfect-dynamics search beats a prior draw.
+    let alone = temp("offline-controls");
+    let o = wmnav(&[
+        "offline-eval",
+        "--controls",
+        "--data",
+        data.to_str().unwrap(),
+        "--windows",
+        "4",
+        "--samples",
+        "512",
+        "--elites",
+        "16",
+        "--out",
+        alone.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(alone.join("offline.json")).unwrap())
+            .unwrap();
+    let rows = c["models"].as_array().unwrap();
+    assert_eq!(rows.len(), 5, "{rows:?}");
+    for (i, r) in rows.iter().enumerate().take(2) {
+        assert_eq!(ade(r), ade(&all[2 + i]), "model-free rows are the same");
+    }
+    assert_eq!(rows[4]["name"], "cem-dynamics");
+    assert!(ade(&rows[4]) < ade(&rows[0]), "{rows:?}");
+    // A budget CEM cannot run is refused by name.
+    let o = wmnav(&[
+        "offline-eval",
+        "--controls",
+        "--data",
+        data.to_str().unwrap(),
+        "--samples",
+        "4",
+        "--elites",
+        "8",
+        "--out",
+        temp("offline-bad-budget").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--elites"), "{}", stderr(&o));
     let models = &all[..2];
     for m in models {
         let d = &m["diagnostics"];

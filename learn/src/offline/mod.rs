@@ -316,7 +316,10 @@ fn action_of(a: [f32; 4]) -> Action {
 /// Runs the evaluation, writes `offline.json`, `offline.md` and the plots into `opts.out`.
 pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     if opts.models.is_empty() && !opts.controls {
-        return Err(InputError("give at least one --model, or --controls for the controls alone".into()).into());
+        return Err(InputError(
+            "give at least one --model, or --controls for the controls alone".into(),
+        )
+        .into());
     }
     let k = opts.cem.horizon;
     let ds = Dataset::open(&opts.data)?;
