@@ -62,20 +62,13 @@ impl Agent for CemDynamicsAgent {
         let here = [s.pose.x, s.pose.y, s.pose.yaw];
         let encoder = &self.encoder;
         let goal = encoder.pooled([s.goal.x, s.goal.y, s.goal.yaw]);
-        let (sn, cs) = here[2].sin_cos();
         let score = |plans: &[Vec<wmnav_planner::Action>]| {
             Ok::<_, std::convert::Infallible>(
                 plans
                     .iter()
                     .map(|p| {
                         let w = *dead_reckon(p).last().expect("non-empty plan");
-                        let end = [
-                            here[0] + cs * w.x - sn * w.y,
-                            here[1] + sn * w.x + cs * w.y,
-                            here[2] + w.theta,
-                        ];
-                        let e = encoder.pooled(end);
-                        1.0 - e.iter().zip(&goal).map(|(a, b)| a * b).sum::<f64>()
+                        encoder.cost_after(here, (w.x, w.y, w.theta), &goal)
                     })
                     .collect(),
             )

@@ -670,20 +670,7 @@ fn control_rows(
         let here = t.poses[w.current];
         let g = t.poses[w.current + k];
         let goal = pose.pooled(g);
-        let (sn, cs) = here[2].sin_cos();
-        let cost_at = |p: &Waypoint| {
-            let end = [
-                here[0] + cs * p.x - sn * p.y,
-                here[1] + sn * p.x + cs * p.y,
-                here[2] + p.theta,
-            ];
-            1.0 - pose
-                .pooled(end)
-                .iter()
-                .zip(&goal)
-                .map(|(a, b)| a * b)
-                .sum::<f64>()
-        };
+        let cost_at = |p: &Waypoint| pose.cost_after(here, (p.x, p.y, p.theta), &goal);
         let mut rng = rng_of(wi);
         let mut cem = Cem::new(opts.cem).expect("validated");
         cem.plan(&mut rng, |plans: &[Vec<Action>]| -> Result<Vec<f64>, ()> {

@@ -98,6 +98,30 @@ impl PoseEncoder {
         m.iter_mut().for_each(|x| *x /= n);
         m
     }
+
+    /// The planning cost `1 - cos(pool(end), goal)` of the pose reached by
+    /// moving `(dx, dy, dtheta)` in the robot frame of `from`; `goal` is a
+    /// [`PoseEncoder::pooled`] vector. The cost of the `cem-dynamics`
+    /// agent and offline reference (a perfect predictor on this encoder).
+    pub fn cost_after(
+        &self,
+        from: [f64; 3],
+        (dx, dy, dtheta): (f64, f64, f64),
+        goal: &[f64],
+    ) -> f64 {
+        let (s, c) = from[2].sin_cos();
+        let end = [
+            from[0] + c * dx - s * dy,
+            from[1] + s * dx + c * dy,
+            from[2] + dtheta,
+        ];
+        1.0 - self
+            .pooled(end)
+            .iter()
+            .zip(goal)
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+    }
 }
 
 #[cfg(test)]
