@@ -72,7 +72,12 @@ fn the_world_model_agent_gives_the_same_results_alone_and_in_a_batch() {
     let s = suite(
         &dir,
         "wm",
-        &format!("{{ model = {:?} }}", model.to_str().unwrap()),
+        // A small search: the property does not depend on the budget, and
+        // on a CPU without AVX-512 the paper's takes several seconds a plan.
+        &format!(
+            "{{ model = {:?}, cem = {{ samples = 32, iterations = 2 }} }}",
+            model.to_str().unwrap()
+        ),
         &["near-07", "near-09", "near-04"],
     );
     let alone = eval(&s, &dir.join("b1"), 1, 1);
