@@ -156,9 +156,27 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The pooled last prediction `[B, D]` of a rollout `[B, K, N, D]`.
+fn last_pooled(pred: &Tensor) -> Tensor {
+    let k = pred.dim(1).unwrap();
+    wmnav_planner::wm::losses::pool(&pred.narrow(1, k - 1, 1).unwrap().squeeze(1).unwrap()).unwrap()
+}
+
+/// The largest absolute difference of two tensors of one shape.
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
 #[test]
 fn act_negatives_in_one_rollout_equal_one_rollout_per_shift() {
-    use wmnav_planner::wm::losses::{pool, shifted_negatives};
+    use wmnav_planner::wm::losses::shifted_negatives;
     let mut t = Trainer::new(state(Recipe::Act), &Device::Cpu).unwrap();
     // A few steps, so that the zero-initialised action pathway is open.
     for _ in 0..5 {
@@ -169,6 +187,7 @@ fn act_negatives_in_one_rollout_equal_one_rollout_per_shift() {
     let n = 3;
     let batched = shifted_negatives(m, (&b.context, &b.past, &b.plan), n).unwrap();
     assert_eq!(batched.dims(), &[5, n, 8]);
+    let negative = |s: usize| batched.narrow(1, s - 1, 1).unwrap().squeeze(1).unwrap();
     for s in 1..=n {
         let shifted = Tensor::cat(
             &[
@@ -178,39 +197,11 @@ fn act_negatives_in_one_rollout_equal_one_rollout_per_shift() {
             0,
         )
         .unwrap();
-        let pred = m.rollout(&b.context, &b.past, &shifted).unwrap();
-        let one = pool(&pred.narrow(1, 2, 1).unwrap().squeeze(1).unwrap()).unwrap();
-        let got = batched.narrow(1, s - 1, 1).unwrap().squeeze(1).unwrap();
-        let diff = (one - got)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let one = last_pooled(&m.rollout(&b.context, &b.past, &shifted).unwrap());
+        let diff = max_abs_diff(&one, &negative(s));
         assert!(diff < 1e-5, "shift {s}: {diff}");
     }
     // The negatives differ from the positive (the plans are not all the same).
-    let pos = pool(
-        &m.rollout(&b.context, &b.past, &b.plan)
-            .unwrap()
-            .narrow(1, 2, 1)
-            .unwrap()
-            .squeeze(1)
-            .unwrap(),
-    )
-    .unwrap();
-    let first = batched.narrow(1, 0, 1).unwrap().squeeze(1).unwrap();
-    assert!(
-        (pos - first)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-            > 1e-6
-    );
+    let pos = last_pooled(&m.rollout(&b.context, &b.past, &b.plan).unwrap());
+    assert!(max_abs_diff(&pos, &negative(1)) > 1e-6);
 }

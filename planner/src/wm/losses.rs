@@ -129,7 +129,8 @@ pub fn mcr_loss(costs: &Tensor, dists: &[Vec<f64>]) -> Result<Tensor> {
 
 /// The ACT negatives (appendix B.6): the pooled final prediction `[B, n, D]`
 /// of every window under the plans of the windows `1..=n` places further
-/// along the batch (cyclic shifts: each scene under a foreign plan). All
+/// along the batch (cyclic shifts: each scene under a foreign plan; `n < B`,
+/// a larger `n` is an error). All
 /// shifts go through one rollout of `n x B` elements, element-wise the same
 /// rollouts as one per shift with larger and fewer matrix products.
 pub fn shifted_negatives(
@@ -141,7 +142,6 @@ pub fn shifted_negatives(
     let k = plan.dim(1)?;
     let mut shifted = Vec::with_capacity(n);
     for s in 1..=n {
-        let s = s % bsz;
         shifted.push(Tensor::cat(
             &[plan.narrow(0, s, bsz - s)?, plan.narrow(0, 0, s)?],
             0,
