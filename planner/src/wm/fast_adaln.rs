@@ -370,6 +370,31 @@ impl FastAdaLn {
             // SAFETY: the features were detected at run time.
             return unsafe { self.advance_avx512(s, feats, acts, b, f, q0, kv, out) };
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the features were detected at run time.
+            return unsafe { self.advance_avx2(s, feats, acts, b, f, q0, kv, out) };
+        }
+        self.advance_body(s, feats, acts, b, f, q0, kv, out)
+    }
+
+    /// [`advance`](Self::advance) compiled for AVX2 + FMA (CPUs without
+    /// AVX-512: most laptops and AMD servers).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    fn advance_avx2(
+        &self,
+        s: &mut Scratch,
+        feats: &[f32],
+        acts: &[f32],
+        b: usize,
+        f: usize,
+        q0: usize,
+        kv: &mut dyn KvStore,
+        out: &mut [f32],
+    ) {
         self.advance_body(s, feats, acts, b, f, q0, kv, out)
     }
 

@@ -5,14 +5,15 @@
 //! order, started from the bias, whatever the number of rows or how they
 //! are grouped: a row's result never depends on the rows beside it (what
 //! lockstep planning relies on to give byte-identical plans in any batch).
-//! The kernel is one source compiled three ways (AVX-512, AVX2 + FMA,
-//! portable), picked at run time; all three use fused multiply-adds, so they
-//! agree to the bit on one machine.
+//! Three kernels, picked at run time: AVX-512 (8 rows x 32 columns in
+//! registers), AVX2 + FMA (6 rows x 16 columns) and portable code; all three
+//! compute each element as the same fused multiply-add chain, so they agree
+//! to the bit.
 //!
 //! With `fast_adaln::FastAdaLn::advance`, the only `unsafe` of the workspace
 //! (which denies it elsewhere): calling a `#[target_feature]` function after
-//! the features were detected at run time, and the AVX-512 kernel's loads
-//! and stores within asserted bounds.
+//! the features were detected at run time, and the AVX-512 and AVX2 kernels'
+//! loads and stores within asserted bounds.
 #![allow(unsafe_code)]
 
 /// Output columns per packed panel.
@@ -182,7 +183,90 @@ fn block_avx512<const R: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn forward_avx2(l: &PackedLinear, x: &[f32], rows: usize, y: &mut [f32]) {
-    forward_body(l, x, rows, y)
+    let (k, n) = (l.inputs, l.outputs);
+    for p in 0..n.div_ceil(NR) {
+        let panel = &l.panels[p * k * NR..(p + 1) * k * NR];
+        let cols = (n - p * NR).min(NR);
+        // A panel's 32 columns as two halves of 16 (the second only where
+        // the layer has columns there).
+        for half in 0..cols.div_ceil(HALF) {
+            let c = half * HALF;
+            let bias: &[f32; HALF] = l.bias[p * NR + c..p * NR + c + HALF]
+                .try_into()
+                .expect("16 wide");
+            let (c0, width) = (p * NR + c, (cols - c).min(HALF));
+            let mut r = 0;
+            while r + MR_AVX2 <= rows {
+                block_avx2::<MR_AVX2>(x, r, k, panel, c, bias, y, n, c0, width);
+                r += MR_AVX2;
+            }
+            while r < rows {
+                block_avx2::<1>(x, r, k, panel, c, bias, y, n, c0, width);
+                r += 1;
+            }
+        }
+    }
+}
+
+/// Columns per AVX2 register block (two 8-lane registers).
+const HALF: usize = 16;
+/// Rows per AVX2 register block: 6 x 2 accumulators, 2 weight registers and
+/// a broadcast fill 15 of the 16 `ymm` registers (the usual AVX2 sgemm
+/// shape; 8 x 32 accumulators, the AVX-512 block, would spill).
+const MR_AVX2: usize = 6;
+
+/// [`block`] for 16 columns of a panel (from column `c` of it) in AVX2
+/// registers: the same fused multiply-add chain per element, so the same
+/// bits as the other kernels.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn block_avx2<const R: usize>(
+    x: &[f32],
+    r0: usize,
+    k: usize,
+    panel: &[f32],
+    c: usize,
+    bias: &[f32; HALF],
+    y: &mut [f32],
+    n: usize,
+    c0: usize,
+    cols: usize,
+) {
+    use std::arch::x86_64::*;
+    assert!(x.len() >= (r0 + R) * k && panel.len() >= k * NR && c + HALF <= NR);
+    assert!(y.len() >= (r0 + R - 1) * n + c0 + cols && cols <= HALF);
+    let (xp, pp) = (x.as_ptr(), panel.as_ptr().wrapping_add(c));
+    // SAFETY: every offset below is within the lengths asserted above
+    // (`pp + kk * NR + 15 < panel + k * NR` as `c + 16 <= NR`).
+    unsafe {
+        let b0 = _mm256_loadu_ps(bias.as_ptr());
+        let b1 = _mm256_loadu_ps(bias.as_ptr().add(8));
+        let mut acc0 = [b0; R];
+        let mut acc1 = [b1; R];
+        for kk in 0..k {
+            let w0 = _mm256_loadu_ps(pp.add(kk * NR));
+            let w1 = _mm256_loadu_ps(pp.add(kk * NR + 8));
+            for i in 0..R {
+                let a = _mm256_set1_ps(*xp.add((r0 + i) * k + kk));
+                acc0[i] = _mm256_fmadd_ps(a, w0, acc0[i]);
+                acc1[i] = _mm256_fmadd_ps(a, w1, acc1[i]);
+            }
+        }
+        for i in 0..R {
+            let out = y.as_mut_ptr().add((r0 + i) * n + c0);
+            if cols == HALF {
+                _mm256_storeu_ps(out, acc0[i]);
+                _mm256_storeu_ps(out.add(8), acc1[i]);
+            } else {
+                let mut tmp = [0f32; HALF];
+                _mm256_storeu_ps(tmp.as_mut_ptr(), acc0[i]);
+                _mm256_storeu_ps(tmp.as_mut_ptr().add(8), acc1[i]);
+                std::ptr::copy_nonoverlapping(tmp.as_ptr(), out, cols);
+            }
+        }
+    }
 }
 
 #[inline(always)]
@@ -272,6 +356,42 @@ mod tests {
             let mut one = vec![0f32; n];
             l.forward(&x[r * k..(r + 1) * k], 1, &mut one);
             assert_eq!(one, y[r * n..(r + 1) * n].to_vec(), "row {r}");
+        }
+    }
+
+    /// Every kernel this CPU can run gives the portable kernel's bits, for
+    /// row counts around each block height and widths that end inside a
+    /// 16- and a 32-column block.
+    #[test]
+    fn every_kernel_gives_the_portable_bits() {
+        for (k, n, rows) in [(37, 70, 19), (128, 384, 13), (5, 9, 6), (16, 16, 1)] {
+            let (w, b, x) = (data(n * k, 4), data(n, 5), data(rows * k, 6));
+            let l = PackedLinear::new(&w, Some(&b), n, k);
+            let mut want = vec![0f32; rows * n];
+            forward_body(&l, &x, rows, &mut want);
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    let mut y = vec![0f32; rows * n];
+                    // SAFETY: the features were detected just above.
+                    unsafe { forward_avx2(&l, &x, rows, &mut y) };
+                    assert_eq!(y, want, "avx2 {k}x{n}x{rows}");
+                }
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    let mut y = vec![0f32; rows * n];
+                    // SAFETY: the features were detected just above.
+                    unsafe { forward_avx512(&l, &x, rows, &mut y) };
+                    assert_eq!(y, want, "avx512 {k}x{n}x{rows}");
+                }
+            }
+            let mut y = vec![0f32; rows * n];
+            l.forward(&x, rows, &mut y);
+            assert_eq!(y, want, "dispatched {k}x{n}x{rows} ({})", kernel_isa());
         }
     }
 }
