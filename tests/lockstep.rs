@@ -73,7 +73,7 @@ fn the_world_model_agent_gives_the_same_results_alone_and_in_a_batch() {
         &dir,
         "wm",
         // A small search: the property does not depend on the budget, and
-        // on a CPU without AVX-512 the paper's takes several seconds a plan.
+        // a test binary should stay short on a slow laptop.
         &format!(
             "{{ model = {:?}, cem = {{ samples = 32, iterations = 2 }} }}",
             model.to_str().unwrap()
