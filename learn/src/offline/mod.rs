@@ -149,6 +149,11 @@ pub struct WindowFigures {
     /// the model's cost ranks cheapest, and of the nearest draw (models only).
     #[serde(default)]
     pub cheapest_draw: Option<(f64, f64)>,
+    /// Whether standing still for the horizon costs less under the model
+    /// than the recorded actions (which reach the goal frame by definition;
+    /// models only).
+    #[serde(default)]
+    pub idle_beats_recorded: Option<bool>,
 }
 
 /// One model's figures.
@@ -184,6 +189,11 @@ pub struct ModelOffline {
     pub recorded_cheapest: Option<f64>,
     /// Fraction of windows where CEM's plan costs less under the model than the recorded actions.
     pub cem_beats_recorded: Option<f64>,
+    /// Fraction of windows where standing still costs less under the model
+    /// than the recorded actions: a cost that prefers not to move (the
+    /// loop's "stopped short" failures).
+    #[serde(default)]
+    pub idle_beats_recorded: Option<f64>,
     /// Mean over windows of the cost's standard deviation over CEM's first-iteration candidates.
     pub cost_spread: Option<f64>,
     /// The world-model diagnostics on fixed K = 8 windows of the split.
@@ -217,6 +227,11 @@ impl ModelOffline {
             .iter()
             .filter_map(|w| w.cem_beats_recorded)
             .collect();
+        let idle: Vec<bool> = per_window
+            .iter()
+            .filter_map(|w| w.idle_beats_recorded)
+            .collect();
+        let share = |v: &[bool]| v.iter().filter(|b| **b).count() as f64 / v.len() as f64;
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         ModelOffline {
             model,
@@ -243,8 +258,8 @@ impl ModelOffline {
                 (mean(&a), mean(&b))
             }),
             recorded_cheapest: None,
-            cem_beats_recorded: (!beats.is_empty())
-                .then(|| beats.iter().filter(|b| **b).count() as f64 / beats.len() as f64),
+            cem_beats_recorded: (!beats.is_empty()).then(|| share(&beats)),
+            idle_beats_recorded: (!idle.is_empty()).then(|| share(&idle)),
             cost_spread: None,
             diagnostics: None,
             seconds_per_plan: 0.0,
@@ -508,6 +523,13 @@ fn evaluate_model(
         if cost[1..].iter().all(|&x| x > cost[0]) {
             cheapest += 1;
         }
+        let idle = plan_costs(
+            m.predictor.as_ref(),
+            &ctx,
+            &past,
+            &goal,
+            &[vec![Action::IDLE; k]],
+        )?[0];
         let (ranking, cheapest_draw) = candidate_ranking(
             (m.predictor.as_ref(), opts.goal_cost),
             (&ctx, &past, &goal),
@@ -521,6 +543,7 @@ fn evaluate_model(
             errors: trajectory_errors(&pred, &truth),
             monotonicity: Some(spearman(&dev, &cost)),
             cem_beats_recorded: Some(plan.cost < cost[0]),
+            idle_beats_recorded: Some(idle < cost[0]),
             candidate_ranking: Some(ranking),
             cheapest_draw: Some(cheapest_draw),
         });
@@ -628,6 +651,7 @@ fn control_rows(
                     cem_beats_recorded: None,
                     candidate_ranking: None,
                     cheapest_draw: None,
+                    idle_beats_recorded: None,
                 }
             })
             .collect()
@@ -816,15 +840,17 @@ pub fn markdown(r: &OfflineReport) -> String {
              Candidate ranking: Spearman of the cost with the true end-pose distance to the goal \
              (m + {} m/rad) over {} draws from CEM's prior per window, mean over the planned windows; \
              cheapest draw: that distance (m) of the draw the cost ranks cheapest, what CEM acts on, \
-             against the nearest draw's (in brackets after it: the best any cost could pick).\n\n\
-             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread | candidate ranking | cheapest draw (nearest) |\n\
-             |---|---|---|---|---|---|---|---|---|---|\n",
+             against the nearest draw's (in brackets after it: the best any cost could pick). \
+             Idle cheaper: windows where standing still for the horizon costs less than the recorded \
+             actions, which end at the goal frame.\n\n\
+             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread | candidate ranking | cheapest draw (nearest) | idle cheaper than recorded |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|\n",
             d0.k, d0.windows, RANKING_METRES_PER_RADIAN, RANKING_DRAWS
         );
         for m in diag {
             let d = m.diagnostics.expect("filtered");
             s += &format!(
-                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} | {} |\n",
+                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} | {} | {} |\n",
                 row_label(m),
                 d.loss,
                 d.copy_last_loss,
@@ -842,6 +868,8 @@ pub fn markdown(r: &OfflineReport) -> String {
                         format!("{} ({best:.3})", with_interval(v, ci, 3)),
                     _ => "-".into(),
                 },
+                m.idle_beats_recorded
+                    .map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
             );
         }
     }
