@@ -442,12 +442,19 @@ fn offline_eval_writes_metrics_and_plots() {
             .as_array()
             .unwrap()
             .iter()
-            .map(|w| w["idle_beats_recorded"].as_bool().expect("a flag per window"))
+            .map(|w| {
+                w["idle_beats_recorded"]
+                    .as_bool()
+                    .expect("a flag per window")
+            })
             .collect();
         let share = flags.iter().filter(|f| **f).count() as f64 / flags.len() as f64;
         assert_eq!(m["idle_beats_recorded"].as_f64(), Some(share), "{m}");
     }
-    assert!(all[2]["idle_beats_recorded"].is_null(), "controls have no cost");
+    assert!(
+        all[2]["idle_beats_recorded"].is_null(),
+        "controls have no cost"
+    );
     // The same seed gives the same figures (both models share weights and seed).
     assert_eq!(models[0]["errors"], models[1]["errors"]);
     let plots: Vec<String> = std::fs::read_dir(out.join("plots"))
