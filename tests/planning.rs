@@ -66,6 +66,7 @@ fn tiny_model_of(name: &str, encoder: &str, feat_dim: usize) -> PathBuf {
         act_negatives: None,
         act_permutation: false,
         mcr_end_pose: false,
+        mcr_idle: false,
         pool_weight: 0.0,
         schedule_scale: 1.0,
         lr_scale: 1.0,

@@ -309,6 +309,7 @@ fn a_trained_model_uses_its_actions() {
         act_negatives: None,
         act_permutation: false,
         mcr_end_pose: false,
+        mcr_idle: false,
         pool_weight: 0.0,
         schedule_scale: 1.0,
         lr_scale: 1.0,

@@ -200,6 +200,8 @@ pub struct TrainOptions {
     pub act_permutation: bool,
     /// The MCR phase ranks by end pose (`TrainerState::mcr_end_pose`).
     pub mcr_end_pose: bool,
+    /// The MCR phase ranks and anchors the idle plan (`TrainerState::mcr_idle`).
+    pub mcr_idle: bool,
     /// Weight of the pooled-direction loss term (`TrainerState::pool_weight`).
     pub pool_weight: f64,
     /// Every phase's steps times this (1: the preset's schedule).
@@ -363,6 +365,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             },
             act_permutation: opts.act_permutation,
             mcr_end_pose: opts.mcr_end_pose,
+            mcr_idle: opts.mcr_idle,
             pool_weight: opts.pool_weight,
             schedule_scale: opts.schedule_scale,
             lr_scale: opts.lr_scale,
@@ -374,17 +377,31 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         };
         let mut t = Trainer::new(state, &dev)?;
         if let Some(from) = &opts.from {
-            let src = Trainer::load(&checkpoint_dir(from), &dev)
-                .with_context(|| format!("cannot load the run {}", from.display()))?;
-            if src.state.encoder != opts.encoder || src.state.config != t.state.config {
+            // A run folder (its checkpoint/) or a model folder such as models/default
+            // (trainer.json and weights, no optimiser state): only the weights are taken.
+            let dir = if checkpoint_dir(from).join("trainer.json").exists() {
+                checkpoint_dir(from)
+            } else {
+                from.clone()
+            };
+            anyhow::ensure!(
+                dir.join("trainer.json").exists() && dir.join("weights.safetensors").exists(),
+                InputError(format!(
+                    "--from {}: neither a run folder (checkpoint/trainer.json) nor a model folder (trainer.json and weights.safetensors)",
+                    from.display()
+                ))
+            );
+            let src_state: TrainerState = wmnav_planner::nn::load_state(&dir.join("trainer.json"))
+                .with_context(|| format!("cannot read {}", dir.join("trainer.json").display()))?;
+            if src_state.encoder != opts.encoder || src_state.config != t.state.config {
                 return Err(InputError(format!(
                     "{} was trained on {:?} with another predictor shape; --from needs the same encoder, preset, grid and context",
                     from.display(),
-                    src.state.encoder
+                    src_state.encoder
                 ))
                 .into());
             }
-            t.copy_weights_from(&checkpoint_dir(from))?;
+            t.copy_weights_from(&dir)?;
             // Continue the schedule at its MCR phase (the paper's MCR resumes from Base).
             let phases = schedule_scaled(opts.recipe, opts.preset, opts.schedule_scale);
             let skip: usize = match phases.last() {

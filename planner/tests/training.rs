@@ -24,9 +24,29 @@ fn uniform(n: usize, seed: u64) -> Vec<f32> {
 
 impl WindowSource for Synthetic {
     fn sample(&mut self, batch: usize, k: usize, seed: u64) -> Result<WindowBatch> {
+        synthetic(batch, k, uniform(batch, seed))
+    }
+}
+
+/// [`Synthetic`] whose point always moves fast (speeds 2-3 in either
+/// direction): no window stands still, so idle is never in its data.
+struct AlwaysMoving;
+
+impl WindowSource for AlwaysMoving {
+    fn sample(&mut self, batch: usize, k: usize, seed: u64) -> Result<WindowBatch> {
+        let steps = uniform(batch, seed)
+            .into_iter()
+            .map(|u| u.signum() * (2.0 + u.abs()))
+            .collect();
+        synthetic(batch, k, steps)
+    }
+}
+
+fn synthetic(batch: usize, k: usize, steps: Vec<f32>) -> Result<WindowBatch> {
+    {
         let (c, n, d) = (3, 4, 8);
         let basis = Tensor::from_vec(uniform(n * d, 99), (n, d), &Device::Cpu)?;
-        let steps = uniform(batch, seed);
+        debug_assert_eq!(steps.len(), batch);
         let mut feats = Vec::new();
         let mut acts = Vec::new();
         for &st in &steps {
@@ -78,6 +98,7 @@ fn state(recipe: Recipe) -> TrainerState {
         act_negatives: Some(3),
         act_permutation: false,
         mcr_end_pose: false,
+        mcr_idle: false,
         pool_weight: 0.0,
         schedule_scale: 1.0,
         lr_scale: 1.0,
@@ -204,4 +225,58 @@ fn act_negatives_in_one_rollout_equal_one_rollout_per_shift() {
     // The negatives differ from the positive (the plans are not all the same).
     let pos = last_pooled(&m.rollout(&b.context, &b.past, &b.plan).unwrap());
     assert!(max_abs_diff(&pos, &negative(1)) > 1e-6);
+}
+
+/// Mean squared error of the model's rollout under the idle plan against
+/// the last context frame held for every step (what a robot that does not
+/// move sees), on a fixed batch.
+fn idle_error(t: &Trainer) -> f32 {
+    let b = AlwaysMoving.sample(8, 2, 777).unwrap();
+    let (bsz, k) = (b.plan.dim(0).unwrap(), b.plan.dim(1).unwrap());
+    let idle: Vec<f32> = wmnav_planner::wm::trainer::IDLE_ACTION.repeat(bsz * k);
+    let idle = Tensor::from_vec(idle, (bsz, k, 4), &Device::Cpu).unwrap();
+    let pred = t.model().rollout(&b.context, &b.past, &idle).unwrap();
+    let c = b.context.dim(1).unwrap();
+    let still = b
+        .context
+        .narrow(1, c - 1, 1)
+        .unwrap()
+        .broadcast_as(pred.shape())
+        .unwrap();
+    (pred - still)
+        .unwrap()
+        .sqr()
+        .unwrap()
+        .mean_all()
+        .unwrap()
+        .to_scalar()
+        .unwrap()
+}
+
+#[test]
+fn mcr_with_the_idle_plan_learns_that_standing_still_keeps_the_view() {
+    let run = |idle: bool| {
+        let mut s = state(Recipe::Mcr);
+        s.mcr_idle = idle;
+        // Predicting the change from the last frame (the shipped setting): the
+        // model starts as a copy of it, and the data teaches it that plans move.
+        s.config.delta = true;
+        s.lr_scale = 30.0; // the MCR phase's learning rate is set for a trained model
+        let mut t = Trainer::new(s, &Device::Cpu).unwrap();
+        let total = t.total_steps();
+        t.set_step(total - 60);
+        let before = idle_error(&t);
+        while t.train_step(&mut AlwaysMoving).unwrap().is_some() {}
+        (before, idle_error(&t))
+    };
+    let (before, plain) = run(false);
+    let (same_init, with_idle) = run(true);
+    assert_eq!(before, same_init, "both runs start from the same weights");
+    eprintln!(
+        "idle rollout error: {with_idle} with the idle plan, {plain} without (from {before})"
+    );
+    assert!(
+        with_idle < 0.5 * plain,
+        "idle rollout error: {with_idle} with the idle plan, {plain} without (from {before})"
+    );
 }

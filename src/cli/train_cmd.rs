@@ -70,6 +70,11 @@ pub struct TrainArgs {
     /// where they end against the recorded plan's end; docs/training.md).
     #[arg(long, default_value = "perturbation")]
     mcr_target: String,
+    /// The MCR phase also ranks the idle plan (standing still for the horizon)
+    /// and anchors its rollout to the last context frame, the view a robot
+    /// that does not move keeps (docs/training.md "The idle plan in MCR").
+    #[arg(long)]
+    mcr_idle: bool,
     /// Weight of a pooled-direction term added to the rollout loss: 1 - cos of the
     /// pooled prediction and target, the planning cost's own error (0: the paper's
     /// loss; docs/training.md "Pooled-direction loss")
@@ -167,6 +172,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
                 .into())
             }
         },
+        mcr_idle: a.mcr_idle,
         schedule_scale: a.schedule_scale,
         lr_scale: a.lr_scale,
         delta: a.predict == "delta",

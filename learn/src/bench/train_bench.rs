@@ -107,6 +107,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     act_negatives: if preset == Preset::Cpu { Some(7) } else { None },
                     act_permutation: false,
                     mcr_end_pose: false,
+                    mcr_idle: false,
                     pool_weight: 0.0,
                     schedule_scale: 1.0,
                     lr_scale: 1.0,

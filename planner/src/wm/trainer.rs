@@ -69,6 +69,13 @@ pub struct TrainerState {
     /// [`McrEndPose`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mcr_end_pose: bool,
+    /// The MCR phase also ranks the idle plan (no displacement for the K
+    /// steps) and anchors its rollout to the last context frame, which is
+    /// exact: the scene is static and the actions are the displacements
+    /// carried out, so a robot that does not move sees the same view. A
+    /// choice the paper leaves open (see [`IDLE_ACTION`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mcr_idle: bool,
     /// Weight of the pooled-direction term
     /// ([`super::losses::pooled_direction_loss`]) added to the rollout and
     /// MCR-anchor losses (0: the paper's loss alone).
@@ -88,6 +95,10 @@ pub struct TrainerState {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub encoder_fingerprint: Option<String>,
 }
+
+/// The idle action: no displacement (`dx = dy = 0`, heading change 0 as
+/// `sin = 0`, `cos = 1`), what a robot that stands still carries out.
+pub const IDLE_ACTION: [f32; 4] = [0.0, 0.0, 0.0, 1.0];
 
 fn one() -> f64 {
     1.0
@@ -322,7 +333,8 @@ impl Trainer {
                     })
                     .collect();
                 let mut plans = vec![b.plan.clone()];
-                let mut dists = vec![vec![0.0; MCR_SIGMAS.len() + draws + 1]; bsz];
+                let idle = usize::from(self.state.mcr_idle);
+                let mut dists = vec![vec![0.0; MCR_SIGMAS.len() + draws + idle + 1]; bsz];
                 for (si, &sigma) in MCR_SIGMAS.iter().enumerate() {
                     let mut rows = Vec::with_capacity(bsz * k * 4);
                     for (e, gt) in gts.iter().enumerate() {
@@ -345,6 +357,18 @@ impl Trainer {
                     }
                     plans.push(Tensor::from_vec(rows, (bsz, k, 4), b.plan.device())?);
                 }
+                if idle == 1 {
+                    let still = vec![Action::from_array(IDLE_ACTION.map(f64::from)); k];
+                    for (e, gt) in gts.iter().enumerate() {
+                        dists[e][MCR_SIGMAS.len() + 1 + draws] = if end_pose {
+                            McrEndPose::distance(&still, gt)
+                        } else {
+                            trajectory_distance(&still, gt)
+                        };
+                    }
+                    let rows = IDLE_ACTION.repeat(bsz * k);
+                    plans.push(Tensor::from_vec(rows, (bsz, k, 4), b.plan.device())?);
+                }
                 let m_count = plans.len();
                 let all = Tensor::cat(&plans, 0)?;
                 let rep = |t: &Tensor| Tensor::cat(&vec![t.clone(); m_count], 0);
@@ -357,6 +381,19 @@ impl Trainer {
                 let costs = planning_cost(&finals, &rep(&goal)?)?
                     .reshape((m_count, bsz))?
                     .t()?;
+                let anchor = if idle == 1 {
+                    // Standing still leaves the view as it is: the idle rollout's target
+                    // is the last context frame at every step.
+                    let c = b.context.dim(1)?;
+                    let still = b
+                        .context
+                        .narrow(1, c - 1, 1)?
+                        .broadcast_as(b.targets.shape())?;
+                    let idle_pred = pred.narrow(0, (m_count - 1) * bsz, bsz)?;
+                    (anchor + steps_loss(&idle_pred, &still.contiguous()?)?)?
+                } else {
+                    anchor
+                };
                 anchor + mcr_loss(&costs, &dists)?
             }
         }
