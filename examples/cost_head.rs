@@ -154,11 +154,20 @@ fn main() -> anyhow::Result<()> {
     let steps: usize = args.get(2).map_or(Ok(2000), |s| s.parse())?;
     let lr: f64 = args.get(3).map_or(Ok(1e-3), |s| s.parse())?;
     let dev = Device::Cpu;
-    let train = load(&[
-        ("data/default", &[Split::Train]),
-        ("data/extra", &Split::ALL),
-        ("data/extra2", &Split::ALL),
-    ])?;
+    // data/extra2 (docs/training.md "More data") is used where it was recorded.
+    let sources: Vec<(&str, &[Split])> = [
+        ("data/default", &[Split::Train][..]),
+        ("data/extra", &Split::ALL[..]),
+        ("data/extra2", &Split::ALL[..]),
+    ]
+    .into_iter()
+    .filter(|(p, _)| std::path::Path::new(p).join("features/tiny-dino").is_dir())
+    .collect();
+    println!(
+        "training data: {}",
+        sources.iter().map(|s| s.0).collect::<Vec<_>>().join(", ")
+    );
+    let train = load(&sources)?;
     let test = load(&[("data/default", &[Split::Test])])?;
     let val = load(&[("data/default", &[Split::Val])])?;
     let frames: usize = train.iter().map(|s| s.poses.len()).sum();

@@ -109,14 +109,24 @@ impl CostHead {
         self.inp
     }
 
-    /// `W x / |W x|` of one frame's tokens `[N * D]`.
-    pub fn embed(&self, x: &[f32]) -> Vec<f32> {
+    /// Values per frame it gives.
+    pub fn output_width(&self) -> usize {
+        self.out
+    }
+
+    /// `W x` of one frame's tokens `[N * D]` (the `tiny-dino-head`
+    /// encoder's features, `crate::encoder::HeadEncoder`).
+    pub fn project(&self, x: &[f32]) -> Vec<f32> {
         assert_eq!(x.len(), self.inp, "a frame of the head's width");
-        let mut y: Vec<f32> = self
-            .w
+        self.w
             .chunks(self.inp)
             .map(|r| r.iter().zip(x).map(|(a, b)| a * b).sum())
-            .collect();
+            .collect()
+    }
+
+    /// `W x / |W x|` of one frame's tokens `[N * D]`.
+    pub fn embed(&self, x: &[f32]) -> Vec<f32> {
+        let mut y = self.project(x);
         let norm = y.iter().map(|v| v * v).sum::<f32>().sqrt() + 1e-8;
         y.iter_mut().for_each(|v| *v /= norm);
         debug_assert_eq!(y.len(), self.out);

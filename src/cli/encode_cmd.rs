@@ -13,14 +13,17 @@ use super::InputError;
 
 #[derive(Args, Debug)]
 pub struct EncodeArgs {
-    /// Encoder: pixels, random-vit, tiny-dino or dinov2-vits14; or the
-    /// privileged `pose` (features of the recorded true poses, for diagnosis).
+    /// Encoder: pixels, random-vit, tiny-dino, tiny-dino-head (tiny-dino under
+    /// the learned cost head of models/tiny-dino-head), reach-vit or
+    /// dinov2-vits14; or the privileged `pose` (features of the recorded true
+    /// poses, for diagnosis).
     #[arg(long)]
     encoder: String,
     /// Dataset folder written by `wmnav record`.
     #[arg(long)]
     data: PathBuf,
-    /// Weights of tiny-dino or dinov2-vits14 (safetensors, Meta's layout).
+    /// Weights of tiny-dino, reach-vit or dinov2-vits14 (safetensors, Meta's
+    /// layout); for tiny-dino-head, the head file.
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Frames per forward pass.

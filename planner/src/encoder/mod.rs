@@ -2,10 +2,13 @@
 //! features `[B, N, D]` with their grid shape. `pixels` (patch means),
 //! `random-vit` (a fixed-seed untrained ViT, the honest lower baseline),
 //! `tiny-dino` (the testbed's own DINO-trained ViT, `wmnav pretrain-encoder`,
-//! shipped in models/tiny-dino) and `dinov2-vits14` (DINOv2 ViT-S/14 from
-//! Meta's safetensors weights).
+//! shipped in models/tiny-dino), `tiny-dino-head` (tiny-dino under a learned
+//! cost head, shipped in models/tiny-dino-head) and `dinov2-vits14` (DINOv2
+//! ViT-S/14 from Meta's safetensors weights).
 
 mod bicubic;
+mod grid_pool;
+mod head;
 mod pixels;
 mod pose;
 mod vit;
@@ -15,6 +18,8 @@ use std::path::{Path, PathBuf};
 use candle_core::{Device, Tensor};
 
 pub use bicubic::bicubic_resize;
+pub use grid_pool::pool_grid;
+pub use head::{head_fingerprint, tiny_dino_head_path, HeadEncoder, HEAD_CELLS};
 pub use pixels::PixelsEncoder;
 pub use pose::{PoseEncoder, POSE_DIM, POSE_GRID, POSE_POINTS};
 pub use vit::{patchify, random_vit_weights, resize_positions, VitConfig, VitEncoder};
@@ -54,7 +59,7 @@ pub struct Features {
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
     /// Unknown encoder name.
-    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, reach-vit, dinov2-vits14 (or the privileged pose)")]
+    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, tiny-dino-head, reach-vit, dinov2-vits14 (or the privileged pose)")]
     Unknown(String),
     /// The privileged `pose` encoder reads poses, not images.
     #[error("the pose encoder is privileged: it computes features from the true pose, not from images (`wmnav encode --encoder pose` reads the recorded poses; the wm agent reads the true state)")]
@@ -75,6 +80,14 @@ pub enum EncoderError {
         .0.display()
     )]
     MissingTinyDino(PathBuf),
+    /// The tiny-dino-head head file is missing.
+    #[error(
+        "tiny-dino-head's cost head not found at {}: the repository ships it as models/tiny-dino-head/head.safetensors \
+         (run from the repository root), or make one with `cargo run --release --example cost_head -- OUT.safetensors` \
+         and pass --weights OUT.safetensors or set WMNAV_TINY_DINO_HEAD",
+        .0.display()
+    )]
+    MissingHead(PathBuf),
     /// The reach-vit weights file is missing.
     #[error(
         "reach-vit weights not found at {}: the repository ships them as models/reach-vit/weights.safetensors \
@@ -158,10 +171,11 @@ pub fn normalise_features(x: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 /// The names `load_encoder` accepts.
-pub const ENCODER_NAMES: [&str; 5] = [
+pub const ENCODER_NAMES: [&str; 6] = [
     "pixels",
     "random-vit",
     "tiny-dino",
+    "tiny-dino-head",
     "reach-vit",
     "dinov2-vits14",
 ];
@@ -208,8 +222,9 @@ fn read_weights(
     })
 }
 
-/// Builds an encoder by name. `weights` is the DINOv2 safetensors file
-/// (default: `$WMNAV_DINOV2_WEIGHTS`, then `models/dinov2_vits14.safetensors`).
+/// Builds an encoder by name. `weights` is the weights file (for
+/// `dinov2-vits14` default `$WMNAV_DINOV2_WEIGHTS`, then
+/// `models/dinov2_vits14.safetensors`; for `tiny-dino-head` the head file).
 pub fn load_encoder(
     name: &str,
     weights: Option<&Path>,
@@ -259,6 +274,15 @@ pub fn load_encoder(
                 device,
                 Some(&path),
             )?))
+        }
+        "tiny-dino-head" => {
+            // `weights` names the head; tiny-dino comes from its own place.
+            let path = weights.map_or_else(tiny_dino_head_path, Path::to_path_buf);
+            if !path.exists() {
+                return Err(EncoderError::MissingHead(path));
+            }
+            let base = load_encoder("tiny-dino", None, device)?;
+            Ok(Box::new(HeadEncoder::new(base, &path)?))
         }
         "reach-vit" => {
             let path = weights.map_or_else(reach_vit_weights_path, Path::to_path_buf);

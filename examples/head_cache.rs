@@ -1,0 +1,55 @@
+//! Writes a feature cache in the space of a learned cost head: every frame
+//! of a dataset's tiny-dino cache pooled to the 2 x 2 cells the predictor
+//! reads, concatenated (512) and projected by the head `W` `[128, 512]`
+//! that `examples/cost_head.rs` trains, stored as one token of 128 under
+//! the encoder name `tiny-dino-head` (grid 1 x 1). A predictor trained on
+//! this cache predicts only what the head's goal cost reads
+//! (docs/table1.md "A predictor in the cost head's space").
+//!
+//! `cargo run --release --example head_cache -- HEAD.safetensors DATA...`
+
+use wmnav_learn::features::{cache_dir, read_features, write_features, FeatureMeta};
+use wmnav_planner::cost_head::CostHead;
+use wmnav_planner::encoder::{head_fingerprint, HeadEncoder, HEAD_CELLS};
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    anyhow::ensure!(
+        args.len() >= 3,
+        "usage: head_cache HEAD.safetensors DATA [DATA...]"
+    );
+    let file = std::path::Path::new(&args[1]);
+    let bytes = std::fs::read(file)?;
+    for data in &args[2..] {
+        let src = cache_dir(std::path::Path::new(data), "tiny-dino");
+        let dst = cache_dir(std::path::Path::new(data), HeadEncoder::NAME);
+        std::fs::create_dir_all(&dst)?;
+        let mut shards: Vec<_> = std::fs::read_dir(&src)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+            .collect();
+        shards.sort();
+        for shard in &shards {
+            let (meta, values) = read_features(shard)?;
+            let per = meta.grid.0 * meta.grid.1 * meta.dim;
+            let head = CostHead::load(file, HEAD_CELLS.0 * HEAD_CELLS.1, meta.dim)?;
+            let mut out = Vec::with_capacity(meta.frames * head.output_width());
+            for f in 0..meta.frames {
+                let frame = &values[f * per..(f + 1) * per];
+                out.extend(HeadEncoder::project_frame(
+                    &head, frame, meta.grid, meta.dim,
+                ));
+            }
+            let m = FeatureMeta {
+                encoder: HeadEncoder::NAME.into(),
+                grid: (1, 1),
+                dim: head.output_width(),
+                fingerprint: head_fingerprint(&meta.fingerprint, &bytes),
+                ..meta
+            };
+            write_features(&dst.join(shard.file_name().unwrap()), &m, &out)?;
+        }
+        println!("{data}: {} shards -> {}", shards.len(), dst.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,123 @@
+//! `tiny-dino-head`: tiny-dino's tokens pooled to 2 x 2 cells, concatenated
+//! and projected by a learned cost head `W` (`crate::cost_head`, trained by
+//! `examples/cost_head.rs` so that `1 - cos(W x, W goal)` follows the
+//! distance between the poses two frames were taken at). One token of
+//! `W`'s output width per frame: a predictor on these features predicts
+//! only what the goal cost reads (docs/table1.md "A predictor in the cost
+//! head's space"). Not the paper's encoder; the ViT under it is frozen and
+//! the head is trained on recorded frames with their poses as labels
+//! (odometry on a real robot), never an input.
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Tensor};
+
+use super::{pool_grid, Encoder, EncoderError, Features, ImageBatch};
+use crate::cost_head::CostHead;
+
+/// The cells the head reads.
+pub const HEAD_CELLS: (usize, usize) = (2, 2);
+
+/// Where the head is looked for when no file is given:
+/// `$WMNAV_TINY_DINO_HEAD`, then `models/tiny-dino-head/head.safetensors`
+/// under the working directory, then under the repository this was built from.
+pub fn tiny_dino_head_path() -> PathBuf {
+    if let Some(p) = std::env::var_os("WMNAV_TINY_DINO_HEAD") {
+        return PathBuf::from(p);
+    }
+    let rel = PathBuf::from("models/tiny-dino-head/head.safetensors");
+    if rel.exists() {
+        return rel;
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&rel);
+    if built.exists() {
+        built
+    } else {
+        rel
+    }
+}
+
+/// A frozen encoder followed by a cost head.
+pub struct HeadEncoder {
+    base: Box<dyn Encoder>,
+    head: CostHead,
+    fingerprint: String,
+}
+
+impl HeadEncoder {
+    /// The encoder name, as stored with caches and models.
+    pub const NAME: &'static str = "tiny-dino-head";
+
+    /// `base` (tiny-dino) under the head in `file`.
+    pub fn new(base: Box<dyn Encoder>, file: &Path) -> Result<Self, EncoderError> {
+        let cells = HEAD_CELLS.0 * HEAD_CELLS.1;
+        let head = CostHead::load(file, cells, base.dim()).map_err(|e| EncoderError::Layout {
+            file: file.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let bytes = std::fs::read(file).map_err(|e| EncoderError::Layout {
+            file: file.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let fingerprint = head_fingerprint(&base.fingerprint(), &bytes);
+        Ok(HeadEncoder {
+            base,
+            head,
+            fingerprint,
+        })
+    }
+
+    /// One frame's feature: `W` of its `[N * D]` tokens rounded to the
+    /// cache's precision (f16, as a cached tiny-dino frame is) and pooled
+    /// to [`HEAD_CELLS`]. The same function makes a cache from a tiny-dino
+    /// cache (`examples/head_cache.rs`) and encodes a fresh view.
+    pub fn project_frame(
+        head: &CostHead,
+        tokens: &[f32],
+        grid: (usize, usize),
+        d: usize,
+    ) -> Vec<f32> {
+        let rounded: Vec<f32> = tokens
+            .iter()
+            .map(|&v| half::f16::from_f32(v).to_f32())
+            .collect();
+        head.project(&pool_grid(&rounded, grid, d, HEAD_CELLS))
+    }
+}
+
+/// The fingerprint of a head over a base encoder: the base's, `+head-`,
+/// and a 64-bit FNV-1a of the head file's bytes.
+pub fn head_fingerprint(base: &str, head_file_bytes: &[u8]) -> String {
+    let h = head_file_bytes
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+    format!("{base}+head-{h:016x}")
+}
+
+impl Encoder for HeadEncoder {
+    fn name(&self) -> String {
+        Self::NAME.into()
+    }
+    fn dim(&self) -> usize {
+        self.head.output_width()
+    }
+    fn fingerprint(&self) -> String {
+        self.fingerprint.clone()
+    }
+    fn encode(&self, batch: &ImageBatch<'_>) -> Result<Features, EncoderError> {
+        let f = self.base.encode(batch)?;
+        let (b, n, d) = f.tokens.dims3()?;
+        let v: Vec<f32> = f.tokens.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
+        let out = self.head.output_width();
+        let mut y = Vec::with_capacity(b * out);
+        for frame in v.chunks(n * d) {
+            y.extend(Self::project_frame(&self.head, frame, f.grid, d));
+        }
+        Ok(Features {
+            tokens: Tensor::from_vec(y, (b, 1, out), f.tokens.device())?,
+            grid: (1, 1),
+        })
+    }
+}

@@ -1,0 +1,132 @@
+//! The `tiny-dino-head` encoder: tiny-dino's tokens under the shipped cost
+//! head, one token per frame, the same numbers a cache made from a
+//! tiny-dino cache holds (`HeadEncoder::project_frame`), and a clear error
+//! when the head is missing.
+
+use candle_core::Device;
+use wmnav_planner::cost_head::CostHead;
+use wmnav_planner::encoder::{load_encoder, EncoderError, HeadEncoder, ImageBatch, HEAD_CELLS};
+
+fn images(n: usize, (w, h): (u32, u32)) -> Vec<u8> {
+    let mut s = 0x9e37_79b9_u32;
+    (0..n * (w * h * 3) as usize)
+        .map(|i| {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            // Smooth-ish images: a gradient plus noise.
+            ((i % 97) as u32 + (s >> 28)) as u8
+        })
+        .collect()
+}
+
+#[test]
+fn the_head_encoder_is_the_projection_of_tiny_dinos_tokens() {
+    let dev = Device::Cpu;
+    let enc = load_encoder("tiny-dino-head", None, &dev).expect("the shipped head");
+    let base = load_encoder("tiny-dino", None, &dev).unwrap();
+    let (w, h) = (96, 72);
+    let data = images(3, (w, h));
+    let batch = ImageBatch {
+        width: w,
+        height: h,
+        data: &data,
+    };
+    let f = enc.encode(&batch).unwrap();
+    assert_eq!(f.grid, (1, 1));
+    assert_eq!(f.tokens.dims3().unwrap(), (3, 1, enc.dim()));
+    assert!(enc
+        .fingerprint()
+        .starts_with(&format!("{}+head-", base.fingerprint())));
+
+    let head = CostHead::load(
+        &wmnav_planner::encoder::tiny_dino_head_path(),
+        HEAD_CELLS.0 * HEAD_CELLS.1,
+        base.dim(),
+    )
+    .unwrap();
+    let b = base.encode(&batch).unwrap();
+    let (_, n, d) = b.tokens.dims3().unwrap();
+    let tokens: Vec<f32> = b.tokens.flatten_all().unwrap().to_vec1().unwrap();
+    let got: Vec<f32> = f.tokens.flatten_all().unwrap().to_vec1().unwrap();
+    for (i, frame) in tokens.chunks(n * d).enumerate() {
+        let want = HeadEncoder::project_frame(&head, frame, b.grid, d);
+        assert_eq!(
+            &got[i * want.len()..(i + 1) * want.len()],
+            &want[..],
+            "frame {i}"
+        );
+    }
+    // Different images, different features.
+    assert_ne!(got[..enc.dim()], got[enc.dim()..2 * enc.dim()]);
+}
+
+#[test]
+fn another_head_gives_other_features_and_another_fingerprint() {
+    let dev = Device::Cpu;
+    let shipped = load_encoder("tiny-dino-head", None, &dev).unwrap();
+    let dir = std::env::temp_dir().join(format!("wmnav-head-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("mean.safetensors");
+    CostHead::mean_pool(4, 128).save(&file).unwrap();
+    let mean = load_encoder("tiny-dino-head", Some(&file), &dev).unwrap();
+    assert_ne!(mean.fingerprint(), shipped.fingerprint());
+    let data = images(1, (64, 48));
+    let batch = ImageBatch {
+        width: 64,
+        height: 48,
+        data: &data,
+    };
+    let a: Vec<f32> = shipped
+        .encode(&batch)
+        .unwrap()
+        .tokens
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    let m: Vec<f32> = mean
+        .encode(&batch)
+        .unwrap()
+        .tokens
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    let diff: f32 = a.iter().zip(&m).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+    assert!(diff > 1e-3, "mean |difference| {diff}");
+    // The mean-pool head is the mean of the four cells: the frame's mean token.
+    let base = load_encoder("tiny-dino", None, &dev).unwrap();
+    let t: Vec<f32> = base
+        .encode(&batch)
+        .unwrap()
+        .tokens
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    let n = t.len() / 128;
+    let mean_token: Vec<f32> = (0..128)
+        .map(|k| (0..n).map(|i| t[i * 128 + k]).sum::<f32>() / n as f32)
+        .collect();
+    let err = m
+        .iter()
+        .zip(&mean_token)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
+    assert!(err < 1e-2, "max error {err} against the mean token");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_missing_head_names_the_file_and_the_fix() {
+    let missing = std::path::Path::new("/nonexistent/head.safetensors");
+    let err = match load_encoder("tiny-dino-head", Some(missing), &Device::Cpu) {
+        Err(e) => e,
+        Ok(_) => panic!("loaded a missing head"),
+    };
+    assert!(matches!(err, EncoderError::MissingHead(_)), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("/nonexistent/head.safetensors") && msg.contains("cost_head"),
+        "{msg}"
+    );
+}
