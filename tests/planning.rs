@@ -217,6 +217,41 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
 }
 
 #[test]
+fn the_shipped_head_model_plans_on_a_rendered_frame_through_its_encoder() {
+    // models/head reads one token of the tiny-dino-head encoder (tiny-dino
+    // under models/tiny-dino-head's cost head); the agent builds that
+    // encoder from the model's trainer.json and checks its fingerprint.
+    let dir = repo("models/head");
+    let mut agent = WmAgent::new(WmConfig {
+        stop: false,
+        cem: CemConfig {
+            samples: 32,
+            iterations: 2,
+            ..CemConfig::default()
+        },
+        ..WmConfig::new(dir)
+    })
+    .unwrap();
+    let (frame, goal) = office_first_episode(&mut agent);
+    let d = agent.act(&Observation {
+        step: 0,
+        frame: &frame,
+        goal: &goal,
+        state: None,
+        odometry: None,
+    });
+    let Decision::Plan(plan) = d else {
+        panic!("expected a plan, got {d:?}")
+    };
+    assert_eq!(plan.len(), 6);
+    let cost = agent.last_plan().unwrap().cost;
+    assert!(
+        cost.is_finite() && (0.0..=2.0).contains(&cost),
+        "cost {cost}"
+    );
+}
+
+#[test]
 fn execute_steps_carries_out_a_plan_before_planning_again() {
     let config = |execute_steps| WmConfig {
         cem: CemConfig {
