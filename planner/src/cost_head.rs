@@ -115,7 +115,7 @@ impl CostHead {
     }
 
     /// `W x` of one frame's tokens `[N * D]` (the `tiny-dino-head`
-    /// encoder's features, `crate::encoder::HeadEncoder`).
+    /// encoder's features, `encoder::HeadEncoder`).
     pub fn project(&self, x: &[f32]) -> Vec<f32> {
         assert_eq!(x.len(), self.inp, "a frame of the head's width");
         self.w
