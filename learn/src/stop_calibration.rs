@@ -53,6 +53,10 @@ pub struct StopCalibration {
     /// STOP when the current frame's cost to the goal is below this; None:
     /// no threshold reached the precision, never stop.
     pub threshold: Option<f64>,
+    /// The precision the threshold was chosen to keep (`--precision`;
+    /// [`STOP_PRECISION`] unless asked otherwise).
+    #[serde(default = "default_target")]
+    pub target_precision: f64,
     /// Positives among the pairs below the threshold.
     pub precision: f64,
     /// Share of the positive pairs below the threshold.
@@ -78,12 +82,18 @@ pub struct StopCalibration {
     pub model_step: usize,
 }
 
-/// Calibrates the STOP threshold on `split` (module docs).
+fn default_target() -> f64 {
+    STOP_PRECISION
+}
+
+/// Calibrates the STOP threshold on `split` (module docs): the largest
+/// cost whose pairs below it are at least `target` positive.
 pub fn calibrate(
     split: &PooledSplit,
     success_distance: f64,
     success_heading_deg: f64,
     seed: u64,
+    target: f64,
 ) -> candle_core::Result<StopCalibration> {
     let mut pairs: Vec<(usize, usize, usize)> = Vec::new();
     for (ti, t) in split.trajectories.iter().enumerate() {
@@ -126,10 +136,11 @@ pub fn calibrate(
         &Tensor::from_vec(b, shape, &Device::Cpu)?,
     )?;
     let positives = positive.iter().filter(|p| **p).count();
-    let (threshold, precision, recall) = pick_threshold(&costs, &positive, positives);
+    let (threshold, precision, recall) = pick_threshold(&costs, &positive, positives, target);
     Ok(StopCalibration {
         format: STOP_FORMAT.to_string(),
         threshold,
+        target_precision: target,
         precision,
         recall,
         pairs: pairs.len(),
@@ -154,9 +165,14 @@ pub fn frame_goal_costs(frames: &Tensor, goals: &Tensor) -> candle_core::Result<
         .collect())
 }
 
-/// The largest threshold keeping [`STOP_PRECISION`] with at least
+/// The largest threshold keeping precision `target` with at least
 /// [`MIN_BELOW`] pairs below it, with its precision and recall.
-fn pick_threshold(costs: &[f64], positive: &[bool], positives: usize) -> (Option<f64>, f64, f64) {
+fn pick_threshold(
+    costs: &[f64],
+    positive: &[bool],
+    positives: usize,
+    target: f64,
+) -> (Option<f64>, f64, f64) {
     let mut order: Vec<usize> = (0..costs.len()).collect();
     order.sort_by(|&x, &y| costs[x].total_cmp(&costs[y]));
     let mut best = None;
@@ -167,7 +183,7 @@ fn pick_threshold(costs: &[f64], positive: &[bool], positives: usize) -> (Option
         let next = order.get(rank + 1).map(|&n| costs[n]);
         // A threshold can only sit between two distinct costs.
         if below >= MIN_BELOW
-            && hits as f64 >= STOP_PRECISION * below as f64
+            && hits as f64 >= target * below as f64
             && next.is_none_or(|n| n > costs[i])
         {
             let t = next.map_or(costs[i], |n| 0.5 * (costs[i] + n));
@@ -185,12 +201,14 @@ fn pick_threshold(costs: &[f64], positive: &[bool], positives: usize) -> (Option
 }
 
 /// Calibrates the model in `model` on `data`'s `split` with the task's
-/// default success test and writes `stop.json` next to its weights.
+/// default success test at precision `target` and writes `stop.json` next
+/// to its weights.
 pub fn calibrate_model(
     model: &Path,
     data: &Path,
     split: crate::dataset::Split,
     seed: u64,
+    target: f64,
 ) -> anyhow::Result<StopCalibration> {
     let wm = wmnav_planner::WorldModel::load(model, &Device::Cpu)?;
     let ds = crate::dataset::Dataset::open(data)?;
@@ -214,6 +232,7 @@ pub fn calibrate_model(
         task.success_distance,
         task.success_heading_deg,
         seed,
+        target,
     )?;
     c.data = data.display().to_string();
     c.split = split.as_str().to_string();
@@ -284,7 +303,7 @@ mod tests {
         let costs: Vec<f64> = (0..100).map(|i| i as f64).collect();
         let positive: Vec<bool> = (0..100).map(|i| i < 30 || i % 5 == 0).collect();
         let n = positive.iter().filter(|p| **p).count();
-        let (t, p, r) = pick_threshold(&costs, &positive, n);
+        let (t, p, r) = pick_threshold(&costs, &positive, n, STOP_PRECISION);
         let t = t.expect("a threshold");
         let below: Vec<usize> = (0..100).filter(|&i| costs[i] < t).collect();
         let hits = below.iter().filter(|&&i| positive[i]).count();
@@ -298,6 +317,10 @@ mod tests {
         );
         // A cost that does not separate the classes gets no threshold.
         let mixed: Vec<bool> = (0..100).map(|i| i % 2 == 0).collect();
-        assert_eq!(pick_threshold(&costs, &mixed, 50).0, None);
+        assert_eq!(pick_threshold(&costs, &mixed, 50, STOP_PRECISION).0, None);
+        // A stricter precision gives a lower threshold that keeps it.
+        let (strict, sp, sr) = pick_threshold(&costs, &positive, n, 0.99);
+        let strict = strict.expect("a stricter threshold");
+        assert!(strict < t && sp >= 0.99 && sr <= r, "{strict} {sp} {sr} against {t} {r}");
     }
 }

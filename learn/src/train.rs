@@ -476,7 +476,13 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     bar.finish_and_clear();
     // A finished model gets its STOP threshold from the validation scenes.
     if trainer.done() && val_batch.is_some() {
-        crate::stop_calibration::calibrate_model(&opts.out, &opts.data, Split::Val, opts.seed)?;
+        crate::stop_calibration::calibrate_model(
+            &opts.out,
+            &opts.data,
+            Split::Val,
+            opts.seed,
+            crate::stop_calibration::STOP_PRECISION,
+        )?;
     }
     Ok(done)
 }

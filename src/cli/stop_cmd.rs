@@ -21,10 +21,21 @@ pub struct StopArgs {
     /// Seed of the pair draw.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Precision the threshold keeps on the calibration pairs (a wrong STOP
+    /// fails the episode); higher stops later and less often.
+    #[arg(long, default_value_t = STOP_PRECISION)]
+    precision: f64,
 }
 
 pub fn run(a: StopArgs) -> anyhow::Result<ExitCode> {
-    let c = calibrate_model(&a.model, &a.data, a.split, a.seed)?;
+    if !(a.precision > 0.0 && a.precision <= 1.0) {
+        return Err(super::InputError(format!(
+            "--precision {}: use a share in (0, 1] (default {STOP_PRECISION})",
+            a.precision
+        ))
+        .into());
+    }
+    let c = calibrate_model(&a.model, &a.data, a.split, a.seed, a.precision)?;
     match c.threshold {
         Some(t) => println!(
             "wrote {}: STOP below cost {t:.4} (precision {:.3} on {} {} pairs, recall {:.3}; {} positive)",
@@ -36,8 +47,9 @@ pub fn run(a: StopArgs) -> anyhow::Result<ExitCode> {
             c.positives
         ),
         None => println!(
-            "wrote {}: no cost threshold keeps precision {STOP_PRECISION} on {} {} pairs ({} positive); the agent will not STOP",
+            "wrote {}: no cost threshold keeps precision {} on {} {} pairs ({} positive); the agent will not STOP",
             stop_path(&a.model).display(),
+            a.precision,
             c.pairs,
             c.split,
             c.positives
