@@ -321,6 +321,9 @@ mod tests {
         // A stricter precision gives a lower threshold that keeps it.
         let (strict, sp, sr) = pick_threshold(&costs, &positive, n, 0.99);
         let strict = strict.expect("a stricter threshold");
-        assert!(strict < t && sp >= 0.99 && sr <= r, "{strict} {sp} {sr} against {t} {r}");
+        assert!(
+            strict < t && sp >= 0.99 && sr <= r,
+            "{strict} {sp} {sr} against {t} {r}"
+        );
     }
 }
