@@ -129,4 +129,20 @@ fn a_missing_head_names_the_file_and_the_fix() {
         msg.contains("/nonexistent/head.safetensors") && msg.contains("cost_head"),
         "{msg}"
     );
+    // A file that is not a head of tiny-dino's width is refused by name.
+    let dir = std::env::temp_dir().join(format!("wmnav-bad-head-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let narrow = dir.join("narrow.safetensors");
+    CostHead::mean_pool(4, 16).save(&narrow).unwrap();
+    let err = match load_encoder("tiny-dino-head", Some(&narrow), &Device::Cpu) {
+        Err(e) => e,
+        Ok(_) => panic!("loaded a head of the wrong width"),
+    };
+    assert!(matches!(err, EncoderError::Head { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("narrow.safetensors") && msg.contains("64 values"),
+        "{msg}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

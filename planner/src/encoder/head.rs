@@ -51,11 +51,11 @@ impl HeadEncoder {
     /// `base` (tiny-dino) under the head in `file`.
     pub fn new(base: Box<dyn Encoder>, file: &Path) -> Result<Self, EncoderError> {
         let cells = HEAD_CELLS.0 * HEAD_CELLS.1;
-        let head = CostHead::load(file, cells, base.dim()).map_err(|e| EncoderError::Layout {
+        let head = CostHead::load(file, cells, base.dim()).map_err(|e| EncoderError::Head {
             file: file.to_path_buf(),
             message: e.to_string(),
         })?;
-        let bytes = std::fs::read(file).map_err(|e| EncoderError::Layout {
+        let bytes = std::fs::read(file).map_err(|e| EncoderError::Head {
             file: file.to_path_buf(),
             message: e.to_string(),
         })?;

@@ -88,6 +88,14 @@ pub enum EncoderError {
         .0.display()
     )]
     MissingHead(PathBuf),
+    /// The tiny-dino-head head file does not load or does not fit tiny-dino.
+    #[error("{}: cannot use it as tiny-dino-head's cost head: {message}", file.display())]
+    Head {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The reach-vit weights file is missing.
     #[error(
         "reach-vit weights not found at {}: the repository ships them as models/reach-vit/weights.safetensors \
