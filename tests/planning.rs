@@ -178,18 +178,10 @@ fn office_first_episode(
     (frame, goal)
 }
 
-#[test]
-fn the_shipped_default_model_plans_on_a_rendered_frame() {
-    let dir = repo("models/default");
-    assert!(
-        dir.join("trainer.json").exists() && dir.join("weights.safetensors").exists(),
-        "models/default must ship trainer.json and weights.safetensors"
-    );
-    let mut agent = WmAgent::new(WmConfig {
-        stop: false,
-        ..WmConfig::new(dir)
-    })
-    .unwrap();
+/// Plans one step of the office's first episode with `config`; checks a
+/// six-action plan with a finite cost in [0, 2] inside the prior's box.
+fn plans_on_a_rendered_frame(config: WmConfig) {
+    let mut agent = WmAgent::new(config).unwrap();
     let (frame, goal) = office_first_episode(&mut agent);
     let d = agent.act(&Observation {
         step: 0,
@@ -217,38 +209,32 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
 }
 
 #[test]
+fn the_shipped_default_model_plans_on_a_rendered_frame() {
+    let dir = repo("models/default");
+    assert!(
+        dir.join("trainer.json").exists() && dir.join("weights.safetensors").exists(),
+        "models/default must ship trainer.json and weights.safetensors"
+    );
+    plans_on_a_rendered_frame(WmConfig {
+        stop: false,
+        ..WmConfig::new(dir)
+    });
+}
+
+#[test]
 fn the_shipped_head_model_plans_on_a_rendered_frame_through_its_encoder() {
     // models/head reads one token of the tiny-dino-head encoder (tiny-dino
     // under models/tiny-dino-head's cost head); the agent builds that
     // encoder from the model's trainer.json and checks its fingerprint.
-    let dir = repo("models/head");
-    let mut agent = WmAgent::new(WmConfig {
+    plans_on_a_rendered_frame(WmConfig {
         stop: false,
         cem: CemConfig {
             samples: 32,
             iterations: 2,
             ..CemConfig::default()
         },
-        ..WmConfig::new(dir)
-    })
-    .unwrap();
-    let (frame, goal) = office_first_episode(&mut agent);
-    let d = agent.act(&Observation {
-        step: 0,
-        frame: &frame,
-        goal: &goal,
-        state: None,
-        odometry: None,
+        ..WmConfig::new(repo("models/head"))
     });
-    let Decision::Plan(plan) = d else {
-        panic!("expected a plan, got {d:?}")
-    };
-    assert_eq!(plan.len(), 6);
-    let cost = agent.last_plan().unwrap().cost;
-    assert!(
-        cost.is_finite() && (0.0..=2.0).contains(&cost),
-        "cost {cost}"
-    );
 }
 
 #[test]

@@ -18,6 +18,12 @@ fn images(n: usize, (w, h): (u32, u32)) -> Vec<u8> {
         .collect()
 }
 
+/// An encoder's features of `batch`, flattened.
+fn features(enc: &dyn wmnav_planner::encoder::Encoder, batch: &ImageBatch<'_>) -> Vec<f32> {
+    let t = enc.encode(batch).unwrap().tokens;
+    t.flatten_all().unwrap().to_vec1().unwrap()
+}
+
 #[test]
 fn the_head_encoder_is_the_projection_of_tiny_dinos_tokens() {
     let dev = Device::Cpu;
@@ -75,34 +81,13 @@ fn another_head_gives_other_features_and_another_fingerprint() {
         height: 48,
         data: &data,
     };
-    let a: Vec<f32> = shipped
-        .encode(&batch)
-        .unwrap()
-        .tokens
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap();
-    let m: Vec<f32> = mean
-        .encode(&batch)
-        .unwrap()
-        .tokens
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap();
+    let a: Vec<f32> = features(&*shipped, &batch);
+    let m: Vec<f32> = features(&*mean, &batch);
     let diff: f32 = a.iter().zip(&m).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
     assert!(diff > 1e-3, "mean |difference| {diff}");
     // The mean-pool head is the mean of the four cells: the frame's mean token.
     let base = load_encoder("tiny-dino", None, &dev).unwrap();
-    let t: Vec<f32> = base
-        .encode(&batch)
-        .unwrap()
-        .tokens
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap();
+    let t: Vec<f32> = features(&*base, &batch);
     let n = t.len() / 128;
     let mean_token: Vec<f32> = (0..128)
         .map(|k| (0..n).map(|i| t[i * 128 + k]).sum::<f32>() / n as f32)

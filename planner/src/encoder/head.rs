@@ -88,12 +88,7 @@ impl HeadEncoder {
 /// The fingerprint of a head over a base encoder: the base's, `+head-`,
 /// and a 64-bit FNV-1a of the head file's bytes.
 pub fn head_fingerprint(base: &str, head_file_bytes: &[u8]) -> String {
-    let h = head_file_bytes
-        .iter()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-        });
-    format!("{base}+head-{h:016x}")
+    format!("{base}+head-{}", super::fingerprint_bytes(head_file_bytes))
 }
 
 impl Encoder for HeadEncoder {

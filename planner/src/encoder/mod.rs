@@ -143,19 +143,28 @@ pub trait Encoder: Send + Sync {
     fn encode(&self, batch: &ImageBatch<'_>) -> Result<Features, EncoderError>;
 }
 
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// 64-bit FNV-1a of `bytes` continued from state `h` (start at the offset basis).
+fn fnv1a(h: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// 64-bit FNV-1a of a byte string, in hex (the weights files' fingerprints).
+pub fn fingerprint_bytes(bytes: &[u8]) -> String {
+    format!("{:016x}", fnv1a(FNV_OFFSET, bytes))
+}
+
 /// A 64-bit FNV-1a hash of named tensors (sorted by name, f32 bits), in hex.
 pub fn fingerprint_tensors(
     w: &std::collections::HashMap<String, Tensor>,
 ) -> candle_core::Result<String> {
     let mut names: Vec<&String> = w.keys().collect();
     names.sort();
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for b in bytes {
-            h ^= *b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    };
+    let mut h = FNV_OFFSET;
+    let mut eat = |bytes: &[u8]| h = fnv1a(h, bytes);
     for n in names {
         eat(n.as_bytes());
         let v: Vec<f32> = w[n]
