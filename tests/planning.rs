@@ -137,6 +137,43 @@ fn demo_runs_end_to_end_with_a_tiny_model() {
     );
 }
 
+#[test]
+fn a_models_planner_file_sets_what_the_agent_plans_with_and_a_bad_one_is_refused() {
+    let model = tiny_model("planner-file-model");
+    std::fs::write(
+        model.join("planner.toml"),
+        "format = \"wmnav-planner/1\"\n[settings]\ngoal_cost = \"mean\"\ncem = { samples = 8, iterations = 1 }\n",
+    )
+    .unwrap();
+    let out = temp("planner-file-out");
+    let run = |out: &Path| {
+        wmnav(&[
+            "demo",
+            "--model",
+            model.to_str().unwrap(),
+            "--suite",
+            "tests/data/demo_suite.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = run(&out);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let settings = &manifest["agent"]["settings"];
+    assert_eq!(settings["goal_cost"], "mean", "{manifest}");
+    assert_eq!(settings["cem"]["samples"], 8, "{manifest}");
+    // A file the agent cannot use stops the run before any episode, naming it.
+    std::fs::write(model.join("planner.toml"), "[settings]\nstop = false\n").unwrap();
+    let bad = temp("planner-file-bad");
+    let o = run(&bad);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("planner.toml") && e.contains("format"), "{e}");
+    assert!(!bad.join("results.jsonl").exists());
+}
+
 fn walk(d: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(d).unwrap() {
@@ -289,7 +326,7 @@ fn a_cost_head_that_does_not_fit_is_refused_by_name() {
     let config = |cost_head: PathBuf| WmConfig {
         stop: false,
         cost_head: Some(cost_head),
-        ..WmConfig::new(repo("models/default"))
+        ..WmConfig::new(repo("models/td-mcr"))
     };
     let missing = temp("no-such-head").join("head.safetensors");
     let err = WmAgent::new(config(missing.clone()))
@@ -299,7 +336,7 @@ fn a_cost_head_that_does_not_fit_is_refused_by_name() {
         err.to_string().contains(&missing.display().to_string()),
         "{err}"
     );
-    // models/default reads 2 x 2 cells of 128: a head of 100 inputs does not fit.
+    // models/td-mcr reads 2 x 2 cells of 128: a head of 100 inputs does not fit.
     let dir = temp("narrow-head");
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("head.safetensors");

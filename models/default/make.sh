@@ -1,20 +1,41 @@
 #!/usr/bin/env bash
-# Rebuilds models/default from nothing: record the default dataset and an
-# extra training dataset of other scenes (seed 1), encode both with
-# tiny-dino (models/tiny-dino), train the cpu-preset Base run and the MCR
-# phase from it, seed 0. About 30 minutes on 2 CPU cores. Run from the
-# repository root. Figures: models/default/README.md, docs/training.md.
+# Rebuilds models/default from nothing: record the default dataset, an extra
+# dataset of other generated scenes (seed 1) and one of the six library
+# scenes (seed 5; its split holds office and campus out), encode all three
+# with tiny-dino-head (tiny-dino, models/tiny-dino, under the cost head of
+# models/tiny-dino-head), train the cpu-preset Base recipe at twice the cpu
+# schedule (6,004 steps), seed 0, one token per frame; write the planner
+# settings it was measured with and calibrate its STOP. About 35 minutes on
+# 2 CPU cores. Run from the repository root. Figures:
+# models/default/README.md, docs/table1.md "The library's look in the head's space".
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
 $WMNAV record --out data/default
 $WMNAV record --seed 1 --scenes 40 --out data/extra
-$WMNAV encode --encoder tiny-dino --data data/default
-$WMNAV encode --encoder tiny-dino --data data/extra
-T="$WMNAV train --preset cpu --data data/default --extra-data data/extra --encoder tiny-dino --grid 2x2 --seed 0"
-$T --recipe base --out runs/td-base
-$T --recipe mcr --from runs/td-base --out runs/td-mcr
+L=$(for f in scenes/library/*.toml; do echo --scene-file $f; done)
+$WMNAV record $L --trajectories 100 --seed 5 --out data/library
+for d in data/default data/extra data/library; do
+  $WMNAV encode --encoder tiny-dino-head --data $d
+done
+$WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/library \
+  --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 2 --out runs/tdh-lib-s2
 mkdir -p models/default
-cp runs/td-mcr/checkpoint/weights.safetensors runs/td-mcr/checkpoint/trainer.json models/default/
+cp runs/tdh-lib-s2/checkpoint/weights.safetensors runs/tdh-lib-s2/checkpoint/trainer.json models/default/
+cat > models/default/planner.toml <<'TOML'
+# The planner settings models/default was measured with (docs/evaluation.md
+# "A model's planner settings"; models/default/README.md says why): no STOP
+# (its calibrated STOP ends library episodes early), the goal cost averaged
+# over the horizon's six predictions instead of the last one's alone, and
+# every CEM search started from the prior instead of the last plan. The rest
+# is the paper's CEM (128 samples x 6 iterations, 4 elites, horizon 6;
+# docs/planning.md). `--set` or a suite's [agent.settings] override these.
+format = "wmnav-planner/1"
+
+[settings]
+stop = false
+goal_cost = "mean"
+cem = { warm_start = false }
+TOML
 $WMNAV calibrate-stop --model models/default --data data/default
 sha256sum models/default/weights.safetensors

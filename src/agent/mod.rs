@@ -7,6 +7,7 @@
 
 mod cem_dynamics;
 mod cem_render;
+mod model_settings;
 mod oracle;
 mod random;
 mod registry;
@@ -14,6 +15,9 @@ mod wm;
 
 pub use cem_dynamics::{CemDynamicsAgent, CemDynamicsConfig};
 pub use cem_render::{pooled_unit_features, CemRenderAgent, CemRenderConfig, CemRenderError};
+pub use model_settings::{
+    model_planner_settings, with_model_settings, PlannerFileError, PLANNER_FILE, PLANNER_FORMAT,
+};
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
 pub use registry::{check_agent, make_agent, AgentSpec, SettingSyntax, UnknownAgent, AGENT_NAMES};

@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::model_settings::with_model_settings;
 use super::{
     Agent, CemDynamicsAgent, CemDynamicsConfig, CemRenderAgent, CemRenderConfig, OracleAgent,
     OracleConfig, RandomAgent, RandomConfig, WmAgent, WmConfig,
@@ -96,6 +97,9 @@ pub enum UnknownAgent {
     /// The world-model agent's model cannot be loaded.
     #[error("agent \"wm\": {0}")]
     Model(#[from] Box<super::WmAgentError>),
+    /// The model's planner.toml cannot be used.
+    #[error("agent \"wm\": {0}")]
+    PlannerFile(#[from] super::model_settings::PlannerFileError),
     /// Bad settings.
     #[error("agent {agent:?}: invalid settings: {message}")]
     Settings {
@@ -136,8 +140,10 @@ fn cem_problem(spec: &AgentSpec, cem: &wmnav_planner::CemConfig) -> Result<(), U
 }
 
 /// Checks a spec's name and settings (types, ranges, finiteness) without
-/// building the agent: no model is loaded. `make_agent` checks the same.
+/// building the agent: no model is loaded (its `planner.toml` is read,
+/// [`with_model_settings`]). `make_agent` checks the same.
 pub fn check_agent(spec: &AgentSpec) -> Result<(), UnknownAgent> {
+    let spec = &with_model_settings(spec)?;
     match spec.name.as_str() {
         "oracle" => settings::<OracleConfig>(spec)?
             .validate()
@@ -194,9 +200,11 @@ fn image_encoders() -> Vec<&'static str> {
         .collect()
 }
 
-/// Builds the agent a spec names (after [`check_agent`]).
+/// Builds the agent a spec names (after [`check_agent`]), the `wm` agent
+/// with its model's planner settings under the spec's ([`with_model_settings`]).
 pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
     check_agent(spec)?;
+    let spec = &with_model_settings(spec)?;
     match spec.name.as_str() {
         "oracle" => Ok(Box::new(OracleAgent::new(settings::<OracleConfig>(spec)?))),
         "random" => Ok(Box::new(RandomAgent::new(settings::<RandomConfig>(spec)?))),

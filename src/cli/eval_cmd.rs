@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use wmnav::agent::{make_agent, AgentSpec};
+use wmnav::agent::{make_agent, with_model_settings, AgentSpec};
 use wmnav::episode::{run_episode, EpisodeSettings};
 use wmnav::eval::regress::{compare, read_baseline, table, write_baseline};
 use wmnav::eval::{evaluate, merge::merge, write_episode_folder, EvalOptions, MAP_PPM};
@@ -155,13 +155,15 @@ fn agent_spec(suite: &Suite, name: Option<&str>, model: Option<&std::path::Path>
     with_model(spec, model)
 }
 
-/// `--set KEY=VALUE` for each of `set`, then validated by the agent.
+/// `--set KEY=VALUE` for each of `set`, over the model's planner settings
+/// (its `planner.toml`, so run.json records what the agent plans with),
+/// then validated by the agent.
 pub fn with_settings(mut spec: AgentSpec, set: &[String]) -> Result<AgentSpec, InputError> {
     for kv in set {
         spec.set(kv)
             .map_err(|e| InputError(format!("--set {kv:?}: {e}")))?;
     }
-    Ok(spec)
+    with_model_settings(&spec).map_err(|e| InputError(e.to_string()))
 }
 
 /// `--model` sets the `model` setting of the agent.
@@ -261,7 +263,7 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
     }
     let suite = Suite::load(&a.suite)?;
     check_counts(a.jobs, a.batch)?;
-    let agent = with_model(AgentSpec::named("wm"), Some(&a.model));
+    let agent = with_settings(with_model(AgentSpec::named("wm"), Some(&a.model)), &[])?;
     println!(
         "demo: world model {} on {} episodes of suite {} ({} workers)",
         a.model.display(),
