@@ -140,8 +140,10 @@ fn demo_runs_end_to_end_with_a_tiny_model() {
 #[test]
 fn a_models_planner_file_sets_what_the_agent_plans_with_and_a_bad_one_is_refused() {
     let model = tiny_model("planner-file-model");
+    // Beside the weights and stop.json: a run keeps them in checkpoint/.
+    let planner_file = model.join("checkpoint").join("planner.toml");
     std::fs::write(
-        model.join("planner.toml"),
+        &planner_file,
         "format = \"wmnav-planner/1\"\n[settings]\ngoal_cost = \"mean\"\ncem = { samples = 8, iterations = 1 }\n",
     )
     .unwrap();
@@ -165,7 +167,7 @@ fn a_models_planner_file_sets_what_the_agent_plans_with_and_a_bad_one_is_refused
     assert_eq!(settings["goal_cost"], "mean", "{manifest}");
     assert_eq!(settings["cem"]["samples"], 8, "{manifest}");
     // A file the agent cannot use stops the run before any episode, naming it.
-    std::fs::write(model.join("planner.toml"), "[settings]\nstop = false\n").unwrap();
+    std::fs::write(&planner_file, "[settings]\nstop = false\n").unwrap();
     let bad = temp("planner-file-bad");
     let o = run(&bad);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));

@@ -34,17 +34,17 @@ pub struct PlannerFileError {
     pub fix: String,
 }
 
-/// The `[settings]` of `MODEL/planner.toml` (or of `MODEL/checkpoint/`, as
-/// a `wmnav train` run keeps its model), or None where there is none.
+/// The `[settings]` of the model's planner.toml, or None where there is
+/// none. The file sits beside the weights and `stop.json`: in the folder
+/// `latent_planner::model_dir` finds (a model folder, or a `wmnav train`
+/// run's checkpoint/).
 pub fn model_planner_settings(model: &Path) -> Result<Option<toml::Table>, PlannerFileError> {
-    let Some(path) = [
-        model.join(PLANNER_FILE),
-        model.join("checkpoint").join(PLANNER_FILE),
-    ]
-    .into_iter()
-    .find(|p| p.exists()) else {
+    let path = wmnav_planner::latent_planner::model_dir(model)
+        .unwrap_or_else(|| model.to_path_buf())
+        .join(PLANNER_FILE);
+    if !path.exists() {
         return Ok(None);
-    };
+    }
     let err = |message: String, fix: &str| PlannerFileError {
         path: path.clone(),
         message,

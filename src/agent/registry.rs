@@ -143,7 +143,11 @@ fn cem_problem(spec: &AgentSpec, cem: &wmnav_planner::CemConfig) -> Result<(), U
 /// building the agent: no model is loaded (its `planner.toml` is read,
 /// [`with_model_settings`]). `make_agent` checks the same.
 pub fn check_agent(spec: &AgentSpec) -> Result<(), UnknownAgent> {
-    let spec = &with_model_settings(spec)?;
+    check_resolved(&with_model_settings(spec)?)
+}
+
+/// [`check_agent`] of a spec that already holds its model's planner settings.
+fn check_resolved(spec: &AgentSpec) -> Result<(), UnknownAgent> {
     match spec.name.as_str() {
         "oracle" => settings::<OracleConfig>(spec)?
             .validate()
@@ -203,8 +207,8 @@ fn image_encoders() -> Vec<&'static str> {
 /// Builds the agent a spec names (after [`check_agent`]), the `wm` agent
 /// with its model's planner settings under the spec's ([`with_model_settings`]).
 pub fn make_agent(spec: &AgentSpec) -> Result<Box<dyn Agent>, UnknownAgent> {
-    check_agent(spec)?;
     let spec = &with_model_settings(spec)?;
+    check_resolved(spec)?;
     match spec.name.as_str() {
         "oracle" => Ok(Box::new(OracleAgent::new(settings::<OracleConfig>(spec)?))),
         "random" => Ok(Box::new(RandomAgent::new(settings::<RandomConfig>(spec)?))),
