@@ -41,6 +41,7 @@ pub mod episode;
 pub mod eval;
 pub mod executor;
 pub mod finishable;
+pub mod offline_render;
 pub mod record;
 pub mod report;
 pub mod scoring;

@@ -545,6 +545,68 @@ fn offline_eval_writes_metrics_and_plots() {
     );
 }
 
+/// `--render-reference`: CEM on the true dynamics with the rendered views'
+/// cost. Its render check (the recorded end pose rendered again, against the
+/// recorded goal frame) is near zero only if the scene, camera and pose
+/// conventions match the recording's; the row plans every window.
+#[test]
+fn the_render_reference_rerenders_the_recording_and_plans_every_window() {
+    let data = tiny_dataset("offline-render-data", 2, 20, false);
+    let out = temp("offline-render-out");
+    let o = wmnav(&[
+        "offline-eval",
+        "--render-reference",
+        "pixels",
+        "--data",
+        data.to_str().unwrap(),
+        "--windows",
+        "3",
+        "--samples",
+        "16",
+        "--iterations",
+        "2",
+        "--elites",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap();
+    let rows = r["models"].as_array().unwrap();
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    assert_eq!(rows[0]["name"], "cem-render pixels");
+    assert_eq!(rows[0]["kind"], "reference");
+    assert_eq!(rows[0]["privileged"], true);
+    assert_eq!(rows[0]["per_window"].as_array().unwrap().len(), 3);
+    assert!(rows[0]["errors"]["ade"].as_f64().unwrap() >= 0.0);
+    let note = r["notes"][0].as_str().expect("a render-check note");
+    let mean: f64 = note
+        .split("costs ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no figure in {note:?}"));
+    assert!(
+        (0.0..1e-3).contains(&mean),
+        "the re-rendered end pose should match the recorded goal frame: {note}"
+    );
+    // The pose features are no image encoder; an unknown one is named.
+    for (enc, says) in [("pose", "cem-dynamics"), ("no-such", "no-such")] {
+        let o = wmnav(&[
+            "offline-eval",
+            "--render-reference",
+            enc,
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            temp("offline-render-bad").to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+    }
+}
+
 #[test]
 fn wrong_models_and_missing_flags_are_clear_errors() {
     let o = wmnav(&[

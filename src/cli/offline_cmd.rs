@@ -4,7 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use wmnav::offline::{offline_eval, OfflineOptions};
+use wmnav::offline::reference::ReferencePlanner;
+use wmnav::offline::{offline_eval_with, OfflineOptions};
+use wmnav::offline_render::RenderReference;
 use wmnav::record::Split;
 use wmnav_planner::CemConfig;
 
@@ -28,7 +30,7 @@ pub struct WindowArgs {
 pub struct OfflineArgs {
     /// World model folder (a `wmnav train` run or models/default); repeat to
     /// compare models. May be left out with `--controls` (the controls alone).
-    #[arg(long = "model", required_unless_present = "controls")]
+    #[arg(long = "model", required_unless_present_any = ["controls", "render_references"])]
     models: Vec<PathBuf>,
     /// Dataset folder with the models' feature caches.
     #[arg(long)]
@@ -61,6 +63,14 @@ pub struct OfflineArgs {
     /// Which predictions the planning cost reads: the final one (the paper's) or the mean over the horizon.
     #[arg(long, value_enum, default_value = "final")]
     goal_cost: GoalCostArg,
+    /// Add the privileged `cem-render ENCODER` reference row (repeatable):
+    /// CEM on the true dynamics, each candidate's end view rendered in the
+    /// window's scene and encoded with ENCODER (pixels, random-vit,
+    /// tiny-dino, tiny-dino-head, reach-vit): what a perfect predictor
+    /// reaches with that encoder's cost. One render and encoder pass per
+    /// candidate (minutes for 128 windows).
+    #[arg(long = "render-reference", value_name = "ENCODER")]
+    render_references: Vec<String>,
 }
 
 pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
@@ -76,19 +86,38 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
     };
     cem.validate()
         .map_err(|e| InputError(format!("--samples / --iterations / --elites: {e}")))?;
-    let report = offline_eval(&OfflineOptions {
-        data: a.data,
-        split: a.split,
-        models: a.models,
-        windows: a.sample.windows,
-        stride: a.sample.stride,
-        seed: a.sample.seed,
-        cem,
-        goal_cost: a.goal_cost.into(),
-        plot: a.plot,
-        out: a.out.clone(),
-        controls: a.controls,
-    })?;
+    let mut renders = Vec::new();
+    for e in &a.render_references {
+        if e == "pose" {
+            return Err(InputError(
+                "--render-reference pose: pose features are not an image encoder; \
+                 --controls already adds its perfect-predictor row (cem-dynamics)"
+                    .into(),
+            )
+            .into());
+        }
+        renders.push(RenderReference::new(e).map_err(|e| InputError(format!("{e:#}")))?);
+    }
+    let mut references: Vec<Box<dyn ReferencePlanner>> = renders
+        .into_iter()
+        .map(|r| Box::new(r) as Box<dyn ReferencePlanner>)
+        .collect();
+    let report = offline_eval_with(
+        &OfflineOptions {
+            data: a.data,
+            split: a.split,
+            models: a.models,
+            windows: a.sample.windows,
+            stride: a.sample.stride,
+            seed: a.sample.seed,
+            cem,
+            goal_cost: a.goal_cost.into(),
+            plot: a.plot,
+            out: a.out.clone(),
+            controls: a.controls,
+        },
+        &mut references,
+    )?;
     print!("{}", wmnav::offline::markdown(&report));
     println!("written: {}", a.out.join("offline.md").display());
     Ok(ExitCode::SUCCESS)

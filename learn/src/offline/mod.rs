@@ -18,6 +18,7 @@
 //! wrong about the data; if not, the search falls short).
 
 pub mod plots;
+pub mod reference;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -46,6 +47,7 @@ use crate::input_error::InputError;
 use crate::machine::MachineInfo;
 use crate::model_inputs::{context_tensors, load_pooled_split, PooledSplit};
 use crate::train::{FeatureWindows, VAL_K};
+use reference::{ReferencePlanner, ReferenceWindow};
 
 /// Noise scales of the perturbed sequences of the monotonicity diagnostic
 /// (the MCR scales 0.05 / 0.15 / 0.35 and three more), two draws each.
@@ -288,6 +290,9 @@ pub struct OfflineReport {
     pub goal_cost: GoalCost,
     /// One row per model.
     pub models: Vec<ModelOffline>,
+    /// What the reference planners had to say (see [`ReferencePlanner::note`]).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 /// A window: trajectory index and its current (last context) frame.
@@ -330,7 +335,17 @@ fn action_of(a: [f32; 4]) -> Action {
 
 /// Runs the evaluation, writes `offline.json`, `offline.md` and the plots into `opts.out`.
 pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
-    if opts.models.is_empty() && !opts.controls {
+    offline_eval_with(opts, &mut [])
+}
+
+/// [`offline_eval`] with caller-supplied reference rows after the controls
+/// (see [`reference`]), each planned on the same windows from the same
+/// per-window seeds as the controls.
+pub fn offline_eval_with(
+    opts: &OfflineOptions,
+    references: &mut [Box<dyn ReferencePlanner>],
+) -> anyhow::Result<OfflineReport> {
+    if opts.models.is_empty() && !opts.controls && references.is_empty() {
         return Err(InputError(
             "give at least one --model, or --controls for the controls alone".into(),
         )
@@ -398,6 +413,9 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
     if opts.controls {
         rows.extend(control_rows(opts, &trajs, &all));
     }
+    for r in references.iter_mut() {
+        rows.push(reference_row(opts, r.as_mut(), &trajs, &all)?);
+    }
     let report = OfflineReport {
         machine: MachineInfo::detect(),
         data: opts.data.display().to_string(),
@@ -407,6 +425,7 @@ pub fn offline_eval(opts: &OfflineOptions) -> anyhow::Result<OfflineReport> {
         seed: opts.seed,
         goal_cost: opts.goal_cost,
         models: rows,
+        notes: references.iter().filter_map(|r| r.note()).collect(),
     };
     write_outputs(opts, &report, models.len(), &plot_windows, &landscapes)?;
     Ok(report)
@@ -729,6 +748,62 @@ fn control_rows(
     ]
 }
 
+/// The row of a caller's reference planner: its plan for every window,
+/// with the controls' per-window seeds.
+fn reference_row(
+    opts: &OfflineOptions,
+    planner: &mut dyn ReferencePlanner,
+    trajs: &[Trajectory],
+    all: &[WindowRef],
+) -> anyhow::Result<ModelOffline> {
+    let k = opts.cem.horizon;
+    let name = planner.name();
+    let bar = crate::progress::task(all.len() as u64, "windows", true);
+    bar.set_message(name.clone());
+    let mut per_window = Vec::with_capacity(all.len());
+    let mut times = Vec::with_capacity(all.len());
+    for (wi, w) in all.iter().enumerate() {
+        let t = &trajs[w.traj];
+        // A fresh search and the controls' seed for every window.
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
+        let mut cem = Cem::new(opts.cem).map_err(|e| InputError(e.to_string()))?;
+        let t0 = Instant::now();
+        let plan = planner
+            .plan(
+                &ReferenceWindow {
+                    data: &opts.data,
+                    traj: t,
+                    current: w.current,
+                    horizon: k,
+                    goal_cost: opts.goal_cost,
+                },
+                &mut cem,
+                &mut rng,
+            )
+            .with_context(|| format!("{name}: window {}", window_label(t, w)))?;
+        times.push(t0.elapsed().as_secs_f64());
+        per_window.push(WindowFigures {
+            window: window_label(t, w),
+            errors: trajectory_errors(&dead_reckon(&plan), &truth_waypoints(t, w.current, k)),
+            monotonicity: None,
+            cem_beats_recorded: None,
+            candidate_ranking: None,
+            cheapest_draw: None,
+            idle_beats_recorded: None,
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let mut row = ModelOffline::from_windows(
+        ("-".into(), name, "-".into(), planner.encoder()),
+        (RowKind::Reference, true),
+        per_window,
+        opts.seed,
+    );
+    row.seconds_per_plan = crate::stats::median(times);
+    Ok(row)
+}
+
 /// Spearman(model cost, true end-pose distance to `goal`) over `candidates`
 /// (see [`RANKING_DRAWS`]), and the true distance of the candidate the cost
 /// ranks cheapest and of the nearest candidate.
@@ -871,6 +946,12 @@ pub fn markdown(r: &OfflineReport) -> String {
                 m.idle_beats_recorded
                     .map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
             );
+        }
+    }
+    if !r.notes.is_empty() {
+        s += "\n## Notes\n\n";
+        for n in &r.notes {
+            s += &format!("- {n}\n");
         }
     }
     s
