@@ -45,6 +45,25 @@ pub fn wilson_interval(k: usize, n: usize) -> (f64, f64) {
     (lo, hi)
 }
 
+/// Two-sided exact McNemar test of two agents on the same episodes: `b`
+/// episodes only the first reached, `c` only the second. Under "neither is
+/// better" each discordant episode goes either way with probability 1/2,
+/// so the p-value is `min(1, 2 P(X <= min(b, c)))`, X ~ Binomial(b + c,
+/// 1/2). Computed in log space, exact for any count a suite has.
+pub fn mcnemar_exact_p(b: usize, c: usize) -> f64 {
+    let n = b + c;
+    if n == 0 {
+        return 1.0;
+    }
+    let ln_fact = |m: usize| (1..=m).map(|i| (i as f64).ln()).sum::<f64>();
+    let ln_n = ln_fact(n);
+    let half = (n as f64) * std::f64::consts::LN_2;
+    let tail: f64 = (0..=b.min(c))
+        .map(|i| (ln_n - ln_fact(i) - ln_fact(n - i) - half).exp())
+        .sum();
+    (2.0 * tail).min(1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,5 +93,20 @@ mod tests {
         assert!(lo == 0.0 && (hi - 0.4345).abs() < 1e-3, "{hi}");
         let (lo, hi) = wilson_interval(10, 10);
         assert!((lo - 0.7225).abs() < 1e-3 && hi == 1.0, "{lo}");
+    }
+
+    #[test]
+    fn mcnemar_matches_the_binomial_tail() {
+        // 0 against 6 discordant episodes: 2 / 2^6.
+        assert!((mcnemar_exact_p(0, 6) - 2.0 / 64.0).abs() < 1e-12);
+        // 5 against 9: 2 * sum_{i <= 5} C(14, i) / 2^14 = 0.4240.
+        assert!((mcnemar_exact_p(5, 9) - 0.423_950_195_3).abs() < 1e-6);
+        assert!((mcnemar_exact_p(9, 5) - mcnemar_exact_p(5, 9)).abs() < 1e-15);
+        // Balanced or empty: no evidence either way.
+        assert_eq!(mcnemar_exact_p(7, 7), 1.0);
+        assert_eq!(mcnemar_exact_p(0, 0), 1.0);
+        // Large counts stay finite: 100 against 140.
+        let p = mcnemar_exact_p(100, 140);
+        assert!(p > 0.005 && p < 0.02, "{p}");
     }
 }

@@ -588,3 +588,74 @@ fn user_measures_run_with_every_episode_and_land_in_the_results() {
     std::fs::remove_dir_all(out).ok();
     std::fs::remove_dir_all(plain).ok();
 }
+
+/// `wmnav compare`: two real runs of the tiny suite, paired episode by
+/// episode; the counts agree with each run's own results and a run against
+/// itself has no discordant episode.
+#[test]
+fn compare_pairs_two_runs_episode_by_episode() {
+    let (a, b) = (temp("cmp-oracle"), temp("cmp-random"));
+    for (d, agent) in [(&a, "oracle"), (&b, "random")] {
+        let o = wmnav(&[
+            "eval",
+            "--suite",
+            &tiny_suite(),
+            "--agent",
+            agent,
+            "--no-pictures",
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let json = temp("cmp-json").with_extension("json");
+    let o = wmnav(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.join("results.jsonl").to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("McNemar"));
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let o = &c["overall"];
+    let (ra, rb) = (results_of(&a), results_of(&b));
+    let wins = |rs: &[EpisodeResult]| rs.iter().filter(|r| r.success).count() as u64;
+    assert_eq!(o["episodes"].as_u64(), Some(ra.len() as u64));
+    assert_eq!(
+        o["both"].as_u64().unwrap() + o["first_only"].as_u64().unwrap(),
+        wins(&ra)
+    );
+    assert_eq!(
+        o["both"].as_u64().unwrap() + o["second_only"].as_u64().unwrap(),
+        wins(&rb)
+    );
+    let only_a = ra
+        .iter()
+        .zip(&rb)
+        .filter(|(x, y)| x.success && !y.success)
+        .count() as u64;
+    assert_eq!(o["first_only"].as_u64(), Some(only_a));
+    let p = o["p_value"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&p), "{p}");
+    // A run against itself: nothing discordant, p = 1.
+    let o = wmnav(&[
+        "compare",
+        a.to_str().unwrap(),
+        a.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(c["overall"]["first_only"], 0);
+    assert_eq!(c["overall"]["second_only"], 0);
+    assert_eq!(c["overall"]["p_value"], 1.0);
+    // A folder with no results is named, exit 2.
+    let o = wmnav(&["compare", a.to_str().unwrap(), "/nonexistent/wmnav-cmp"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/wmnav-cmp"));
+}

@@ -1,6 +1,6 @@
 //! `wmnav eval`, `wmnav merge`, `wmnav regress` and `wmnav episode`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
@@ -83,6 +83,17 @@ pub struct MergeArgs {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// The first run: a `wmnav eval` output folder (or its results.jsonl).
+    first: PathBuf,
+    /// The second run, of the same suite's episodes.
+    second: PathBuf,
+    /// Also write the comparison here as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -284,6 +295,54 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
             rerun_stale: true,
         },
     )
+}
+
+/// A run folder's results (or a results file named directly), as an input error naming the fix.
+fn run_results(p: &Path) -> anyhow::Result<Vec<wmnav::episode::EpisodeResult>> {
+    let file = if p.is_dir() {
+        p.join("results.jsonl")
+    } else {
+        p.to_path_buf()
+    };
+    if !file.exists() {
+        return Err(InputError(format!(
+            "{}: no results.jsonl there; give a `wmnav eval` output folder or its results.jsonl",
+            p.display()
+        ))
+        .into());
+    }
+    let results = wmnav::eval::read_results(&file).map_err(|e| InputError(e.to_string()))?;
+    if results.is_empty() {
+        return Err(InputError(format!("{}: no episode results yet", file.display())).into());
+    }
+    Ok(results)
+}
+
+pub fn compare_runs(a: CompareArgs) -> anyhow::Result<ExitCode> {
+    let (first, second) = (run_results(&a.first)?, run_results(&a.second)?);
+    let c = wmnav::eval::paired::paired(&first, &second);
+    if c.overall.episodes == 0 {
+        return Err(InputError(format!(
+            "{} and {} share no episode (scene, episode and seed): compare runs of the same suite",
+            a.first.display(),
+            a.second.display()
+        ))
+        .into());
+    }
+    print!(
+        "{}",
+        wmnav::eval::paired::markdown(
+            &c,
+            &a.first.display().to_string(),
+            &a.second.display().to_string()
+        )
+    );
+    if let Some(j) = &a.json {
+        std::fs::write(j, serde_json::to_string_pretty(&c)?)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", j.display()))?;
+        println!("written: {}", j.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 pub fn merge_cmd(a: MergeArgs) -> anyhow::Result<ExitCode> {

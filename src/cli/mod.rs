@@ -42,6 +42,8 @@ enum Command {
     Merge(eval_cmd::MergeArgs),
     /// Run a suite and compare each scene's success rate with a baseline; exit 1 on a regression.
     Regress(eval_cmd::RegressArgs),
+    /// Compare two finished runs of the same episodes, episode by episode (exact McNemar test per scene and overall).
+    Compare(eval_cmd::CompareArgs),
     /// Run one episode and write its pictures, GIF and per-step log.
     Episode(eval_cmd::EpisodeArgs),
     /// Record a trajectory dataset (frames, poses, actions) from generated scenes or scene files.
@@ -85,6 +87,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::TrainReachEncoder(a) => reach_cmd::run(a),
         Command::Merge(a) => eval_cmd::merge_cmd(a),
         Command::Regress(a) => eval_cmd::regress(a),
+        Command::Compare(a) => eval_cmd::compare_runs(a),
         Command::Episode(a) => eval_cmd::episode(a),
         Command::OfflineEval(a) => offline_cmd::run(a),
         Command::CalibrateStop(a) => stop_cmd::run(a),

@@ -3,6 +3,7 @@
 //! duplicates nothing), and writes the reports and pictures.
 
 pub mod merge;
+pub mod paired;
 pub mod regress;
 mod results_file;
 
