@@ -102,6 +102,15 @@ pub fn paired(first: &[EpisodeResult], second: &[EpisodeResult]) -> PairedCompar
     }
 }
 
+/// A p-value as the tables print it: three decimals, "< 0.001" below.
+fn p_text(p: f64) -> String {
+    if p < 0.001 {
+        "< 0.001".into()
+    } else {
+        format!("{p:.3}")
+    }
+}
+
 fn rate(k: usize, n: usize) -> String {
     let (lo, hi) = wilson_interval(k, n);
     format!(
@@ -122,7 +131,7 @@ pub fn markdown(c: &PairedComparison, first: &str, second: &str) -> String {
     );
     let row = |name: &str, p: &PairedCounts| {
         format!(
-            "| {name} | {} | {} | {} | {} | {} | {} | {} | {:.3} |\n",
+            "| {name} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             p.episodes,
             p.both,
             p.first_only,
@@ -130,7 +139,7 @@ pub fn markdown(c: &PairedComparison, first: &str, second: &str) -> String {
             p.neither,
             rate(p.first_successes(), p.episodes),
             rate(p.second_successes(), p.episodes),
-            p.p_value
+            p_text(p.p_value)
         )
     };
     for (scene, p) in &c.per_scene {
@@ -144,18 +153,21 @@ pub fn markdown(c: &PairedComparison, first: &str, second: &str) -> String {
         o.second_only,
         if o.p_value < 0.05 {
             format!(
-                "the {} run is better at the 5 % level (p = {:.3})",
+                "the {} run is better at the 5 % level (p {})",
                 if o.second_only > o.first_only {
                     "second"
                 } else {
                     "first"
                 },
-                o.p_value
+                match p_text(o.p_value) {
+                    t if t.starts_with('<') => t,
+                    t => format!("= {t}"),
+                }
             )
         } else {
             format!(
-                "the difference is not resolved at the 5 % level (p = {:.3})",
-                o.p_value
+                "the difference is not resolved at the 5 % level (p = {})",
+                p_text(o.p_value)
             )
         }
     );
