@@ -28,7 +28,7 @@ use wmnav_planner::{Action, Cem, GoalCost};
 use wmnav_renderer::{Renderer, RendererConfig, RgbImage};
 use wmnav_scenes::Pose2;
 
-use crate::agent::pooled_unit_features;
+use crate::agent::{pooled_unit_features, view_pose};
 use crate::record::camera_config;
 
 /// CEM on the true dynamics with a rendered-and-encoded cost, on recorded windows.
@@ -126,8 +126,7 @@ impl ReferencePlanner for RenderReference {
         let goal = features(std::slice::from_ref(&goal_image))?
             .pop()
             .context("no goal features")?;
-        let [x, y, yaw] = t.poses[w.current];
-        let (sn, cs) = yaw.sin_cos();
+        let here = t.poses[w.current];
         let [gx, gy, gyaw] = t.poses[g];
         let check = renderer
             .render_views(&[Pose2::unwrapped(gx, gy, gyaw)], &camera)
@@ -143,13 +142,9 @@ impl ReferencePlanner for RenderReference {
                 .flat_map(|p| {
                     let path = dead_reckon(p);
                     let keep = path.len() - per_plan;
-                    path.into_iter().skip(keep).map(|q| {
-                        Pose2::unwrapped(
-                            x + cs * q.x - sn * q.y,
-                            y + sn * q.x + cs * q.y,
-                            yaw + q.theta,
-                        )
-                    })
+                    path.into_iter()
+                        .skip(keep)
+                        .map(move |q| view_pose(here, &q))
                 })
                 .collect();
             let images = renderer.render_views(&views, &camera).context("render")?;

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::{load_encoder, Encoder};
 use wmnav_planner::se2::dead_reckon;
-use wmnav_planner::{Action, Cem, CemConfig, UnicyclePrior};
+use wmnav_planner::{Action, Cem, CemConfig, UnicyclePrior, Waypoint};
 use wmnav_renderer::{CameraConfig, Renderer, RgbImage};
 use wmnav_scenes::Pose2;
 use wmnav_scenes::Scene;
@@ -122,6 +122,17 @@ fn unit_features(
         .collect())
 }
 
+/// The world pose of the view at `w`, a waypoint in the body frame of the
+/// pose `here` (x, y, yaw): where a candidate's rendered view is taken.
+pub fn view_pose(here: [f64; 3], w: &Waypoint) -> Pose2 {
+    let (sn, cs) = here[2].sin_cos();
+    Pose2::unwrapped(
+        here[0] + cs * w.x - sn * w.y,
+        here[1] + sn * w.x + cs * w.y,
+        here[2] + w.theta,
+    )
+}
+
 /// CEM on the true dynamics with a rendered-and-encoded cost.
 pub struct CemRenderAgent {
     cem: Cem,
@@ -209,18 +220,10 @@ impl CemRenderAgent {
         let goal = goal.as_ref().ok_or("no goal features")?;
         let renderer = renderer.as_mut().ok_or("no scene uploaded")?;
         let here = [s.pose.x, s.pose.y, s.pose.yaw];
-        let (sn, cs) = here[2].sin_cos();
         let plan = cem.plan(rng, |plans: &[Vec<Action>]| {
             let views: Vec<Pose2> = plans
                 .iter()
-                .map(|p| {
-                    let w = *dead_reckon(p).last().expect("non-empty plan");
-                    Pose2::unwrapped(
-                        here[0] + cs * w.x - sn * w.y,
-                        here[1] + sn * w.x + cs * w.y,
-                        here[2] + w.theta,
-                    )
-                })
+                .map(|p| view_pose(here, dead_reckon(p).last().expect("non-empty plan")))
                 .collect();
             let images = renderer
                 .render_views(&views, camera)

@@ -14,7 +14,9 @@ mod registry;
 mod wm;
 
 pub use cem_dynamics::{CemDynamicsAgent, CemDynamicsConfig};
-pub use cem_render::{pooled_unit_features, CemRenderAgent, CemRenderConfig, CemRenderError};
+pub use cem_render::{
+    pooled_unit_features, view_pose, CemRenderAgent, CemRenderConfig, CemRenderError,
+};
 pub use model_settings::{
     model_planner_settings, with_model_settings, PlannerFileError, PLANNER_FILE, PLANNER_FORMAT,
 };

@@ -206,6 +206,21 @@ pub struct ModelOffline {
     pub per_window: Vec<WindowFigures>,
 }
 
+impl WindowFigures {
+    /// The figures of a plan that has no model cost (a control or a reference).
+    fn of_plan(t: &Trajectory, w: &WindowRef, plan: &[Action], k: usize) -> Self {
+        WindowFigures {
+            window: window_label(t, w),
+            errors: trajectory_errors(&dead_reckon(plan), &truth_waypoints(t, w.current, k)),
+            monotonicity: None,
+            cem_beats_recorded: None,
+            candidate_ranking: None,
+            cheapest_draw: None,
+            idle_beats_recorded: None,
+        }
+    }
+}
+
 /// Bootstrap resamples of the intervals.
 const RESAMPLES: usize = 2000;
 
@@ -660,18 +675,7 @@ fn control_rows(
             .enumerate()
             .map(|(wi, w)| {
                 let t = &trajs[w.traj];
-                WindowFigures {
-                    window: window_label(t, w),
-                    errors: trajectory_errors(
-                        &dead_reckon(&plan(wi, w)),
-                        &truth_waypoints(t, w.current, k),
-                    ),
-                    monotonicity: None,
-                    cem_beats_recorded: None,
-                    candidate_ranking: None,
-                    cheapest_draw: None,
-                    idle_beats_recorded: None,
-                }
+                WindowFigures::of_plan(t, w, &plan(wi, w), k)
             })
             .collect()
     };
@@ -782,15 +786,7 @@ fn reference_row(
             )
             .with_context(|| format!("{name}: window {}", window_label(t, w)))?;
         times.push(t0.elapsed().as_secs_f64());
-        per_window.push(WindowFigures {
-            window: window_label(t, w),
-            errors: trajectory_errors(&dead_reckon(&plan), &truth_waypoints(t, w.current, k)),
-            monotonicity: None,
-            cem_beats_recorded: None,
-            candidate_ranking: None,
-            cheapest_draw: None,
-            idle_beats_recorded: None,
-        });
+        per_window.push(WindowFigures::of_plan(t, w, &plan, k));
         bar.inc(1);
     }
     bar.finish_and_clear();
