@@ -172,10 +172,23 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
     }
     let suite = Suite::load(&opts.suite)?;
     std::fs::create_dir_all(&opts.out)?;
+    // Each model plans offline as it does in the loop below: its
+    // planner.toml over the paper's settings.
+    let model_planning = present
+        .iter()
+        .map(|(_, d)| {
+            let c = crate::agent::resolved_wm_config(&AgentSpec::named("wm").with_model(d))?;
+            Ok(crate::offline::Planning {
+                cem: c.cem,
+                goal_cost: c.goal_cost,
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let offline_opts = OfflineOptions {
         models: present.iter().map(|(_, d)| d.clone()).collect(),
         out: opts.out.join("offline"),
         controls: true,
+        model_planning,
         ..opts.offline.clone()
     };
     let offline = match previous_offline(&offline_opts) {
@@ -261,7 +274,11 @@ fn previous_offline(opts: &OfflineOptions) -> Option<crate::offline::OfflineRepo
         && r.horizon == opts.cem.horizon
         && r.goal_cost == opts.goal_cost
         && r.models.len() == models.len() + crate::offline::CONTROL_ROWS
-        && r.models.iter().zip(&models).all(|(m, p)| &m.model == p);
+        && r.models
+            .iter()
+            .zip(&models)
+            .enumerate()
+            .all(|(i, (m, p))| &m.model == p && m.planning == Some(opts.planning_of(i)));
     same.then_some(r)
 }
 

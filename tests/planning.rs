@@ -545,6 +545,97 @@ fn offline_eval_writes_metrics_and_plots() {
     );
 }
 
+/// Offline, each model row plans as the closed loop would: with its
+/// planner.toml over the paper's settings, `--set` over both; the controls
+/// keep the paper's. A model file with another horizon is refused by name.
+#[test]
+fn offline_eval_plans_each_model_with_its_planner_file() {
+    let data = tiny_dataset("offline-planner-data", 2, 20, true);
+    let (a, b) = (
+        tiny_model("offline-planner-a"),
+        tiny_model("offline-planner-b"),
+    );
+    let file = b.join("checkpoint").join("planner.toml");
+    std::fs::write(
+        &file,
+        "format = \"wmnav-planner/1\"\n[settings]\nstop = false\ngoal_cost = \"mean\"\ncem = { samples = 8, iterations = 2 }\n",
+    )
+    .unwrap();
+    let run = |extra: &[&str], out: &Path| {
+        let mut args = vec![
+            "offline-eval",
+            "--model",
+            a.to_str().unwrap(),
+            "--model",
+            b.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--windows",
+            "3",
+            "--controls",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        wmnav(&args)
+    };
+    let read = |out: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap()
+    };
+    let out = temp("offline-planner-out");
+    let o = run(&[], &out);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read(&out);
+    let rows = r["models"].as_array().unwrap();
+    let planning = |i: usize| &rows[i]["planning"];
+    assert_eq!(planning(0)["cem"]["samples"], 128, "{}", planning(0));
+    assert_eq!(planning(0)["goal_cost"], "final");
+    assert_eq!(planning(1)["cem"]["samples"], 8, "{}", planning(1));
+    assert_eq!(planning(1)["cem"]["iterations"], 2);
+    assert_eq!(planning(1)["goal_cost"], "mean");
+    assert!(rows[2]["planning"].is_null(), "controls have the report's");
+    assert_eq!(r["control_planning"]["cem"]["samples"], 128);
+    // The two models share weights and seed: only the settings differ, and
+    // so do the searches (8 draws x 2 iterations against 128 x 6) and plans.
+    assert_ne!(rows[0]["errors"], rows[1]["errors"]);
+    let md = std::fs::read_to_string(out.join("offline.md")).unwrap();
+    assert!(
+        md.contains("8 x 2, 4 elites, horizon-mean cost")
+            && md.contains("128 x 6, 4 elites, final cost"),
+        "{md}"
+    );
+    // --set wins over the file key by key (the file's iterations stay);
+    // --goal-cost is the same as --set goal_cost=...
+    let over = temp("offline-planner-over");
+    let o = run(&["--set", "cem.samples=16", "--goal-cost", "final"], &over);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read(&over);
+    let rows = r["models"].as_array().unwrap();
+    for row in &rows[..2] {
+        assert_eq!(row["planning"]["cem"]["samples"], 16, "{}", row["planning"]);
+        assert_eq!(row["planning"]["goal_cost"], "final");
+    }
+    assert_eq!(rows[1]["planning"]["cem"]["iterations"], 2);
+    assert_eq!(r["control_planning"]["cem"]["samples"], 16);
+    // A setting the wm agent does not have is refused by name.
+    let o = run(&["--set", "cem.sample=16"], &temp("offline-planner-typo"));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("sample"), "{}", stderr(&o));
+    // A model that plans over another horizon cannot share the windows.
+    std::fs::write(
+        &file,
+        "format = \"wmnav-planner/1\"\n[settings]\ncem = { horizon = 4 }\n",
+    )
+    .unwrap();
+    let o = run(&[], &temp("offline-planner-horizon"));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("offline-planner-b") && e.contains("horizon"),
+        "{e}"
+    );
+}
+
 /// `--render-reference`: CEM on the true dynamics with the rendered views'
 /// cost. Its render check (the recorded end pose rendered again, against the
 /// recorded goal frame) is near zero only if the scene, camera and pose

@@ -22,7 +22,10 @@ pub use model_settings::{
 };
 pub use oracle::{OracleAgent, OracleConfig};
 pub use random::{RandomAgent, RandomConfig};
-pub use registry::{check_agent, make_agent, AgentSpec, SettingSyntax, UnknownAgent, AGENT_NAMES};
+pub use registry::{
+    check_agent, make_agent, resolved_wm_config, wm_config, AgentSpec, SettingSyntax, UnknownAgent,
+    AGENT_NAMES,
+};
 pub use wm::{
     context_tensors, encode_pooled, encode_poses, load_model, FrameEncoder, LoadedModel, WmAgent,
     WmAgentError, WmConfig,

@@ -196,6 +196,26 @@ fn check_resolved(spec: &AgentSpec) -> Result<(), UnknownAgent> {
     }
 }
 
+/// The `wm` agent's settings of `spec` as [`make_agent`] resolves them
+/// (the model's `planner.toml` under the spec's own settings), checked,
+/// without loading the model: how `offline-eval` plans a model row, so
+/// that it plans as the closed loop does.
+pub fn resolved_wm_config(spec: &AgentSpec) -> Result<WmConfig, UnknownAgent> {
+    wm_config(&with_model_settings(spec)?)
+}
+
+/// The `wm` agent's settings of `spec` as written (no model file read), checked.
+pub fn wm_config(spec: &AgentSpec) -> Result<WmConfig, UnknownAgent> {
+    if spec.name != "wm" {
+        return Err(UnknownAgent::Settings {
+            agent: spec.name.clone(),
+            message: "only the wm agent has a world model's planner settings".into(),
+        });
+    }
+    check_resolved(spec)?;
+    settings::<WmConfig>(spec)
+}
+
 fn image_encoders() -> Vec<&'static str> {
     wmnav_planner::encoder::ENCODER_NAMES
         .iter()

@@ -1,14 +1,14 @@
 //! `wmnav offline-eval`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
+use wmnav::agent::{resolved_wm_config, wm_config, AgentSpec};
 use wmnav::offline::reference::ReferencePlanner;
-use wmnav::offline::{offline_eval_with, OfflineOptions};
+use wmnav::offline::{offline_eval_with, OfflineOptions, Planning};
 use wmnav::offline_render::RenderReference;
 use wmnav::record::Split;
-use wmnav_planner::CemConfig;
 
 use super::InputError;
 
@@ -51,18 +51,28 @@ pub struct OfflineArgs {
     /// arc, CEM on the true dynamics with the pose features' cost).
     #[arg(long, alias = "random")]
     controls: bool,
-    /// CEM samples per iteration (default: the paper's 128).
+    /// A `wm` agent setting for every row, as `wmnav eval --set` takes it
+    /// (`--set goal_cost=mean --set cem.samples=256`); repeatable. Offline
+    /// planning reads `cem.*` and `goal_cost`. Each model row plans with
+    /// the paper's settings, under its model's planner.toml, under these,
+    /// as the closed loop does; the controls and references with the
+    /// paper's under these.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// CEM samples per iteration, every row (= --set cem.samples=N).
     #[arg(long)]
     samples: Option<usize>,
-    /// CEM iterations (default: the paper's 6).
+    /// CEM iterations, every row (= --set cem.iterations=N).
     #[arg(long)]
     iterations: Option<usize>,
-    /// CEM elites (default: the paper's 4).
+    /// CEM elites, every row (= --set cem.elites=N).
     #[arg(long)]
     elites: Option<usize>,
-    /// Which predictions the planning cost reads: the final one (the paper's) or the mean over the horizon.
-    #[arg(long, value_enum, default_value = "final")]
-    goal_cost: GoalCostArg,
+    /// Which predictions the planning cost reads, every row (= --set
+    /// goal_cost=...): the final one (the paper's) or the mean over the
+    /// horizon. Default: the model's planner.toml, else final.
+    #[arg(long, value_enum)]
+    goal_cost: Option<GoalCostArg>,
     /// Add the privileged `cem-render ENCODER` reference row (repeatable):
     /// CEM on the true dynamics, each candidate's end view rendered in the
     /// window's scene and encoded with ENCODER (pixels, random-vit,
@@ -77,15 +87,25 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
     if a.sample.windows == 0 {
         return Err(InputError("--windows must be at least 1".into()).into());
     }
-    let paper = CemConfig::default();
-    let cem = CemConfig {
-        samples: a.samples.unwrap_or(paper.samples),
-        iterations: a.iterations.unwrap_or(paper.iterations),
-        elites: a.elites.unwrap_or(paper.elites),
-        ..paper
-    };
-    cem.validate()
-        .map_err(|e| InputError(format!("--samples / --iterations / --elites: {e}")))?;
+    let mut sets = a.set.clone();
+    sets.extend(a.samples.map(|n| format!("cem.samples={n}")));
+    sets.extend(a.iterations.map(|n| format!("cem.iterations={n}")));
+    sets.extend(a.elites.map(|n| format!("cem.elites={n}")));
+    sets.extend(a.goal_cost.map(|g| {
+        format!(
+            "goal_cost={}",
+            match g {
+                GoalCostArg::Final => "final",
+                GoalCostArg::Mean => "mean",
+            }
+        )
+    }));
+    let controls = planning_of(None, &sets)?;
+    let model_planning = a
+        .models
+        .iter()
+        .map(|m| planning_of(Some(m), &sets))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut renders = Vec::new();
     for e in &a.render_references {
         if e == "pose" {
@@ -110,17 +130,39 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
             windows: a.sample.windows,
             stride: a.sample.stride,
             seed: a.sample.seed,
-            cem,
-            goal_cost: a.goal_cost.into(),
+            cem: controls.cem,
+            goal_cost: controls.goal_cost,
             plot: a.plot,
             out: a.out.clone(),
             controls: a.controls,
+            model_planning,
         },
         &mut references,
     )?;
     print!("{}", wmnav::offline::markdown(&report));
     println!("written: {}", a.out.join("offline.md").display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// How a row plans: the `wm` agent's settings with `sets` over the
+/// model's planner.toml (a model row) or over the paper's (the controls:
+/// `model` None), resolved and checked as `wmnav eval` does.
+fn planning_of(model: Option<&Path>, sets: &[String]) -> Result<Planning, InputError> {
+    let spec = AgentSpec::named("wm").with_model(model.unwrap_or(Path::new("-")));
+    let spec = sets.iter().try_fold(spec, |mut spec, kv| {
+        spec.set(kv)
+            .map_err(|e| InputError(format!("--set {kv:?}: {e}")))
+            .map(|()| spec)
+    })?;
+    let config = match model {
+        Some(_) => resolved_wm_config(&spec),
+        None => wm_config(&spec),
+    }
+    .map_err(|e| InputError(e.to_string()))?;
+    Ok(Planning {
+        cem: config.cem,
+        goal_cost: config.goal_cost,
+    })
 }
 
 /// `--goal-cost`.

@@ -73,6 +73,7 @@ pub fn run(a: TableArgs) -> anyhow::Result<ExitCode> {
             plot: a.plot,
             out: PathBuf::new(),
             controls: true,
+            model_planning: Vec::new(),
         },
         suite: a.suite,
         shard: a.shard,

@@ -31,7 +31,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::PoseEncoder;
-use wmnav_planner::latent_planner::{model_name, plan_costs, plan_costs_of};
+use wmnav_planner::latent_planner::{model_name, plan_costs_of};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -97,6 +97,59 @@ pub struct OfflineOptions {
     /// Add the control rows (one prior draw, straight ahead, null-cost CEM)
     /// and the privileged end-point-arc reference.
     pub controls: bool,
+    /// How each model row plans, in the order of `models`: the caller
+    /// resolves it as the closed loop does (the paper's defaults, the
+    /// model's `planner.toml`, the user's `--set`). Empty: every model
+    /// plans with `cem` and `goal_cost`, which the control rows always use.
+    pub model_planning: Vec<Planning>,
+}
+
+/// How one row plans: CEM's settings and the cost it reads.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Planning {
+    /// CEM settings; the horizon must be the evaluation's K.
+    pub cem: CemConfig,
+    /// Which predictions the cost reads.
+    pub goal_cost: GoalCost,
+}
+
+impl Planning {
+    /// A short description for reports: `128 x 6, 4 elites, final cost`
+    /// plus whatever differs from the paper's CEM otherwise.
+    pub fn describe(&self) -> String {
+        let c = &self.cem;
+        let paper = CemConfig::default();
+        let mut s = format!(
+            "{} x {}, {} elites, {} cost",
+            c.samples,
+            c.iterations,
+            c.elites,
+            match self.goal_cost {
+                GoalCost::Final => "final",
+                GoalCost::Mean => "horizon-mean",
+            }
+        );
+        if c.execute != paper.execute {
+            s += &format!(", execute {:?}", c.execute).to_lowercase();
+        }
+        if c.min_std != paper.min_std {
+            s += &format!(", min_std {}", c.min_std);
+        }
+        if c.prior != paper.prior {
+            s += ", own prior";
+        }
+        s
+    }
+}
+
+impl OfflineOptions {
+    /// How model `i` plans ([`OfflineOptions::model_planning`]).
+    pub fn planning_of(&self, i: usize) -> Planning {
+        self.model_planning.get(i).copied().unwrap_or(Planning {
+            cem: self.cem,
+            goal_cost: self.goal_cost,
+        })
+    }
 }
 
 /// What a row is.
@@ -202,6 +255,10 @@ pub struct ModelOffline {
     pub diagnostics: Option<Diagnostics>,
     /// Median seconds per CEM plan.
     pub seconds_per_plan: f64,
+    /// How a model row planned (None: a control or reference, which plan
+    /// with the report's settings).
+    #[serde(default)]
+    pub planning: Option<Planning>,
     /// Every window's figures.
     pub per_window: Vec<WindowFigures>,
 }
@@ -280,6 +337,7 @@ impl ModelOffline {
             cost_spread: None,
             diagnostics: None,
             seconds_per_plan: 0.0,
+            planning: None,
             per_window,
         }
     }
@@ -300,9 +358,13 @@ pub struct OfflineReport {
     pub horizon: usize,
     /// Seed.
     pub seed: u64,
-    /// Which predictions the models' planning cost read.
+    /// Which predictions the controls' planning cost read (each model
+    /// row's own is in its `planning`).
     #[serde(default)]
     pub goal_cost: GoalCost,
+    /// How the control and reference rows plan.
+    #[serde(default)]
+    pub control_planning: Option<Planning>,
     /// One row per model.
     pub models: Vec<ModelOffline>,
     /// What the reference planners had to say (see [`ReferencePlanner::note`]).
@@ -367,6 +429,26 @@ pub fn offline_eval_with(
         .into());
     }
     let k = opts.cem.horizon;
+    if !opts.model_planning.is_empty() && opts.model_planning.len() != opts.models.len() {
+        return Err(InputError(format!(
+            "{} planner settings for {} models: give one per model, or none",
+            opts.model_planning.len(),
+            opts.models.len()
+        ))
+        .into());
+    }
+    for (i, m) in opts.models.iter().enumerate() {
+        let h = opts.planning_of(i).cem.horizon;
+        if h != k {
+            return Err(InputError(format!(
+                "{}: its planner settings plan over {h} steps, the evaluation over K = {k}; \
+                 every row is scored on the same windows, so set one horizon for all \
+                 (--set cem.horizon={h}, or remove cem.horizon from the model's planner.toml)",
+                m.display()
+            ))
+            .into());
+        }
+    }
     let ds = Dataset::open(&opts.data)?;
     let manifest = ds.manifest(opts.split)?;
     if manifest.trajectories.is_empty() {
@@ -439,6 +521,10 @@ pub fn offline_eval_with(
         horizon: k,
         seed: opts.seed,
         goal_cost: opts.goal_cost,
+        control_planning: Some(Planning {
+            cem: opts.cem,
+            goal_cost: opts.goal_cost,
+        }),
         models: rows,
         notes: references.iter().filter_map(|r| r.note()).collect(),
     };
@@ -511,7 +597,9 @@ fn evaluate_model(
     plot_windows: &mut [PlotWindow],
 ) -> anyhow::Result<(ModelOffline, Landscape)> {
     let device = Device::Cpu;
-    let k = opts.cem.horizon;
+    let planning = opts.planning_of(mi);
+    let (cem_cfg, goal_cost) = (planning.cem, planning.goal_cost);
+    let k = cem_cfg.horizon;
     let plotted = plot_windows.len();
     let mc = m.config().context;
     let bar = crate::progress::task(all.len() as u64, "windows", true);
@@ -536,7 +624,7 @@ fn evaluate_model(
         let past: Vec<Action> = win.past.iter().map(|a| action_of(*a)).collect();
         let (ctx, past) = context_tensors(&frames, &past, mc)?;
         let goal = per.frame(w.traj, w.current + k)?;
-        let mut planner = LatentPlanner::new(opts.cem)?.with_goal_cost(opts.goal_cost);
+        let mut planner = LatentPlanner::new(cem_cfg)?.with_goal_cost(goal_cost);
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
         let t0 = Instant::now();
         let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
@@ -553,22 +641,25 @@ fn evaluate_model(
             }
         }
         let dev: Vec<f64> = seqs.iter().map(|p| trajectory_distance(p, &gt)).collect();
-        let cost = plan_costs(m.predictor.as_ref(), &ctx, &past, &goal, &seqs)?;
+        // The cost the search minimises (final or horizon-mean), so that
+        // "CEM plan cheaper than recorded" compares like with like.
+        let cost = plan_costs_of(m.predictor.as_ref(), &ctx, &past, &goal, &seqs, goal_cost)?;
         if cost[1..].iter().all(|&x| x > cost[0]) {
             cheapest += 1;
         }
-        let idle = plan_costs(
+        let idle = plan_costs_of(
             m.predictor.as_ref(),
             &ctx,
             &past,
             &goal,
             &[vec![Action::IDLE; k]],
+            goal_cost,
         )?[0];
         let (ranking, cheapest_draw) = candidate_ranking(
-            (m.predictor.as_ref(), opts.goal_cost),
+            (m.predictor.as_ref(), goal_cost),
             (&ctx, &past, &goal),
             &(0..RANKING_DRAWS)
-                .map(|_| opts.cem.prior.sample(&mut rng, k))
+                .map(|_| cem_cfg.prior.sample(&mut rng, k))
                 .collect::<Vec<_>>(),
             truth.last().expect("k >= 1"),
         )?;
@@ -590,7 +681,7 @@ fn evaluate_model(
     bar.finish_and_clear();
     let diagnostics = FeatureWindows::from_split(per.clone(), mc)
         .fixed_windows(opts.windows.max(1), VAL_K)?
-        .map(|b| diagnose(m.predictor.as_ref(), &b, opts.cem.prior.dt))
+        .map(|b| diagnose(m.predictor.as_ref(), &b, cem_cfg.prior.dt))
         .transpose()?;
     let mut row = ModelOffline::from_windows(
         (
@@ -607,6 +698,7 @@ fn evaluate_model(
     row.cost_spread = Some(spreads.iter().sum::<f64>() / spreads.len() as f64);
     row.diagnostics = diagnostics;
     row.seconds_per_plan = crate::stats::median(times);
+    row.planning = Some(planning);
     Ok((row, landscape))
 }
 
@@ -862,6 +954,30 @@ pub fn row_label(m: &ModelOffline) -> String {
     }
 }
 
+/// Which planner settings each row used, under the main table.
+fn planning_lines(r: &OfflineReport) -> String {
+    let mut s = String::from("\nPlanner settings (CEM samples x iterations, elites, cost): ");
+    let mut parts: Vec<String> = r
+        .models
+        .iter()
+        .filter_map(|m| {
+            m.planning
+                .map(|p| format!("{} {}", row_label(m), p.describe()))
+        })
+        .collect();
+    if let Some(p) = r.control_planning {
+        if r.models.iter().any(|m| m.planning.is_none()) {
+            parts.push(format!("controls and references {}", p.describe()));
+        }
+    }
+    if parts.is_empty() {
+        return String::new();
+    }
+    s += &parts.join("; ");
+    s += ".\n";
+    s
+}
+
 /// The table as Markdown: the offline metrics with bootstrap 95 %
 /// intervals, then the world-model diagnostics of every model row.
 pub fn markdown(r: &OfflineReport) -> String {
@@ -895,6 +1011,7 @@ pub fn markdown(r: &OfflineReport) -> String {
             m.seconds_per_plan
         );
     }
+    s += &planning_lines(r);
     let diag: Vec<&ModelOffline> = r
         .models
         .iter()
