@@ -1,27 +1,29 @@
 #!/usr/bin/env bash
-# Rebuilds models/default from nothing: record the default dataset, an extra
-# dataset of other generated scenes (seed 1) and one of the six library
-# scenes (seed 5; its split holds office and campus out), encode all three
-# with tiny-dino-head (tiny-dino, models/tiny-dino, under the cost head of
-# models/tiny-dino-head), train the cpu-preset Base recipe at twice the cpu
-# schedule (6,004 steps), seed 0, one token per frame; write the planner
-# settings it was measured with and calibrate its STOP. About 35 minutes on
-# 2 CPU cores. Run from the repository root. Figures:
-# models/default/README.md, docs/table1.md "The library's look in the head's space".
+# Rebuilds models/default from nothing: record the default dataset, two
+# extra datasets of other generated scenes (seed 1: 40 scenes; seed 2: 100
+# scenes) and one of the six library scenes (seed 5; its split holds office
+# and campus out), encode all four with tiny-dino-head (tiny-dino,
+# models/tiny-dino, under the cost head of models/tiny-dino-head), train the
+# cpu-preset Base recipe at twice the cpu schedule (6,004 steps), seed 0, one
+# token per frame; write the planner settings it was measured with and
+# calibrate its STOP. About 45 minutes on 2 CPU cores (27 of them training).
+# Run from the repository root. Figures: models/default/README.md,
+# docs/table1.md "Closing the offline line".
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
 $WMNAV record --out data/default
 $WMNAV record --seed 1 --scenes 40 --out data/extra
+$WMNAV record --seed 2 --scenes 100 --out data/extra2
 L=$(for f in scenes/library/*.toml; do echo --scene-file $f; done)
 $WMNAV record $L --trajectories 100 --seed 5 --out data/library
-for d in data/default data/extra data/library; do
+for d in data/default data/extra data/extra2 data/library; do
   $WMNAV encode --encoder tiny-dino-head --data $d
 done
-$WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/library \
-  --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 2 --out runs/tdh-lib-s2
+$WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library \
+  --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 2 --out runs/tdh-lx2-s2
 mkdir -p models/default
-cp runs/tdh-lib-s2/checkpoint/weights.safetensors runs/tdh-lib-s2/checkpoint/trainer.json models/default/
+cp runs/tdh-lx2-s2/checkpoint/weights.safetensors runs/tdh-lx2-s2/checkpoint/trainer.json models/default/
 cat > models/default/planner.toml <<'TOML'
 # The planner settings models/default was measured with (docs/evaluation.md
 # "A model's planner settings"; models/default/README.md says why): no STOP
