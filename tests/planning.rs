@@ -621,6 +621,12 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
     let o = run(&["--set", "cem.sample=16"], &temp("offline-planner-typo"));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("sample"), "{}", stderr(&o));
+    let o = run(
+        &["--set", "model=models/default"],
+        &temp("offline-planner-model"),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--model"), "{}", stderr(&o));
     // A model that plans over another horizon cannot share the windows.
     std::fs::write(
         &file,

@@ -87,6 +87,16 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
     if a.sample.windows == 0 {
         return Err(InputError("--windows must be at least 1".into()).into());
     }
+    if let Some(kv) = a
+        .set
+        .iter()
+        .find(|kv| kv.split('=').next().is_some_and(|k| k.trim() == "model"))
+    {
+        return Err(InputError(format!(
+            "--set {kv:?}: name the models with --model (each row plans with its own)"
+        ))
+        .into());
+    }
     let mut sets = a.set.clone();
     sets.extend(a.samples.map(|n| format!("cem.samples={n}")));
     sets.extend(a.iterations.map(|n| format!("cem.iterations={n}")));
@@ -155,10 +165,18 @@ fn planning_of(model: Option<&Path>, sets: &[String]) -> Result<Planning, InputE
             .map(|()| spec)
     })?;
     let config = match model {
-        Some(_) => resolved_wm_config(&spec),
-        None => wm_config(&spec),
-    }
-    .map_err(|e| InputError(e.to_string()))?;
+        Some(m) => resolved_wm_config(&spec).map_err(|e| {
+            InputError(format!(
+                "{}: its planner settings (planner.toml under --set and the CEM flags): {e}",
+                m.display()
+            ))
+        }),
+        None => wm_config(&spec).map_err(|e| {
+            InputError(format!(
+                "the planner settings (--set, --samples, --iterations, --elites, --goal-cost): {e}"
+            ))
+        }),
+    }?;
     Ok(Planning {
         cem: config.cem,
         goal_cost: config.goal_cost,
