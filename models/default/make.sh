@@ -4,9 +4,9 @@
 # scenes) and one of the six library scenes (seed 5; its split holds office
 # and campus out), encode all four with tiny-dino-head (tiny-dino,
 # models/tiny-dino, under the cost head of models/tiny-dino-head), train the
-# cpu-preset Base recipe at twice the cpu schedule (6,004 steps), seed 0, one
-# token per frame; write the planner settings it was measured with and
-# calibrate its STOP. About 45 minutes on 2 CPU cores (27 of them training).
+# cpu-preset Base recipe at three times the cpu schedule (9,006 steps), seed
+# 0, one token per frame; write the planner settings it was measured with and
+# calibrate its STOP. About 45 minutes on 2 CPU cores (28 of them training).
 # Run from the repository root. Figures: models/default/README.md,
 # docs/table1.md "Closing the offline line".
 set -euo pipefail
@@ -21,9 +21,9 @@ for d in data/default data/extra data/extra2 data/library; do
   $WMNAV encode --encoder tiny-dino-head --data $d
 done
 $WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library \
-  --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 2 --out runs/tdh-lx2-s2
+  --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 3 --out runs/tdh-lx2-s3
 mkdir -p models/default
-cp runs/tdh-lx2-s2/checkpoint/weights.safetensors runs/tdh-lx2-s2/checkpoint/trainer.json models/default/
+cp runs/tdh-lx2-s3/checkpoint/weights.safetensors runs/tdh-lx2-s3/checkpoint/trainer.json models/default/
 cat > models/default/planner.toml <<'TOML'
 # The planner settings models/default was measured with (docs/evaluation.md
 # "A model's planner settings"; models/default/README.md says why): no STOP
