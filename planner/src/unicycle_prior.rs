@@ -10,7 +10,7 @@ use crate::se2::Action;
 
 /// Gaussian over (v, omega) per step with AR(1) correlation in time.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct UnicyclePrior {
     /// Mean forward speed, m/s.
     pub v_mean: f64,
@@ -161,6 +161,21 @@ pub fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_partial_prior_keeps_the_paper_values_it_does_not_name() {
+        // `--set cem.prior.omega_std=0.35` gives a table with one key.
+        let p: UnicyclePrior = serde_json::from_str(r#"{"omega_std": 0.35}"#).unwrap();
+        assert_eq!(p.omega_std, 0.35);
+        assert_eq!(
+            UnicyclePrior {
+                omega_std: UnicyclePrior::default().omega_std,
+                ..p
+            },
+            UnicyclePrior::default()
+        );
+        assert!(serde_json::from_str::<UnicyclePrior>(r#"{"omega": 0.35}"#).is_err());
+    }
 
     #[test]
     fn ar1_has_the_set_lag_one_correlation() {
