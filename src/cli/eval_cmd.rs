@@ -169,12 +169,17 @@ fn agent_spec(suite: &Suite, name: Option<&str>, model: Option<&std::path::Path>
 /// `--set KEY=VALUE` for each of `set`, over the model's planner settings
 /// (its `planner.toml`, so run.json records what the agent plans with),
 /// then validated by the agent.
-pub fn with_settings(mut spec: AgentSpec, set: &[String]) -> Result<AgentSpec, InputError> {
+pub fn with_settings(spec: AgentSpec, set: &[String]) -> Result<AgentSpec, InputError> {
+    with_model_settings(&with_sets(spec, set)?).map_err(|e| InputError(e.to_string()))
+}
+
+/// `--set KEY=VALUE` for each of `set`, without the model's planner settings.
+pub fn with_sets(mut spec: AgentSpec, set: &[String]) -> Result<AgentSpec, InputError> {
     for kv in set {
         spec.set(kv)
             .map_err(|e| InputError(format!("--set {kv:?}: {e}")))?;
     }
-    with_model_settings(&spec).map_err(|e| InputError(e.to_string()))
+    Ok(spec)
 }
 
 /// `--model` sets the `model` setting of the agent.

@@ -4,12 +4,13 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
-use wmnav::agent::{resolved_wm_config, wm_config, AgentSpec};
+use wmnav::agent::{wm_config, AgentSpec};
 use wmnav::offline::reference::ReferencePlanner;
 use wmnav::offline::{offline_eval_with, OfflineOptions, Planning};
 use wmnav::offline_render::RenderReference;
 use wmnav::record::Split;
 
+use super::eval_cmd::{with_sets, with_settings};
 use super::InputError;
 
 /// Which recorded windows the offline metrics use (shared with `table1`).
@@ -101,14 +102,8 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
     sets.extend(a.samples.map(|n| format!("cem.samples={n}")));
     sets.extend(a.iterations.map(|n| format!("cem.iterations={n}")));
     sets.extend(a.elites.map(|n| format!("cem.elites={n}")));
-    sets.extend(a.goal_cost.map(|g| {
-        format!(
-            "goal_cost={}",
-            match g {
-                GoalCostArg::Final => "final",
-                GoalCostArg::Mean => "mean",
-            }
-        )
+    sets.extend(a.goal_cost.and_then(|g| {
+        clap::ValueEnum::to_possible_value(&g).map(|v| format!("goal_cost={}", v.get_name()))
     }));
     let controls = planning_of(None, &sets)?;
     let model_planning = a
@@ -159,19 +154,14 @@ pub fn run(a: OfflineArgs) -> anyhow::Result<ExitCode> {
 /// `model` None), resolved and checked as `wmnav eval` does.
 fn planning_of(model: Option<&Path>, sets: &[String]) -> Result<Planning, InputError> {
     let spec = AgentSpec::named("wm").with_model(model.unwrap_or(Path::new("-")));
-    let spec = sets.iter().try_fold(spec, |mut spec, kv| {
-        spec.set(kv)
-            .map_err(|e| InputError(format!("--set {kv:?}: {e}")))
-            .map(|()| spec)
-    })?;
     let config = match model {
-        Some(m) => resolved_wm_config(&spec).map_err(|e| {
+        Some(m) => wm_config(&with_settings(spec, sets)?).map_err(|e| {
             InputError(format!(
                 "{}: its planner settings (planner.toml under --set and the CEM flags): {e}",
                 m.display()
             ))
         }),
-        None => wm_config(&spec).map_err(|e| {
+        None => wm_config(&with_sets(spec, sets)?).map_err(|e| {
             InputError(format!(
                 "the planner settings (--set, --samples, --iterations, --elites, --goal-cost): {e}"
             ))
