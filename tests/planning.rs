@@ -437,6 +437,35 @@ fn offline_eval_writes_metrics_and_plots() {
             m["intervals"]["ade"][1].as_f64().unwrap(),
         );
         assert!(lo <= ade(m) && ade(m) <= hi, "{m}");
+        // Each window keeps its plan and the recorded path as waypoints,
+        // and its ADE is theirs: the recorded path is the same in every row.
+        for (w, w0) in m["per_window"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(all[0]["per_window"].as_array().unwrap())
+        {
+            let pts = |k: &str| -> Vec<(f64, f64)> {
+                w[k].as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|p| (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap()))
+                    .collect()
+            };
+            let (p, g) = (pts("planned"), pts("recorded"));
+            assert_eq!((p.len(), g.len()), (6, 6), "{w}");
+            assert_eq!(w["recorded"], w0["recorded"], "{w}");
+            let d = p
+                .iter()
+                .zip(&g)
+                .map(|(a, b)| (a.0 - b.0).hypot(a.1 - b.1))
+                .sum::<f64>()
+                / 6.0;
+            assert!(
+                (d - w["errors"]["ade"].as_f64().unwrap()).abs() < 1e-9,
+                "{w}"
+            );
+        }
     }
     // The controls alone (no model), at a larger CEM budget: the same
     // model-free rows, and the perfect-dynamics search beats a prior draw.

@@ -209,6 +209,13 @@ pub struct WindowFigures {
     /// models only).
     #[serde(default)]
     pub idle_beats_recorded: Option<bool>,
+    /// The plan's waypoints (dead-reckoned from its actions, relative to
+    /// the window's current pose: x forward, y left, m; heading, rad).
+    #[serde(default)]
+    pub planned: Vec<Waypoint>,
+    /// The recorded trajectory's waypoints, the same way.
+    #[serde(default)]
+    pub recorded: Vec<Waypoint>,
 }
 
 /// One model's figures.
@@ -266,9 +273,12 @@ pub struct ModelOffline {
 impl WindowFigures {
     /// The figures of a plan that has no model cost (a control or a reference).
     fn of_plan(t: &Trajectory, w: &WindowRef, plan: &[Action], k: usize) -> Self {
+        let (planned, recorded) = (dead_reckon(plan), truth_waypoints(t, w.current, k));
         WindowFigures {
             window: window_label(t, w),
-            errors: trajectory_errors(&dead_reckon(plan), &truth_waypoints(t, w.current, k)),
+            errors: trajectory_errors(&planned, &recorded),
+            planned,
+            recorded,
             monotonicity: None,
             cem_beats_recorded: None,
             candidate_ranking: None,
@@ -671,6 +681,8 @@ fn evaluate_model(
             idle_beats_recorded: Some(idle < cost[0]),
             candidate_ranking: Some(ranking),
             cheapest_draw: Some(cheapest_draw),
+            planned: pred.clone(),
+            recorded: truth,
         });
         if wi < plotted {
             plot_windows[wi].plans.push(pred);
