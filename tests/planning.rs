@@ -467,6 +467,14 @@ fn offline_eval_writes_metrics_and_plots() {
             );
         }
     }
+    // Driving straight ahead never turns nor stands still.
+    let h = &all[3]["heading"];
+    assert_eq!(h["one_sided_stops"][0].as_f64(), Some(0.0), "{h}");
+    for k in ["false_turns", "goal_side"] {
+        assert!(h[k].is_null() || h[k][0].as_f64() == Some(0.0), "{h}");
+    }
+    let md = std::fs::read_to_string(out.join("offline.md")).unwrap();
+    assert!(md.contains("## Where the plans go"), "{md}");
     // The controls alone (no model), at a larger CEM budget: the same
     // model-free rows, and the perfect-dynamics search beats a prior draw.
     let alone = temp("offline-controls");

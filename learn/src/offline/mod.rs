@@ -17,6 +17,7 @@
 //! the model than the recorded actions (if it is, the cost landscape is
 //! wrong about the data; if not, the search falls short).
 
+pub mod heading;
 pub mod plots;
 pub mod reference;
 
@@ -47,6 +48,7 @@ use crate::input_error::InputError;
 use crate::machine::MachineInfo;
 use crate::model_inputs::{context_tensors, load_pooled_split, PooledSplit};
 use crate::train::{FeatureWindows, VAL_K};
+use heading::HeadingFigures;
 use reference::{ReferencePlanner, ReferenceWindow};
 
 /// Noise scales of the perturbed sequences of the monotonicity diagnostic
@@ -266,6 +268,11 @@ pub struct ModelOffline {
     /// with the report's settings).
     #[serde(default)]
     pub planning: Option<Planning>,
+    /// Where its plans go against the recorded paths' headings (false
+    /// turns, goal side, one-sided stops; [`heading`]). None for rows read
+    /// from an offline.json older than the waypoints it needs.
+    #[serde(default)]
+    pub heading: Option<HeadingFigures>,
     /// Every window's figures.
     pub per_window: Vec<WindowFigures>,
 }
@@ -348,6 +355,7 @@ impl ModelOffline {
             diagnostics: None,
             seconds_per_plan: 0.0,
             planning: None,
+            heading: HeadingFigures::of(&per_window, RESAMPLES, seed),
             per_window,
         }
     }
@@ -1073,11 +1081,54 @@ pub fn markdown(r: &OfflineReport) -> String {
             );
         }
     }
+    s += &heading_table(r);
     if !r.notes.is_empty() {
         s += "\n## Notes\n\n";
         for n in &r.notes {
             s += &format!("- {n}\n");
         }
+    }
+    s
+}
+
+/// offline.md's "Where the plans go" table (empty when no row has the figures).
+fn heading_table(r: &OfflineReport) -> String {
+    let rows: Vec<(&ModelOffline, HeadingFigures)> = r
+        .models
+        .iter()
+        .filter_map(|m| m.heading.map(|h| (m, h)))
+        .collect();
+    let Some((_, h0)) = rows.first() else {
+        return String::new();
+    };
+    let cell = |v: Option<(f64, (f64, f64))>| {
+        v.map_or("-".into(), |(v, (lo, hi))| {
+            format!("{:.0} % [{:.0}, {:.0}]", 100.0 * v, 100.0 * lo, 100.0 * hi)
+        })
+    };
+    let mut s = format!(
+        "\n## Where the plans go\n\nFalse turns: of the {} windows whose recorded end point lies \
+         within {} deg of the current heading (and at least {} m away), the share whose plan ends more \
+         than {} deg off it. Goal side: of the {} windows whose end point lies more than {} deg to one \
+         side, the share whose plan ends more than {} deg to that side. One-sided stops: steps where \
+         the plan stands still while the robot drove (each counts 90 deg in AOE). Brackets: bootstrap \
+         95 %.\n\n| row | false turns | goal side | one-sided stops |\n|---|---|---|---|\n",
+        h0.ahead_windows,
+        heading::AHEAD_DEG,
+        heading::MIN_END_M,
+        heading::TURN_DEG,
+        h0.side_windows,
+        heading::TURN_DEG,
+        heading::SIDE_DEG,
+    );
+    for (m, h) in rows {
+        s += &format!(
+            "| {} | {} | {} | {} |\n",
+            row_label(m),
+            cell(h.false_turns),
+            cell(h.goal_side),
+            cell(h.one_sided_stops)
+        );
     }
     s
 }

@@ -1,0 +1,161 @@
+//! Where the plans go: the offline rows' headings against the recorded
+//! path's, from each window's waypoints (`WindowFigures::planned` and
+//! `recorded`). AOE mixes three different mistakes; these figures take
+//! them apart:
+//!
+//! - **false turns**: of the windows whose goal lies straight ahead (the
+//!   recorded end point within [`AHEAD_DEG`] of the current heading and at
+//!   least [`MIN_END_M`] away), the share whose plan ends more than
+//!   [`TURN_DEG`] off the heading (a cost that sees a turn where there is
+//!   none; driving straight ahead never does this);
+//! - **goal side**: of the windows whose goal lies to one side (more than
+//!   [`TURN_DEG`] off the heading, at least [`MIN_END_M`] away), the share
+//!   whose plan ends more than [`SIDE_DEG`] to that side (straight ahead
+//!   scores 0 here);
+//! - **one-sided stops**: the share of steps where the plan stands still
+//!   (its waypoint within `metrics::MIN_WAYPOINT_NORM` of the start) while
+//!   the robot drove, which the orientation error counts as 90 degrees.
+
+use serde::{Deserialize, Serialize};
+use wmnav_planner::metrics::{bootstrap_mean_ci, MIN_WAYPOINT_NORM};
+use wmnav_planner::Waypoint;
+
+use super::WindowFigures;
+
+/// A goal within this bearing (degrees) of the current heading lies ahead.
+pub const AHEAD_DEG: f64 = 10.0;
+/// A plan ending more than this bearing (degrees) off the heading turned; a
+/// goal beyond it lies to one side.
+pub const TURN_DEG: f64 = 20.0;
+/// A plan ending more than this bearing (degrees) to the goal's side went its way.
+pub const SIDE_DEG: f64 = 5.0;
+/// Goals nearer than this (m) have no clear bearing and are left out.
+pub const MIN_END_M: f64 = 0.3;
+
+/// One row's heading figures (each a share in [0, 1] with its bootstrap 95 %
+/// interval over the windows or steps it counts).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HeadingFigures {
+    /// Windows whose goal lies ahead.
+    pub ahead_windows: usize,
+    /// Share of them whose plan turned.
+    pub false_turns: Option<(f64, (f64, f64))>,
+    /// Windows whose goal lies to one side.
+    pub side_windows: usize,
+    /// Share of them whose plan went to that side.
+    pub goal_side: Option<(f64, (f64, f64))>,
+    /// Share of all steps where the plan stood still and the robot drove.
+    pub one_sided_stops: Option<(f64, (f64, f64))>,
+}
+
+/// The bearing (degrees, left positive) and distance (m) of a waypoint.
+fn bearing(w: &Waypoint) -> (f64, f64) {
+    (w.y.atan2(w.x).to_degrees(), w.x.hypot(w.y))
+}
+
+impl HeadingFigures {
+    /// The figures of these windows (None when no window keeps its waypoints).
+    pub fn of(windows: &[WindowFigures], resamples: usize, seed: u64) -> Option<Self> {
+        let kept: Vec<&WindowFigures> = windows
+            .iter()
+            .filter(|w| !w.planned.is_empty() && w.planned.len() == w.recorded.len())
+            .collect();
+        if kept.is_empty() {
+            return None;
+        }
+        let (mut ahead, mut side, mut stops) = (Vec::new(), Vec::new(), Vec::new());
+        for w in kept {
+            let (goal, goal_m) = bearing(w.recorded.last().expect("non-empty"));
+            let (plan, _) = bearing(w.planned.last().expect("non-empty"));
+            if goal_m >= MIN_END_M && goal.abs() < AHEAD_DEG {
+                ahead.push(f64::from(u8::from(plan.abs() > TURN_DEG)));
+            }
+            if goal_m >= MIN_END_M && goal.abs() > TURN_DEG {
+                side.push(f64::from(u8::from(
+                    plan.signum() == goal.signum() && plan.abs() > SIDE_DEG,
+                )));
+            }
+            for (p, g) in w.planned.iter().zip(&w.recorded) {
+                let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
+                stops.push(f64::from(u8::from(still(p) && !still(g))));
+            }
+        }
+        let share = |v: &[f64]| {
+            (!v.is_empty()).then(|| {
+                (
+                    v.iter().sum::<f64>() / v.len() as f64,
+                    bootstrap_mean_ci(v, resamples, seed),
+                )
+            })
+        };
+        Some(HeadingFigures {
+            ahead_windows: ahead.len(),
+            false_turns: share(&ahead),
+            side_windows: side.len(),
+            goal_side: share(&side),
+            one_sided_stops: share(&stops),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wmnav_planner::metrics::TrajectoryErrors;
+
+    fn line(angle_deg: f64, step_m: f64) -> Vec<Waypoint> {
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        (1..=6)
+            .map(|t| Waypoint {
+                x: c * step_m * t as f64,
+                y: s * step_m * t as f64,
+                theta: 0.0,
+            })
+            .collect()
+    }
+
+    fn window(plan: Vec<Waypoint>, recorded: Vec<Waypoint>) -> WindowFigures {
+        WindowFigures {
+            window: "w".into(),
+            errors: TrajectoryErrors::default(),
+            monotonicity: None,
+            cem_beats_recorded: None,
+            candidate_ranking: None,
+            cheapest_draw: None,
+            idle_beats_recorded: None,
+            planned: plan,
+            recorded,
+        }
+    }
+
+    #[test]
+    fn counts_false_turns_goal_sides_and_one_sided_stops() {
+        let w = [
+            // Goal ahead: one plan straight, one turned 40 degrees left.
+            window(line(0.0, 0.25), line(2.0, 0.25)),
+            window(line(40.0, 0.25), line(-3.0, 0.25)),
+            // Goal 45 degrees right: one plan to the right, one to the left.
+            window(line(-30.0, 0.25), line(-45.0, 0.25)),
+            window(line(30.0, 0.25), line(-45.0, 0.25)),
+            // Goal ahead but too near to count; the plan stands still.
+            window(line(0.0, 0.0), line(0.0, 0.04)),
+        ];
+        let h = HeadingFigures::of(&w, 200, 0).unwrap();
+        assert_eq!((h.ahead_windows, h.side_windows), (2, 2));
+        assert_eq!(h.false_turns.unwrap().0, 0.5);
+        assert_eq!(h.goal_side.unwrap().0, 0.5);
+        // 6 of 30 steps: the standing plan against a robot that drove 4 cm a step.
+        assert!((h.one_sided_stops.unwrap().0 - 6.0 / 30.0).abs() < 1e-12);
+        // Straight ahead never turns and never reaches a side.
+        let straight: Vec<WindowFigures> = w
+            .iter()
+            .map(|x| window(line(0.0, 0.25), x.recorded.clone()))
+            .collect();
+        let s = HeadingFigures::of(&straight, 200, 0).unwrap();
+        assert_eq!(s.false_turns.unwrap().0, 0.0);
+        assert_eq!(s.goal_side.unwrap().0, 0.0);
+        assert_eq!(s.one_sided_stops.unwrap().0, 0.0);
+        // Windows without waypoints (an old offline.json) give nothing.
+        assert!(HeadingFigures::of(&[window(vec![], vec![])], 200, 0).is_none());
+    }
+}
