@@ -181,6 +181,7 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
             Ok(crate::offline::Planning {
                 cem: c.cem,
                 goal_cost: c.goal_cost,
+                change_scale: c.change_scale,
             })
         })
         .collect::<anyhow::Result<Vec<_>>>()?;

@@ -68,6 +68,12 @@ fn bad_agent_settings_thresholds_seeds_and_entries_are_refused_with_the_file_nam
             eps.into(),
             "stop_cost",
         ),
+        (
+            "name = \"wm\"\nsettings = { model = \"m\", change_scale = 0.0 }".into(),
+            "",
+            eps.into(),
+            "change_scale = 0",
+        ),
         ("name = \"oracle\"".into(), "seeds = [0, 0]", eps.into(), "seed 0 is listed twice"),
         (
             "name = \"oracle\"".into(),

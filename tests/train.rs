@@ -334,6 +334,11 @@ fn a_trained_model_uses_its_actions() {
         "shuffled actions barely hurt: {after:?}"
     );
     eprintln!("untrained {before:?}\ntrained {after:?}");
+    // An AdaLN-Zero delta model starts by predicting no change at all; the
+    // trained one predicts a real part of it.
+    let ratio = |d: &wmnav_planner::wm::diagnostics::Diagnostics| d.change_ratio.unwrap();
+    assert!(ratio(&before) < 0.05, "untrained: {before:?}");
+    assert!(ratio(&after) > 0.2, "trained: {after:?}");
     // It learned the dynamics of what it saw: below copying the last frame.
     let fit = diagnose(t.model(), &seen, 0.5).unwrap();
     eprintln!("training windows {fit:?}");

@@ -146,6 +146,19 @@ pub fn plan_costs_of(
     plans: &[Vec<Action>],
     cost: GoalCost,
 ) -> candle_core::Result<Vec<f64>> {
+    plan_costs_with(model, (context, past, goal), plans, cost, 1.0)
+}
+
+/// [`plan_costs_of`] with each prediction's change from the last context
+/// frame stretched by `change_scale` before it is scored
+/// ([`PlanRequest::change_scale`]).
+pub fn plan_costs_with(
+    model: &dyn Predictor,
+    (context, past, goal): (&Tensor, &Tensor, &Tensor),
+    plans: &[Vec<Action>],
+    cost: GoalCost,
+    change_scale: f64,
+) -> candle_core::Result<Vec<f64>> {
     PlanRequest {
         context,
         past,
@@ -153,6 +166,7 @@ pub fn plan_costs_of(
         plans,
         cost,
         head: None,
+        change_scale,
     }
     .costs(model)
 }
@@ -174,6 +188,12 @@ pub struct PlanRequest<'a> {
     /// A learned metric the cost reads instead of the pooled cosine
     /// ([`CostHead`]; None: the paper's).
     pub head: Option<&'a CostHead>,
+    /// Each prediction `x` is scored as `z + s (x - z)`, `z` the last
+    /// context frame: a predictor trained on the squared error predicts
+    /// the mean of the changes it cannot tell apart, shorter than any one
+    /// of them, and `s` > 1 stretches its change back before the cost
+    /// compares it with a real goal frame. 1 (the paper's): as predicted.
+    pub change_scale: f64,
 }
 
 impl PlanRequest<'_> {
@@ -248,7 +268,8 @@ pub fn plan_costs_batch(
         let goals: Vec<&[f32]> = data.iter().map(|d| d.3.as_slice()).collect();
         let kinds: Vec<GoalCost> = requests.iter().map(|r| r.cost).collect();
         let heads: Vec<Option<&CostHead>> = requests.iter().map(|r| r.head).collect();
-        return Ok(fast.costs_with(&queries, &goals, &kinds, &heads));
+        let scales: Vec<f32> = requests.iter().map(|r| r.change_scale as f32).collect();
+        return Ok(fast.costs_with(&queries, &goals, &kinds, &heads, &scales));
     }
     requests
         .iter()
@@ -260,8 +281,14 @@ pub fn plan_costs_batch(
                 Some(h) => Some(h.embed(&r.goal.flatten_all()?.to_vec1::<f32>()?)),
                 None => None,
             };
+            let c = r.context.dim(1)?;
+            let z = r.context.narrow(1, c - 1, 1)?.squeeze(1)?;
             let cost_at = |k: usize| -> candle_core::Result<Vec<f64>> {
-                let x = pred.narrow(1, k, 1)?.squeeze(1)?;
+                let mut x = pred.narrow(1, k, 1)?.squeeze(1)?;
+                if r.change_scale != 1.0 {
+                    let z = z.broadcast_as(x.dims())?;
+                    x = (&z + ((&x - &z)? * r.change_scale)?)?;
+                }
                 if let (Some(h), Some(g)) = (r.head, &goal_head) {
                     let v = x.flatten_all()?.to_vec1::<f32>()?;
                     return Ok(v.chunks(h.input_width()).map(|f| h.cost(f, g)).collect());
@@ -294,6 +321,7 @@ pub struct LatentPlanner {
     cem: Cem,
     cost: GoalCost,
     head: Option<std::sync::Arc<CostHead>>,
+    change_scale: f64,
 }
 
 impl LatentPlanner {
@@ -303,7 +331,20 @@ impl LatentPlanner {
             cem: Cem::new(config)?,
             cost: GoalCost::Final,
             head: None,
+            change_scale: 1.0,
         })
+    }
+
+    /// The same planner scoring each prediction's change stretched by
+    /// `scale` ([`PlanRequest::change_scale`]; 1: the paper's cost).
+    pub fn with_change_scale(mut self, scale: f64) -> Self {
+        self.change_scale = scale;
+        self
+    }
+
+    /// The stretch of the predicted change its cost reads.
+    pub fn change_scale(&self) -> f64 {
+        self.change_scale
     }
 
     /// The same planner scoring with a learned metric ([`CostHead`]) instead of the pooled cosine.
@@ -348,7 +389,7 @@ impl LatentPlanner {
         past: &Tensor,
         goal: &Tensor,
     ) -> candle_core::Result<CemPlan> {
-        let (cost, head) = (self.cost, self.head.as_deref());
+        let (cost, head, change_scale) = (self.cost, self.head.as_deref(), self.change_scale);
         self.cem.plan(rng, |plans| {
             PlanRequest {
                 context,
@@ -357,6 +398,7 @@ impl LatentPlanner {
                 plans,
                 cost,
                 head,
+                change_scale,
             }
             .costs(model)
         })
@@ -408,6 +450,7 @@ pub fn plan_lockstep(
                 plans: &candidates[i],
                 cost: jobs[i].planner.cost,
                 head: jobs[i].planner.head.as_deref(),
+                change_scale: jobs[i].planner.change_scale,
             })
             .collect();
         let costs = plan_costs_batch(model, &requests)?;

@@ -260,6 +260,7 @@ fn the_mean_goal_cost_is_the_same_on_both_paths() {
         plans: &plans,
         cost,
         head: None,
+        change_scale: 1.0,
     };
     let candle_mean = plan_costs_batch(&m, &[req(GoalCost::Mean)])
         .unwrap()
@@ -345,6 +346,7 @@ fn a_longer_context_is_cut_to_the_models_own() {
         plans: &plans,
         cost: GoalCost::Final,
         head: None,
+        change_scale: 1.0,
     };
     let first = long.narrow(1, 0, 1).unwrap();
     let candle = random_model(cfg);
@@ -405,6 +407,7 @@ fn a_cost_head_scores_the_same_on_both_paths() {
             plans: &plans,
             cost,
             head,
+            change_scale: 1.0,
         };
         for m in [&candle as &dyn Predictor, &packed] {
             let paper = plan_costs_batch(m, &[req(None)]).unwrap().remove(0);
@@ -430,10 +433,88 @@ fn a_cost_head_scores_the_same_on_both_paths() {
             .unwrap()
             .remove(0);
         let on_packed = fast
-            .costs_with(&[query()], &[&gv], &[cost], &[Some(&random_head)])
+            .costs_with(&[query()], &[&gv], &[cost], &[Some(&random_head)], &[1.0])
             .remove(0);
         for (a, b) in on_candle.iter().zip(&on_packed) {
             assert!((a - b).abs() < 1e-5, "{cost:?}: candle {a} vs packed {b}");
         }
+    }
+}
+
+/// The stretched change (`PlanRequest::change_scale`): each prediction `x`
+/// is scored as `z + s (x - z)` with `z` the last context frame, the same on
+/// both paths and for both goal costs; 1 is the paper's cost.
+#[test]
+fn a_stretched_change_scores_the_same_on_both_paths() {
+    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
+    use wmnav_planner::wm::fast_adaln::PackedAdaLn;
+    use wmnav_planner::{Action, GoalCost};
+    let cfg = configs()[1];
+    let (c, n, fd, h) = (cfg.context, cfg.tokens(), cfg.feat_dim, 5);
+    let context = tensor(&[1, c, n, fd], 11);
+    let past = tensor(&[1, c - 1, 4], 12);
+    let goal = tensor(&[n, fd], 13);
+    let plans: Vec<Vec<Action>> = (0..6)
+        .map(|i| {
+            (0..h)
+                .map(|k| Action::from_unicycle(0.1 * i as f64, 0.3 - 0.15 * k as f64, 0.5))
+                .collect()
+        })
+        .collect();
+    let candle = random_model(cfg);
+    let packed = PackedAdaLn::new(random_model(cfg)).unwrap();
+    let plan_t = wmnav_planner::latent_planner::actions_tensor(&plans, &Device::Cpu).unwrap();
+    let z = context.narrow(1, c - 1, 1).unwrap().squeeze(1).unwrap();
+    for (cost, m) in [GoalCost::Final, GoalCost::Mean]
+        .into_iter()
+        .flat_map(|k| [(k, &candle as &dyn Predictor), (k, &packed)])
+    {
+        // Each model's own weights (two random inits differ), its candle rollout.
+        let pred = m.rollout_shared(&context, &past, &plan_t).unwrap();
+        let req = |change_scale| PlanRequest {
+            context: &context,
+            past: &past,
+            goal: &goal,
+            plans: &plans,
+            cost,
+            head: None,
+            change_scale,
+        };
+        // By definition, from the candle rollout.
+        let s = 1.6;
+        let by_hand: Vec<f64> = (0..plans.len())
+            .map(|b| {
+                let at = |k: usize| {
+                    let x = pred.get(b).unwrap().get(k).unwrap();
+                    let x = (&z.squeeze(0).unwrap()
+                        + ((&x - &z.squeeze(0).unwrap()).unwrap() * s).unwrap())
+                    .unwrap();
+                    planning_cost(&x.unsqueeze(0).unwrap(), &goal.unsqueeze(0).unwrap())
+                        .unwrap()
+                        .to_vec1::<f32>()
+                        .unwrap()[0] as f64
+                };
+                match cost {
+                    GoalCost::Final => at(h - 1),
+                    GoalCost::Mean => (0..h).map(at).sum::<f64>() / h as f64,
+                }
+            })
+            .collect();
+        let paper = plan_costs_batch(m, &[req(1.0)]).unwrap().remove(0);
+        let got = plan_costs_batch(m, &[req(s)]).unwrap().remove(0);
+        for (a, b) in got.iter().zip(&by_hand) {
+            let packed = m.packed().is_some();
+            assert!(
+                (a - b).abs() < 1e-5,
+                "{cost:?} packed {packed}: {a} vs by hand {b}"
+            );
+        }
+        assert!(
+            paper
+                .iter()
+                .zip(&by_hand)
+                .any(|(a, b)| (a - b).abs() > 1e-3),
+            "{cost:?}: a stretch changes the cost"
+        );
     }
 }

@@ -168,6 +168,16 @@ fn check_resolved(spec: &AgentSpec) -> Result<(), UnknownAgent> {
             }
             let c = settings::<WmConfig>(spec)?;
             cem_problem(spec, &c.cem)?;
+            if !(c.change_scale.is_finite() && (0.1..=10.0).contains(&c.change_scale)) {
+                return Err(out_of_range(
+                    spec,
+                    (
+                        "change_scale",
+                        c.change_scale,
+                        "[0.1, 10] (1: the paper's cost; the model's change-length diagnostic gives 1 / ratio)",
+                    ),
+                ));
+            }
             match c.stop_cost {
                 Some(v) if !(v.is_finite() && (-1.0..=3.0).contains(&v)) => Err(out_of_range(
                     spec,

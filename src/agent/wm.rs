@@ -76,6 +76,15 @@ pub struct WmConfig {
     /// was calibrated on. None: the paper's cost.
     #[serde(default)]
     pub cost_head: Option<PathBuf>,
+    /// The planning cost scores each prediction's change from the last
+    /// context frame stretched by this factor (`z + s (x - z)`;
+    /// `wmnav_planner::latent_planner::PlanRequest::change_scale`): a
+    /// predictor trained on the squared error predicts a shorter change
+    /// than any real one, and the model's own ratio of the two (the
+    /// "change length" diagnostic of `wmnav offline-eval`) says by how
+    /// much. 1 (default): the paper's cost, the prediction as it is.
+    #[serde(default = "default_change_scale")]
+    pub change_scale: f64,
 }
 
 impl WmConfig {
@@ -91,8 +100,13 @@ impl WmConfig {
             goal_cost: GoalCost::default(),
             execute_steps: default_execute_steps(),
             cost_head: None,
+            change_scale: default_change_scale(),
         }
     }
+}
+
+fn default_change_scale() -> f64 {
+    1.0
 }
 
 fn default_stop() -> bool {
@@ -346,7 +360,8 @@ impl WmAgent {
         let planner = LatentPlanner::new(config.cem)
             .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?
             .with_goal_cost(config.goal_cost)
-            .with_cost_head(head);
+            .with_cost_head(head)
+            .with_change_scale(config.change_scale);
         Ok(WmAgent {
             config,
             loaded,

@@ -170,6 +170,7 @@ fn planning_of(model: Option<&Path>, sets: &[String]) -> Result<Planning, InputE
     Ok(Planning {
         cem: config.cem,
         goal_cost: config.goal_cost,
+        change_scale: config.change_scale,
     })
 }
 

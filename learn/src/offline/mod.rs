@@ -32,7 +32,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::encoder::PoseEncoder;
-use wmnav_planner::latent_planner::{model_name, plan_costs_of};
+use wmnav_planner::latent_planner::{model_name, plan_costs_with};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -113,6 +113,14 @@ pub struct Planning {
     pub cem: CemConfig,
     /// Which predictions the cost reads.
     pub goal_cost: GoalCost,
+    /// The stretch of each prediction's change before it is scored
+    /// (`PlanRequest::change_scale`; 1: the paper's cost).
+    #[serde(default = "unit_scale")]
+    pub change_scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 impl Planning {
@@ -140,6 +148,9 @@ impl Planning {
         if c.prior != paper.prior {
             s += ", own prior";
         }
+        if self.change_scale != 1.0 {
+            s += &format!(", change x {}", self.change_scale);
+        }
         s
     }
 }
@@ -150,6 +161,7 @@ impl OfflineOptions {
         self.model_planning.get(i).copied().unwrap_or(Planning {
             cem: self.cem,
             goal_cost: self.goal_cost,
+            change_scale: 1.0,
         })
     }
 }
@@ -542,6 +554,7 @@ pub fn offline_eval_with(
         control_planning: Some(Planning {
             cem: opts.cem,
             goal_cost: opts.goal_cost,
+            change_scale: 1.0,
         }),
         models: rows,
         notes: references.iter().filter_map(|r| r.note()).collect(),
@@ -616,7 +629,7 @@ fn evaluate_model(
 ) -> anyhow::Result<(ModelOffline, Landscape)> {
     let device = Device::Cpu;
     let planning = opts.planning_of(mi);
-    let (cem_cfg, goal_cost) = (planning.cem, planning.goal_cost);
+    let (cem_cfg, goal_cost, scale) = (planning.cem, planning.goal_cost, planning.change_scale);
     let k = cem_cfg.horizon;
     let plotted = plot_windows.len();
     let mc = m.config().context;
@@ -642,7 +655,9 @@ fn evaluate_model(
         let past: Vec<Action> = win.past.iter().map(|a| action_of(*a)).collect();
         let (ctx, past) = context_tensors(&frames, &past, mc)?;
         let goal = per.frame(w.traj, w.current + k)?;
-        let mut planner = LatentPlanner::new(cem_cfg)?.with_goal_cost(goal_cost);
+        let mut planner = LatentPlanner::new(cem_cfg)?
+            .with_goal_cost(goal_cost)
+            .with_change_scale(scale);
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
         let t0 = Instant::now();
         let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
@@ -661,21 +676,21 @@ fn evaluate_model(
         let dev: Vec<f64> = seqs.iter().map(|p| trajectory_distance(p, &gt)).collect();
         // The cost the search minimises (final or horizon-mean), so that
         // "CEM plan cheaper than recorded" compares like with like.
-        let cost = plan_costs_of(m.predictor.as_ref(), &ctx, &past, &goal, &seqs, goal_cost)?;
+        let on = (&ctx, &past, &goal);
+        let cost = plan_costs_with(m.predictor.as_ref(), on, &seqs, goal_cost, scale)?;
         if cost[1..].iter().all(|&x| x > cost[0]) {
             cheapest += 1;
         }
-        let idle = plan_costs_of(
+        let idle = plan_costs_with(
             m.predictor.as_ref(),
-            &ctx,
-            &past,
-            &goal,
+            on,
             &[vec![Action::IDLE; k]],
             goal_cost,
+            scale,
         )?[0];
         let (ranking, cheapest_draw) = candidate_ranking(
-            (m.predictor.as_ref(), goal_cost),
-            (&ctx, &past, &goal),
+            (m.predictor.as_ref(), goal_cost, scale),
+            on,
             &(0..RANKING_DRAWS)
                 .map(|_| cem_cfg.prior.sample(&mut rng, k))
                 .collect::<Vec<_>>(),
@@ -916,12 +931,12 @@ fn reference_row(
 /// (see [`RANKING_DRAWS`]), and the true distance of the candidate the cost
 /// ranks cheapest and of the nearest candidate.
 fn candidate_ranking(
-    (predictor, goal_cost): (&dyn Predictor, GoalCost),
-    (ctx, past, goal): (&Tensor, &Tensor, &Tensor),
+    (predictor, goal_cost, scale): (&dyn Predictor, GoalCost, f64),
+    on: (&Tensor, &Tensor, &Tensor),
     candidates: &[Vec<Action>],
     goal_pose: &Waypoint,
 ) -> anyhow::Result<(f64, (f64, f64))> {
-    let cost = plan_costs_of(predictor, ctx, past, goal, candidates, goal_cost)?;
+    let cost = plan_costs_with(predictor, on, candidates, goal_cost, scale)?;
     let truth: Vec<f64> = candidates
         .iter()
         .map(|c| {
@@ -1044,21 +1059,23 @@ pub fn markdown(r: &OfflineReport) -> String {
              (the same windows for every model), against copying the last context frame and against \
              the same model under actions shifted across the batch; action sensitivity: RMS change of \
              the K-th prediction between idle, straight and turning plans over the RMS true \
-             frame-to-frame change. Cost spread: std of the cost over CEM's first-iteration candidates. \
+             frame-to-frame change; change length: the K-th prediction's mean distance from the \
+             last context frame over the true K-th frame's (below 1: too little change predicted). \
+             Cost spread: std of the cost over CEM's first-iteration candidates. \
              Candidate ranking: Spearman of the cost with the true end-pose distance to the goal \
              (m + {} m/rad) over {} draws from CEM's prior per window, mean over the planned windows; \
              cheapest draw: that distance (m) of the draw the cost ranks cheapest, what CEM acts on, \
              against the nearest draw's (in brackets after it: the best any cost could pick). \
              Idle cheaper: windows where standing still for the horizon costs less than the recorded \
              actions, which end at the goal frame.\n\n\
-             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | cost spread | candidate ranking | cheapest draw (nearest) | idle cheaper than recorded |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|\n",
+             | model | rollout loss | copy last | below copy-last | shuffled actions | above with shuffled | action sensitivity | change length | cost spread | candidate ranking | cheapest draw (nearest) | idle cheaper than recorded |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|\n",
             d0.k, d0.windows, RANKING_METRES_PER_RADIAN, RANKING_DRAWS
         );
         for m in diag {
             let d = m.diagnostics.expect("filtered");
             s += &format!(
-                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} | {} | {} |\n",
+                "| {} | {:.4} | {:.4} | {:.0} % | {:.4} | {:.0} % | {:.3} | {} | {} | {} | {} | {} |\n",
                 row_label(m),
                 d.loss,
                 d.copy_last_loss,
@@ -1066,6 +1083,7 @@ pub fn markdown(r: &OfflineReport) -> String {
                 d.shuffled_loss,
                 100.0 * d.shuffle_penalty(),
                 d.action_sensitivity,
+                d.change_ratio.map_or("-".into(), |v| format!("{v:.3}")),
                 m.cost_spread.map_or("-".into(), |v| format!("{v:.4}")),
                 match (m.candidate_ranking, m.intervals.candidate_ranking) {
                     (Some(v), Some(ci)) => with_interval(v, ci, 3),

@@ -42,6 +42,14 @@ pub struct Diagnostics {
     /// difference between the K-th predictions, divided by the RMS true
     /// frame-to-frame change of the features in the same windows.
     pub action_sensitivity: f64,
+    /// Change length: the mean over windows of the K-th prediction's
+    /// distance from the last context frame over the mean of the true K-th
+    /// frame's (below 1: the model predicts less change than there is, as
+    /// a squared-error predictor does where it cannot tell outcomes apart;
+    /// the `wm` agent's `change_scale` can stretch it back by 1 / this).
+    /// None in logs older than the figure.
+    #[serde(default)]
+    pub change_ratio: Option<f64>,
 }
 
 impl Diagnostics {
@@ -114,6 +122,13 @@ pub fn diagnose(model: &dyn Predictor, batch: &WindowBatch, dt: f64) -> Result<D
     for (i, j) in [(0, 1), (0, 2), (1, 2)] {
         moved += rms(&(&finals[i] - &finals[j])?)? / 3.0;
     }
+    // Per window, the distance of the K-th frame from the last context frame.
+    let spread = |x: &Tensor| -> Result<f64> {
+        let d = (x.narrow(1, k - 1, 1)?.squeeze(1)? - last.squeeze(1)?)?;
+        let per: Vec<f32> = d.sqr()?.flatten_from(1)?.sum(1)?.sqrt()?.to_vec1()?;
+        Ok(per.iter().map(|v| f64::from(*v)).sum::<f64>() / per.len().max(1) as f64)
+    };
+    let change_ratio = spread(&pred)? / spread(&batch.targets)?.max(1e-12);
     let seq = Tensor::cat(&[&last, &batch.targets], 1)?;
     let step_change = rms(&(seq.narrow(1, 1, k)? - seq.narrow(1, 0, k)?)?)?;
     Ok(Diagnostics {
@@ -123,5 +138,6 @@ pub fn diagnose(model: &dyn Predictor, batch: &WindowBatch, dt: f64) -> Result<D
         copy_last_loss,
         shuffled_loss,
         action_sensitivity: moved / step_change.max(1e-12),
+        change_ratio: Some(change_ratio),
     })
 }

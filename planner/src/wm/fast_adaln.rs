@@ -709,17 +709,28 @@ impl FastAdaLn {
         goals: &[&[f32]],
         kinds: &[GoalCost],
     ) -> Vec<Vec<f64>> {
-        self.costs_with(queries, goals, kinds, &vec![None; queries.len()])
+        self.costs_with(
+            queries,
+            goals,
+            kinds,
+            &vec![None; queries.len()],
+            &vec![1.0; queries.len()],
+        )
     }
 
     /// As [`FastAdaLn::costs_of`], each query scored with its own learned
-    /// metric where it has one ([`CostHead`]), else the pooled cosine.
+    /// metric where it has one ([`CostHead`]), else the pooled cosine, and
+    /// each prediction's change from the query's last context frame
+    /// stretched by the query's `scales` entry before it is scored
+    /// (`z + s (x - z)`; 1: the prediction as it is; see
+    /// `latent_planner::PlanRequest::change_scale`).
     pub fn costs_with(
         &self,
         queries: &[Query<'_>],
         goals: &[&[f32]],
         kinds: &[GoalCost],
         heads: &[Option<&CostHead>],
+        scales: &[f32],
     ) -> Vec<Vec<f64>> {
         let (n, fd) = (self.cfg.tokens(), self.cfg.feat_dim);
         let embedded: Vec<Vec<f32>> = goals
@@ -731,15 +742,37 @@ impl FastAdaLn {
             })
             .collect();
         let every = |qi: usize| kinds[qi] == GoalCost::Mean;
-        self.run(queries, false, every, |qi, last| match heads[qi] {
-            Some(h) => h.cost(last, &embedded[qi]),
-            None => {
-                let p = pool(last, n, fd);
-                let c: f32 = p.iter().zip(&embedded[qi]).map(|(a, b)| a * b).sum();
-                f64::from(1.0 - c)
-            }
+        let frame = n * fd;
+        self.run(queries, false, every, |qi, last| {
+            let stretched: Vec<f32>;
+            let last = if scales[qi] == 1.0 {
+                last
+            } else {
+                let ctx = queries[qi].context;
+                let z = &ctx[ctx.len() - frame..];
+                stretched = last
+                    .iter()
+                    .zip(z)
+                    .map(|(x, z)| z + scales[qi] * (x - z))
+                    .collect();
+                &stretched
+            };
+            score_one(last, heads[qi], &embedded[qi], n, fd)
         })
         .0
+    }
+}
+
+/// One prediction's cost against its embedded goal: the cost head's where
+/// the query has one, else `1 - cos` of the pooled vectors.
+fn score_one(last: &[f32], head: Option<&CostHead>, goal: &[f32], n: usize, fd: usize) -> f64 {
+    match head {
+        Some(h) => h.cost(last, goal),
+        None => {
+            let p = pool(last, n, fd);
+            let c: f32 = p.iter().zip(goal).map(|(a, b)| a * b).sum();
+            f64::from(1.0 - c)
+        }
     }
 }
 
