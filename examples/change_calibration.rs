@@ -114,7 +114,10 @@ fn main() -> anyhow::Result<()> {
         let n = ix.len() as f64;
         let avg = |f: &dyn Fn(usize) -> f64| ix.iter().map(|&i| f(i)).sum::<f64>() / n;
         let cost = |x: &[Vec<f32>], i: usize| 1.0 - cos(&x[i], &zk[i]);
-        let ratio = avg(&|i| norm(&sub(&rec[i], &z0[i])) / norm(&sub(&zk[i], &z0[i])).max(1e-9));
+        // Ratio of the means (as the change-length diagnostic): a window
+        // whose features barely change would blow up a mean of ratios.
+        let ratio =
+            avg(&|i| norm(&sub(&rec[i], &z0[i]))) / avg(&|i| norm(&sub(&zk[i], &z0[i]))).max(1e-12);
         let ccos = avg(&|i| cos(&sub(&rec[i], &z0[i]), &sub(&zk[i], &z0[i])));
         let best = avg(&|i| {
             let s = cost(&straight, i);
