@@ -366,6 +366,39 @@ fn a_longer_context_is_cut_to_the_models_own() {
     }
 }
 
+/// One planning episode of random features: context `[1, C, N, D]`, past
+/// actions, goal `[N, D]` (seeds `seed..seed + 3`) and `count` plans of `h`
+/// steps, plan `i` at speed `v * i` turning at `w0 - dw * k` in step `k`.
+struct Episode {
+    context: Tensor,
+    past: Tensor,
+    goal: Tensor,
+    plans: Vec<Vec<wmnav_planner::Action>>,
+}
+
+fn episode(
+    cfg: PredictorConfig,
+    seed: u64,
+    (count, h): (usize, usize),
+    (v, w0, dw): (f64, f64, f64),
+) -> Episode {
+    let (c, n, fd) = (cfg.context, cfg.tokens(), cfg.feat_dim);
+    Episode {
+        context: tensor(&[1, c, n, fd], seed),
+        past: tensor(&[1, c - 1, 4], seed + 1),
+        goal: tensor(&[n, fd], seed + 2),
+        plans: (0..count)
+            .map(|i| {
+                (0..h)
+                    .map(|k| {
+                        wmnav_planner::Action::from_unicycle(v * i as f64, w0 - dw * k as f64, 0.5)
+                    })
+                    .collect()
+            })
+            .collect(),
+    }
+}
+
 /// A learned cost head: the mean-pooling head gives the paper's cost, and
 /// any head scores the same on the packed and the candle paths.
 #[test]
@@ -373,19 +406,15 @@ fn a_cost_head_scores_the_same_on_both_paths() {
     use wmnav_planner::cost_head::CostHead;
     use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
     use wmnav_planner::wm::fast_adaln::PackedAdaLn;
-    use wmnav_planner::{Action, GoalCost};
+    use wmnav_planner::GoalCost;
     let cfg = configs()[1];
-    let (c, n, fd, h) = (cfg.context, cfg.tokens(), cfg.feat_dim, 5);
-    let context = tensor(&[1, c, n, fd], 1);
-    let past = tensor(&[1, c - 1, 4], 2);
-    let goal = tensor(&[n, fd], 3);
-    let plans: Vec<Vec<Action>> = (0..7)
-        .map(|i| {
-            (0..h)
-                .map(|k| Action::from_unicycle(0.15 * i as f64, 0.5 - 0.2 * k as f64, 0.5))
-                .collect()
-        })
-        .collect();
+    let (n, fd, h) = (cfg.tokens(), cfg.feat_dim, 5);
+    let Episode {
+        context,
+        past,
+        goal,
+        plans,
+    } = episode(cfg, 1, (7, h), (0.15, 0.5, 0.2));
     let pooled_head = CostHead::mean_pool(n, fd);
     let random_head = CostHead::new(values(24 * n * fd, 40, 0.3), 24, n * fd);
     let candle = random_model(cfg);
@@ -448,19 +477,15 @@ fn a_cost_head_scores_the_same_on_both_paths() {
 fn a_stretched_change_scores_the_same_on_both_paths() {
     use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
     use wmnav_planner::wm::fast_adaln::PackedAdaLn;
-    use wmnav_planner::{Action, GoalCost};
+    use wmnav_planner::GoalCost;
     let cfg = configs()[1];
-    let (c, n, fd, h) = (cfg.context, cfg.tokens(), cfg.feat_dim, 5);
-    let context = tensor(&[1, c, n, fd], 11);
-    let past = tensor(&[1, c - 1, 4], 12);
-    let goal = tensor(&[n, fd], 13);
-    let plans: Vec<Vec<Action>> = (0..6)
-        .map(|i| {
-            (0..h)
-                .map(|k| Action::from_unicycle(0.1 * i as f64, 0.3 - 0.15 * k as f64, 0.5))
-                .collect()
-        })
-        .collect();
+    let (c, h) = (cfg.context, 5);
+    let Episode {
+        context,
+        past,
+        goal,
+        plans,
+    } = episode(cfg, 11, (6, h), (0.1, 0.3, 0.15));
     let candle = random_model(cfg);
     let packed = PackedAdaLn::new(random_model(cfg)).unwrap();
     let plan_t = wmnav_planner::latent_planner::actions_tensor(&plans, &Device::Cpu).unwrap();
