@@ -342,11 +342,6 @@ impl LatentPlanner {
         self
     }
 
-    /// The stretch of the predicted change its cost reads.
-    pub fn change_scale(&self) -> f64 {
-        self.change_scale
-    }
-
     /// The same planner scoring with a learned metric ([`CostHead`]) instead of the pooled cosine.
     pub fn with_cost_head(mut self, head: Option<std::sync::Arc<CostHead>>) -> Self {
         self.head = head;

@@ -4,10 +4,12 @@
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
+use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
 use wmnav_planner::wm::config::ActionNorm;
-use wmnav_planner::wm::fast_adaln::{FastAdaLn, Query};
+use wmnav_planner::wm::fast_adaln::{FastAdaLn, PackedAdaLn, Query};
 use wmnav_planner::wm::losses::planning_cost;
 use wmnav_planner::wm::{AdaLnPredictor, Predictor, PredictorConfig, PredictorKind};
+use wmnav_planner::GoalCost;
 
 fn values(n: usize, seed: u64, scale: f32) -> Vec<f32> {
     let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
@@ -231,8 +233,7 @@ fn a_query_costs_the_same_bits_alone_and_in_any_batch() {
 /// not the final cost.
 #[test]
 fn the_mean_goal_cost_is_the_same_on_both_paths() {
-    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
-    use wmnav_planner::{Action, GoalCost};
+    use wmnav_planner::Action;
     let cfg = configs()[0];
     let m = random_model(cfg);
     let fast = FastAdaLn::new(&m).unwrap();
@@ -321,9 +322,7 @@ fn the_mean_goal_cost_is_the_same_on_both_paths() {
 /// model scores a four-frame context as its last frame alone.
 #[test]
 fn a_longer_context_is_cut_to_the_models_own() {
-    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
-    use wmnav_planner::wm::fast_adaln::PackedAdaLn;
-    use wmnav_planner::{Action, GoalCost};
+    use wmnav_planner::Action;
     let cfg = configs()[2];
     assert_eq!(cfg.context, 1);
     let (n, fd, h) = (cfg.tokens(), cfg.feat_dim, 4);
@@ -404,9 +403,6 @@ fn episode(
 #[test]
 fn a_cost_head_scores_the_same_on_both_paths() {
     use wmnav_planner::cost_head::CostHead;
-    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
-    use wmnav_planner::wm::fast_adaln::PackedAdaLn;
-    use wmnav_planner::GoalCost;
     let cfg = configs()[1];
     let (n, fd, h) = (cfg.tokens(), cfg.feat_dim, 5);
     let Episode {
@@ -475,9 +471,6 @@ fn a_cost_head_scores_the_same_on_both_paths() {
 /// both paths and for both goal costs; 1 is the paper's cost.
 #[test]
 fn a_stretched_change_scores_the_same_on_both_paths() {
-    use wmnav_planner::latent_planner::{plan_costs_batch, PlanRequest};
-    use wmnav_planner::wm::fast_adaln::PackedAdaLn;
-    use wmnav_planner::GoalCost;
     let cfg = configs()[1];
     let (c, h) = (cfg.context, 5);
     let Episode {

@@ -64,6 +64,7 @@ impl HeadingFigures {
             return None;
         }
         let (mut ahead, mut side, mut stops) = (Vec::new(), Vec::new(), Vec::new());
+        let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
         for w in kept {
             let (goal, goal_m) = bearing(w.recorded.last().expect("non-empty"));
             let (plan, _) = bearing(w.planned.last().expect("non-empty"));
@@ -76,7 +77,6 @@ impl HeadingFigures {
                 )));
             }
             for (p, g) in w.planned.iter().zip(&w.recorded) {
-                let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
                 stops.push(f64::from(u8::from(still(p) && !still(g))));
             }
         }
