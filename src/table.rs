@@ -182,6 +182,7 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
                 cem: c.cem,
                 goal_cost: c.goal_cost,
                 change_scale: c.change_scale,
+                cost_head: c.cost_head,
             })
         })
         .collect::<anyhow::Result<Vec<_>>>()?;

@@ -679,6 +679,114 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
     );
 }
 
+/// offline-eval scores a row with the `cost_head` the loop's agent reads:
+/// the mean-pooling head plans as the paper's cost does, another head
+/// plans otherwise (a row that ignored it would not), and a head that does
+/// not fit the model is refused by name before any row is planned.
+#[test]
+fn offline_eval_scores_with_the_cost_head_the_agent_reads() {
+    let data = tiny_dataset("offline-head-data", 2, 20, false);
+    let enc = load_encoder("tiny-dino", None, &candle_core::Device::Cpu).unwrap();
+    encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    let dir = temp("offline-head-files");
+    std::fs::create_dir_all(&dir).unwrap();
+    let pooled = dir.join("pooled.safetensors");
+    // models/td-mcr reads 2 x 2 cells of tiny-dino's 128.
+    wmnav_planner::cost_head::CostHead::mean_pool(4, 128)
+        .save(&pooled)
+        .unwrap();
+    let narrow = dir.join("narrow.safetensors");
+    candle_core::Tensor::zeros((8, 100), candle_core::DType::F32, &candle_core::Device::Cpu)
+        .unwrap()
+        .save_safetensors("w", &narrow)
+        .unwrap();
+    let model = repo("models/td-mcr");
+    let run = |head: Option<&Path>, out: &Path| {
+        let set = head.map(|h| format!("cost_head=\"{}\"", h.display()));
+        let mut args = vec![
+            "offline-eval",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--windows",
+            "4",
+            "--samples",
+            "32",
+            "--iterations",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(s) = &set {
+            args.extend_from_slice(&["--set", s]);
+        }
+        wmnav(&args)
+    };
+    let row = |out: &Path| -> serde_json::Value {
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap())
+                .unwrap();
+        r["models"][0].clone()
+    };
+    let errors = |r: &serde_json::Value| -> Vec<f64> {
+        r["per_window"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|w| {
+                [
+                    w["errors"]["ade"].as_f64().unwrap(),
+                    w["errors"]["aoe"].as_f64().unwrap_or(0.0),
+                ]
+            })
+            .collect()
+    };
+    let (plain, with_pooled, with_head) = (
+        temp("offline-head-none"),
+        temp("offline-head-pooled"),
+        temp("offline-head-tdh"),
+    );
+    for (head, out) in [
+        (None, &plain),
+        (Some(pooled.as_path()), &with_pooled),
+        (
+            Some(repo("models/tiny-dino-head/head.safetensors").as_path()),
+            &with_head,
+        ),
+    ] {
+        let o = run(head, out);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (a, b, c) = (row(&plain), row(&with_pooled), row(&with_head));
+    assert!(
+        a["planning"].get("cost_head").is_none(),
+        "{}",
+        a["planning"]
+    );
+    assert!(
+        c["planning"]["cost_head"]
+            .as_str()
+            .unwrap()
+            .ends_with("head.safetensors"),
+        "{}",
+        c["planning"]
+    );
+    for (x, y) in errors(&a).iter().zip(errors(&b)) {
+        assert!((x - y).abs() < 1e-6, "the pooled head is the paper's cost");
+    }
+    assert_ne!(errors(&a), errors(&c), "a learned head plans otherwise");
+    let md = std::fs::read_to_string(with_head.join("offline.md")).unwrap();
+    assert!(md.contains("cost head"), "{md}");
+    let o = run(Some(&narrow), &temp("offline-head-narrow"));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("narrow.safetensors") && e.contains("reads 100 values") && e.contains("td-mcr"),
+        "{e}"
+    );
+}
+
 /// `--render-reference`: CEM on the true dynamics with the rendered views'
 /// cost. Its render check (the recorded end pose rendered again, against the
 /// recorded goal frame) is near zero only if the scene, camera and pose

@@ -29,5 +29,7 @@ pub fn is_input_error(err: &anyhow::Error) -> bool {
             || e.is::<wmnav_renderer::ImageFileError>()
             // A model folder that is missing or malformed.
             || e.is::<wmnav_planner::ModelError>()
+            // A cost head that does not load or fit the model.
+            || e.is::<wmnav_planner::cost_head::CostHeadError>()
     })
 }

@@ -171,6 +171,7 @@ fn planning_of(model: Option<&Path>, sets: &[String]) -> Result<Planning, InputE
         cem: config.cem,
         goal_cost: config.goal_cost,
         change_scale: config.change_scale,
+        cost_head: config.cost_head,
     })
 }
 

@@ -23,6 +23,7 @@ pub mod reference;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -31,8 +32,9 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::PoseEncoder;
-use wmnav_planner::latent_planner::{model_name, plan_costs_with};
+use wmnav_planner::latent_planner::{model_name, PlanRequest};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -107,7 +109,7 @@ pub struct OfflineOptions {
 }
 
 /// How one row plans: CEM's settings and the cost it reads.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Planning {
     /// CEM settings; the horizon must be the evaluation's K.
     pub cem: CemConfig,
@@ -117,6 +119,11 @@ pub struct Planning {
     /// (`PlanRequest::change_scale`; 1: the paper's cost).
     #[serde(default = "unit_scale")]
     pub change_scale: f64,
+    /// A learned metric the cost reads instead of the pooled cosine (the
+    /// `wm` agent's `cost_head` setting, `wmnav_planner::cost_head`; None:
+    /// the paper's cost).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost_head: Option<PathBuf>,
 }
 
 fn unit_scale() -> f64 {
@@ -151,6 +158,9 @@ impl Planning {
         if self.change_scale != 1.0 {
             s += &format!(", change x {}", self.change_scale);
         }
+        if let Some(head) = &self.cost_head {
+            s += &format!(", cost head {}", head.display());
+        }
         s
     }
 }
@@ -158,10 +168,11 @@ impl Planning {
 impl OfflineOptions {
     /// How model `i` plans ([`OfflineOptions::model_planning`]).
     pub fn planning_of(&self, i: usize) -> Planning {
-        self.model_planning.get(i).copied().unwrap_or(Planning {
+        self.model_planning.get(i).cloned().unwrap_or(Planning {
             cem: self.cem,
             goal_cost: self.goal_cost,
             change_scale: 1.0,
+            cost_head: None,
         })
     }
 }
@@ -495,6 +506,23 @@ pub fn offline_eval_with(
         .iter()
         .map(|m| WorldModel::load(m, &device).map_err(|e| InputError(e.to_string()).into()))
         .collect::<anyhow::Result<_>>()?;
+    // Each row's cost head as the `wm` agent loads it (checked against the
+    // model's tokens and width), before any row is planned.
+    let heads: Vec<Option<Arc<CostHead>>> = models
+        .iter()
+        .enumerate()
+        .map(|(i, m)| match &opts.planning_of(i).cost_head {
+            Some(file) => {
+                let cfg = m.config();
+                CostHead::load(file, cfg.tokens(), cfg.feat_dim)
+                    .map(|h| Some(Arc::new(h)))
+                    .map_err(|e| {
+                        InputError(format!("{}: its cost_head: {e}", opts.models[i].display()))
+                    })
+            }
+            None => Ok(None),
+        })
+        .collect::<Result<_, _>>()?;
     let trajs: Vec<Trajectory> = manifest
         .trajectories
         .iter()
@@ -532,8 +560,13 @@ pub fn offline_eval_with(
             short[mi].clone()
         };
         let per = &feats[&(m.state.encoder.clone(), m.config().grid)];
-        let (row, landscape) =
-            evaluate_model(opts, (mi, m, name), per, (&trajs, &all), &mut plot_windows)?;
+        let (row, landscape) = evaluate_model(
+            opts,
+            (mi, m, name, heads[mi].clone()),
+            per,
+            (&trajs, &all),
+            &mut plot_windows,
+        )?;
         landscapes.push(landscape);
         rows.push(row);
     }
@@ -555,6 +588,7 @@ pub fn offline_eval_with(
             cem: opts.cem,
             goal_cost: opts.goal_cost,
             change_scale: 1.0,
+            cost_head: None,
         }),
         models: rows,
         notes: references.iter().filter_map(|r| r.note()).collect(),
@@ -622,7 +656,7 @@ fn pool_features(
 /// (whose plans go into `plot_windows`).
 fn evaluate_model(
     opts: &OfflineOptions,
-    (mi, m, name): (usize, &WorldModel, String),
+    (mi, m, name, head): (usize, &WorldModel, String, Option<Arc<CostHead>>),
     per: &PooledSplit,
     (trajs, all): (&[Trajectory], &[WindowRef]),
     plot_windows: &mut [PlotWindow],
@@ -630,6 +664,12 @@ fn evaluate_model(
     let device = Device::Cpu;
     let planning = opts.planning_of(mi);
     let (cem_cfg, goal_cost, scale) = (planning.cem, planning.goal_cost, planning.change_scale);
+    let score = Scoring {
+        predictor: m.predictor.as_ref(),
+        goal_cost,
+        head: head.as_deref(),
+        change_scale: scale,
+    };
     let k = cem_cfg.horizon;
     let plotted = plot_windows.len();
     let mc = m.config().context;
@@ -657,6 +697,7 @@ fn evaluate_model(
         let goal = per.frame(w.traj, w.current + k)?;
         let mut planner = LatentPlanner::new(cem_cfg)?
             .with_goal_cost(goal_cost)
+            .with_cost_head(head.clone())
             .with_change_scale(scale);
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
         let t0 = Instant::now();
@@ -677,19 +718,13 @@ fn evaluate_model(
         // The cost the search minimises (final or horizon-mean), so that
         // "CEM plan cheaper than recorded" compares like with like.
         let on = (&ctx, &past, &goal);
-        let cost = plan_costs_with(m.predictor.as_ref(), on, &seqs, goal_cost, scale)?;
+        let cost = score.costs(on, &seqs)?;
         if cost[1..].iter().all(|&x| x > cost[0]) {
             cheapest += 1;
         }
-        let idle = plan_costs_with(
-            m.predictor.as_ref(),
-            on,
-            &[vec![Action::IDLE; k]],
-            goal_cost,
-            scale,
-        )?[0];
+        let idle = score.costs(on, &[vec![Action::IDLE; k]])?[0];
         let (ranking, cheapest_draw) = candidate_ranking(
-            (m.predictor.as_ref(), goal_cost, scale),
+            &score,
             on,
             &(0..RANKING_DRAWS)
                 .map(|_| cem_cfg.prior.sample(&mut rng, k))
@@ -927,16 +962,44 @@ fn reference_row(
     Ok(row)
 }
 
+/// How a model row scores candidate plans: the cost its CEM minimises.
+struct Scoring<'a> {
+    predictor: &'a dyn Predictor,
+    goal_cost: GoalCost,
+    head: Option<&'a CostHead>,
+    change_scale: f64,
+}
+
+impl Scoring<'_> {
+    /// The cost of each of `plans` from the context, past actions and goal `on`.
+    fn costs(
+        &self,
+        (context, past, goal): (&Tensor, &Tensor, &Tensor),
+        plans: &[Vec<Action>],
+    ) -> candle_core::Result<Vec<f64>> {
+        PlanRequest {
+            context,
+            past,
+            goal,
+            plans,
+            cost: self.goal_cost,
+            head: self.head,
+            change_scale: self.change_scale,
+        }
+        .costs(self.predictor)
+    }
+}
+
 /// Spearman(model cost, true end-pose distance to `goal`) over `candidates`
 /// (see [`RANKING_DRAWS`]), and the true distance of the candidate the cost
 /// ranks cheapest and of the nearest candidate.
 fn candidate_ranking(
-    (predictor, goal_cost, scale): (&dyn Predictor, GoalCost, f64),
+    score: &Scoring<'_>,
     on: (&Tensor, &Tensor, &Tensor),
     candidates: &[Vec<Action>],
     goal_pose: &Waypoint,
 ) -> anyhow::Result<(f64, (f64, f64))> {
-    let cost = plan_costs_with(predictor, on, candidates, goal_cost, scale)?;
+    let cost = score.costs(on, candidates)?;
     let truth: Vec<f64> = candidates
         .iter()
         .map(|c| {
@@ -997,10 +1060,11 @@ fn planning_lines(r: &OfflineReport) -> String {
         .iter()
         .filter_map(|m| {
             m.planning
+                .as_ref()
                 .map(|p| format!("{} {}", row_label(m), p.describe()))
         })
         .collect();
-    if let Some(p) = r.control_planning {
+    if let Some(p) = &r.control_planning {
         if r.models.iter().any(|m| m.planning.is_none()) {
             parts.push(format!("controls and references {}", p.describe()));
         }
