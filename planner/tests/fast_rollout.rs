@@ -34,7 +34,17 @@ fn random_model(cfg: PredictorConfig) -> AdaLnPredictor {
     let map = VarMap::new();
     let vb = VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu);
     let m = AdaLnPredictor::new(cfg, vb).unwrap();
-    for (i, v) in map.all_vars().iter().enumerate() {
+    // By name: `VarMap` is a hash map, whose order changes from process to
+    // process, and each variable's seed must not.
+    let mut vars: Vec<(String, candle_nn::Var)> = map
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    for (i, (_, v)) in vars.iter().enumerate() {
         let dims = v.dims().to_vec();
         let fan_in = *dims.last().unwrap() as f32;
         let n = dims.iter().product();
@@ -487,7 +497,7 @@ fn a_stretched_change_scores_the_same_on_both_paths() {
         .into_iter()
         .flat_map(|k| [(k, &candle as &dyn Predictor), (k, &packed)])
     {
-        // Each model's own weights (two random inits differ), its candle rollout.
+        // Each model's own candle rollout (both from the same seeded init).
         let pred = m.rollout_shared(&context, &past, &plan_t).unwrap();
         let req = |change_scale| PlanRequest {
             context: &context,
