@@ -36,7 +36,7 @@ fn random_model(cfg: PredictorConfig) -> AdaLnPredictor {
     let m = AdaLnPredictor::new(cfg, vb).unwrap();
     // By name: `VarMap` is a hash map, whose order changes from process to
     // process, and each variable's seed must not.
-    let mut vars: Vec<(String, candle_nn::Var)> = map
+    let mut vars: Vec<(String, candle_core::Var)> = map
         .data()
         .lock()
         .unwrap()
