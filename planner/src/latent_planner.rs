@@ -146,18 +146,19 @@ pub fn plan_costs_of(
     plans: &[Vec<Action>],
     cost: GoalCost,
 ) -> candle_core::Result<Vec<f64>> {
-    plan_costs_with(model, (context, past, goal), plans, cost, 1.0)
+    plan_costs_with(model, (context, past, goal), plans, cost, (None, 1.0))
 }
 
-/// [`plan_costs_of`] with each prediction's change from the last context
-/// frame stretched by `change_scale` before it is scored
-/// ([`PlanRequest::change_scale`]).
+/// [`plan_costs_of`] read through a cost head (None: the pooled cosine)
+/// with each prediction's change from the last context frame stretched by
+/// `change_scale` before it is scored ([`PlanRequest::head`],
+/// [`PlanRequest::change_scale`]).
 pub fn plan_costs_with(
     model: &dyn Predictor,
     (context, past, goal): (&Tensor, &Tensor, &Tensor),
     plans: &[Vec<Action>],
     cost: GoalCost,
-    change_scale: f64,
+    (head, change_scale): (Option<&CostHead>, f64),
 ) -> candle_core::Result<Vec<f64>> {
     PlanRequest {
         context,
@@ -165,7 +166,7 @@ pub fn plan_costs_with(
         goal,
         plans,
         cost,
-        head: None,
+        head,
         change_scale,
     }
     .costs(model)

@@ -34,7 +34,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::PoseEncoder;
-use wmnav_planner::latent_planner::{model_name, PlanRequest};
+use wmnav_planner::latent_planner::{model_name, plan_costs_with};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -974,19 +974,16 @@ impl Scoring<'_> {
     /// The cost of each of `plans` from the context, past actions and goal `on`.
     fn costs(
         &self,
-        (context, past, goal): (&Tensor, &Tensor, &Tensor),
+        on: (&Tensor, &Tensor, &Tensor),
         plans: &[Vec<Action>],
     ) -> candle_core::Result<Vec<f64>> {
-        PlanRequest {
-            context,
-            past,
-            goal,
+        plan_costs_with(
+            self.predictor,
+            on,
             plans,
-            cost: self.goal_cost,
-            head: self.head,
-            change_scale: self.change_scale,
-        }
-        .costs(self.predictor)
+            self.goal_cost,
+            (self.head, self.change_scale),
+        )
     }
 }
 
