@@ -139,16 +139,81 @@ fn every_recipe_trains_a_step() {
 }
 
 #[test]
-fn act_with_temporal_permutation_negatives_trains() {
-    let mut s = state(Recipe::Act);
-    s.act_permutation = true;
-    let mut t = Trainer::new(s, &Device::Cpu).unwrap();
+fn act_with_temporal_permutation_negatives_trains_otherwise_than_cyclic() {
     // The first step of the cpu schedule's second phase (K = 4), past the 100-step warm-up.
     let second = wmnav_planner::wm::recipe::schedule(Recipe::Act, Preset::Cpu)[0].steps;
     assert!(second > 100);
-    t.set_step(second);
-    let log = t.train_step(&mut Synthetic).unwrap().unwrap();
-    assert!(log.loss.is_finite() && log.k == 4, "{log:?}");
+    let run = |permutation: bool| {
+        let mut s = state(Recipe::Act);
+        s.act_permutation = permutation;
+        let mut t = Trainer::new(s, &Device::Cpu).unwrap();
+        t.set_step(second);
+        let mut losses = Vec::new();
+        for _ in 0..3 {
+            let log = t.train_step(&mut Synthetic).unwrap().unwrap();
+            assert!(log.loss.is_finite() && log.k == 4, "{log:?}");
+            losses.push(log.loss);
+        }
+        (losses, outputs(&t))
+    };
+    let (cyclic, cyclic_out) = run(false);
+    let (permuted, permuted_out) = run(true);
+    // The flag reaches the loss: the same model, data and steps train otherwise.
+    assert_ne!(cyclic, permuted);
+    assert_ne!(cyclic_out, permuted_out);
+    // And the permutations are drawn from the seed: a second run is the same.
+    assert_eq!(run(true), (permuted, permuted_out));
+}
+
+#[test]
+fn permutation_negatives_are_the_windows_own_plans_reordered() {
+    use wmnav_planner::wm::losses::{permuted_negatives, temporal_orders};
+    let mut t = Trainer::new(state(Recipe::Act), &Device::Cpu).unwrap();
+    // A few steps, so that the zero-initialised action pathway is open.
+    for _ in 0..5 {
+        t.train_step(&mut Synthetic).unwrap();
+    }
+    let (bsz, k, n) = (5, 3, 2);
+    let mut b = Synthetic.sample(bsz, k, 77).unwrap();
+    // Synthetic windows repeat one action; make every step of a plan differ.
+    let ramp: Vec<f32> = (0..bsz * k)
+        .flat_map(|i| [0.1 * (i % k) as f32, 0.05 * (i % k) as f32, 0.0, 0.0])
+        .collect();
+    b.plan = (&b.plan + Tensor::from_vec(ramp, (bsz, k, 4), &Device::Cpu).unwrap()).unwrap();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+    let orders = temporal_orders(bsz, k, n, &mut rng);
+    for order in &orders {
+        for o in order {
+            let mut sorted = o.clone();
+            sorted.sort();
+            assert_eq!(sorted, vec![0, 1, 2], "{o:?} is not a permutation");
+            assert_ne!(o, &vec![0, 1, 2], "the recorded order is the positive");
+        }
+    }
+    let m = t.model();
+    let batched = permuted_negatives(m, (&b.context, &b.past, &b.plan), &orders).unwrap();
+    assert_eq!(batched.dims(), &[bsz, n, 8]);
+    let plan: Vec<Vec<Vec<f32>>> = b.plan.to_vec3().unwrap();
+    for (j, order) in orders.iter().enumerate() {
+        let reordered: Vec<f32> = order
+            .iter()
+            .enumerate()
+            .flat_map(|(e, o)| {
+                o.iter()
+                    .flat_map(|&s| plan[e][s].clone())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let reordered = Tensor::from_vec(reordered, (bsz, k, 4), &Device::Cpu).unwrap();
+        let one = last_pooled(&m.rollout(&b.context, &b.past, &reordered).unwrap());
+        let negative = batched.narrow(1, j, 1).unwrap().squeeze(1).unwrap();
+        let diff = max_abs_diff(&one, &negative);
+        assert!(diff < 1e-5, "negative {j}: {diff}");
+    }
+    // Another order of the same actions ends elsewhere.
+    let pos = last_pooled(&m.rollout(&b.context, &b.past, &b.plan).unwrap());
+    let first = batched.narrow(1, 0, 1).unwrap().squeeze(1).unwrap();
+    assert!(max_abs_diff(&pos, &first) > 1e-6);
 }
 
 #[test]

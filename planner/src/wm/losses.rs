@@ -158,6 +158,68 @@ pub fn shifted_negatives(
     last.reshape((n, bsz, d))?.transpose(0, 1)?.contiguous()
 }
 
+/// The order-sensitive ACT negatives (appendix B.6's "temporal permutation
+/// negatives"; appendix C and section 4.5 on why they degrade planning): the pooled final prediction `[B, n, D]` of every window
+/// under `n` reorderings of its own plan, the same actions in another
+/// order. `orders[j][e]` is negative `j`'s order of element `e`'s `K`
+/// steps (from [`temporal_orders`]). Like [`shifted_negatives`], all
+/// negatives go through one rollout of `n x B` elements.
+pub fn permuted_negatives(
+    model: &dyn Predictor,
+    (context, past, plan): (&Tensor, &Tensor, &Tensor),
+    orders: &[Vec<Vec<usize>>],
+) -> Result<Tensor> {
+    let (bsz, k, a) = plan.dims3()?;
+    let n = orders.len();
+    let mut index = Vec::with_capacity(n * bsz * k);
+    for order in orders {
+        if order.len() != bsz || order.iter().any(|o| o.len() != k) {
+            candle_core::bail!("permuted_negatives: an order per element of {k} steps");
+        }
+        for (e, o) in order.iter().enumerate() {
+            index.extend(o.iter().map(|&t| (e * k + t) as u32));
+        }
+    }
+    let index = Tensor::from_vec(index, n * bsz * k, plan.device())?;
+    let permuted = plan
+        .reshape((bsz * k, a))?
+        .index_select(&index, 0)?
+        .reshape((n * bsz, k, a))?;
+    let repeat = |t: &Tensor| Tensor::cat(&vec![t; n], 0);
+    let pred = model.rollout(&repeat(context)?, &repeat(past)?, &permuted)?;
+    let last = pool(&pred.narrow(1, k - 1, 1)?.squeeze(1)?)?;
+    let d = last.dim(1)?;
+    last.reshape((n, bsz, d))?.transpose(0, 1)?.contiguous()
+}
+
+/// `n` uniformly drawn reorderings of `k >= 2` steps for each of `bsz`
+/// elements, none of them the identity (a negative in the recorded order
+/// would be the positive). `[n][bsz][k]`.
+pub fn temporal_orders(
+    bsz: usize,
+    k: usize,
+    n: usize,
+    rng: &mut impl rand::Rng,
+) -> Vec<Vec<Vec<usize>>> {
+    assert!(k >= 2, "a plan of {k} step(s) has no other order");
+    (0..n)
+        .map(|_| {
+            (0..bsz)
+                .map(|_| loop {
+                    // Fisher-Yates.
+                    let mut o: Vec<usize> = (0..k).collect();
+                    for i in (1..k).rev() {
+                        o.swap(i, rand::RngExt::random_range(rng, 0..=i));
+                    }
+                    if o.iter().enumerate().any(|(i, &t)| i != t) {
+                        break o;
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// Eq. 7 (appendix B.6): InfoNCE with temperature `tau` over pooled,
 /// l2-normalised vectors: `goal [B, D]`, `positive [B, D]`, `negatives [B, M, D]`.
 pub fn info_nce(goal: &Tensor, positive: &Tensor, negatives: &Tensor, tau: f64) -> Result<Tensor> {

@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{
-    info_nce, mcr_loss, planning_cost, pool, pooled_direction_loss, rollout_loss,
-    shifted_negatives, steps_loss,
+    info_nce, mcr_loss, permuted_negatives, planning_cost, pool, pooled_direction_loss,
+    rollout_loss, shifted_negatives, steps_loss, temporal_orders,
 };
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
@@ -299,7 +299,16 @@ impl Trainer {
                 let last = |p: &Tensor| p.narrow(1, k - 1, 1)?.squeeze(1);
                 let positive = pool(&last(&pred)?)?;
                 let goal = pool(&last(&b.targets)?)?;
-                let negs = shifted_negatives(m, (&b.context, &b.past, &b.plan), n_neg)?;
+                let windows = (&b.context, &b.past, &b.plan);
+                let negs = if self.state.act_permutation {
+                    // Each window under reorderings of its own plan, drawn from the step's seed.
+                    let mut rng = ChaCha8Rng::seed_from_u64(
+                        self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0xac7,
+                    );
+                    permuted_negatives(m, windows, &temporal_orders(bsz, k, n_neg, &mut rng))?
+                } else {
+                    shifted_negatives(m, windows, n_neg)?
+                };
                 loss + (info_nce(&goal, &positive, &negs, 0.1)? * 0.25)?
             }
             Objective::Mcr => {
