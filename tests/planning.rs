@@ -787,6 +787,58 @@ fn offline_eval_scores_with_the_cost_head_the_agent_reads() {
     );
 }
 
+/// offline-eval reads cached features; a model trained on other weights of
+/// its encoder is refused there as the `wm` agent refuses it in the loop.
+#[test]
+fn offline_eval_refuses_features_of_other_encoder_weights() {
+    let data = tiny_dataset("offline-stale-data", 2, 20, false);
+    let enc = load_encoder("tiny-dino", None, &candle_core::Device::Cpu).unwrap();
+    encode_dataset(&Dataset::open(&data).unwrap(), enc.as_ref(), 8, false).unwrap();
+    let model = temp("offline-stale-model");
+    std::fs::create_dir_all(&model).unwrap();
+    for f in ["weights.safetensors", "trainer.json"] {
+        std::fs::copy(repo("models/td-mcr").join(f), model.join(f)).unwrap();
+    }
+    let run = |out: &Path| {
+        wmnav(&[
+            "offline-eval",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--windows",
+            "2",
+            "--samples",
+            "16",
+            "--iterations",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    // The shipped weights are those it was trained on: it plans.
+    let o = run(&temp("offline-stale-ok"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let state = std::fs::read_to_string(model.join("trainer.json")).unwrap();
+    let trained = "tiny-dino-f7e570ab8b2ba5c7";
+    assert!(state.contains(trained), "{state}");
+    let other = "tiny-dino-0123456789abcdef";
+    std::fs::write(model.join("trainer.json"), state.replace(trained, other)).unwrap();
+    let out = temp("offline-stale-out");
+    let o = run(&out);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(other)
+            && e.contains(trained)
+            && e.contains(model.to_str().unwrap())
+            && e.contains(data.to_str().unwrap())
+            && e.contains("wmnav encode"),
+        "{e}"
+    );
+    assert!(!out.join("offline.json").exists());
+}
+
 /// `--render-reference`: CEM on the true dynamics with the rendered views'
 /// cost. Its render check (the recorded end pose rendered again, against the
 /// recorded goal frame) is near zero only if the scene, camera and pose

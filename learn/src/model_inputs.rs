@@ -13,6 +13,8 @@
 //! - Fewer than C frames (an episode's first steps) are padded by repeating
 //!   the first frame with idle actions ([`context_tensors`]).
 
+use std::path::Path;
+
 use candle_core::{Device, Tensor};
 use half::f16;
 use wmnav_planner::Action;
@@ -72,6 +74,35 @@ pub struct PooledSplit {
     pub d: usize,
     /// The encoder fingerprint the cache records (empty for old caches).
     pub fingerprint: String,
+}
+
+impl PooledSplit {
+    /// Whether a model trained on `trained` (its `encoder_fingerprint`) may
+    /// read these features: made by other weights of its encoder, they are
+    /// an input error naming the data, the model and the fix, as the `wm`
+    /// agent's stale-encoder check is in the loop. Runs and caches made
+    /// before fingerprints were kept pass.
+    pub fn check_trained_on(
+        &self,
+        data: &Path,
+        encoder: &str,
+        (model, trained): (&Path, Option<&str>),
+    ) -> Result<(), InputError> {
+        match trained {
+            Some(trained) if !self.fingerprint.is_empty() && self.fingerprint != trained => {
+                Err(InputError(format!(
+                    "{}: features of {encoder} weights {}, but the model {} was trained on {trained}; \
+                     rerun `wmnav encode --encoder {encoder} --data {}` with the weights it was trained with, \
+                     or evaluate a model trained on these features",
+                    data.display(),
+                    self.fingerprint,
+                    model.display(),
+                    data.display(),
+                )))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Loads a split's cached features of `encoder`, pooled to `grid`, with

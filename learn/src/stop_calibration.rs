@@ -214,18 +214,11 @@ pub fn calibrate_model(
     let ds = crate::dataset::Dataset::open(data)?;
     let pooled =
         crate::model_inputs::load_pooled_split(&ds, &wm.state.encoder, split, wm.config().grid)?;
-    if let Some(trained) = &wm.state.encoder_fingerprint {
-        if !pooled.fingerprint.is_empty() && pooled.fingerprint != *trained {
-            return Err(InputError(format!(
-                "{}: features of {} weights {}, but the model {} was trained on {trained}; rerun `wmnav encode`",
-                data.display(),
-                wm.state.encoder,
-                pooled.fingerprint,
-                model.display()
-            ))
-            .into());
-        }
-    }
+    pooled.check_trained_on(
+        data,
+        &wm.state.encoder,
+        (model, wm.state.encoder_fingerprint.as_deref()),
+    )?;
     let task = wmnav_scenes::TaskThresholds::default();
     let mut c = calibrate(
         &pooled,

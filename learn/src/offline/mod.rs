@@ -643,10 +643,16 @@ fn pool_features(
     let mut feats = FeaturesByInput::new();
     for m in models {
         let key = (m.state.encoder.clone(), m.config().grid);
-        if let std::collections::hash_map::Entry::Vacant(e) = feats.entry(key) {
+        if let std::collections::hash_map::Entry::Vacant(e) = feats.entry(key.clone()) {
             let pooled = load_pooled_split(ds, &e.key().0, split, e.key().1)?;
             e.insert(pooled);
         }
+        // The loop refuses an encoder whose weights the model was not trained on; so does offline.
+        feats[&key].check_trained_on(
+            &ds.root,
+            &m.state.encoder,
+            (&m.dir, m.state.encoder_fingerprint.as_deref()),
+        )?;
     }
     Ok(feats)
 }
