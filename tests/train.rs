@@ -252,6 +252,43 @@ fn bad_input_is_named() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2));
+    // A flag of a term the recipe does not train is refused, not ignored.
+    for (flag, value, recipe, said) in [
+        (
+            "--act-negatives",
+            "permutation",
+            "base",
+            "recipe base has no InfoNCE term",
+        ),
+        (
+            "--act-negatives",
+            "shuffled",
+            "act",
+            "unknown --act-negatives",
+        ),
+        (
+            "--mcr-target",
+            "end-pose",
+            "tf",
+            "recipe tf has no MCR phase",
+        ),
+    ] {
+        let o = wmnav(&[
+            "train",
+            "--recipe",
+            recipe,
+            "--data",
+            d,
+            flag,
+            value,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value} {recipe}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(said), "{e}");
+    }
+    assert!(!out.join("checkpoint").exists());
 }
 
 /// A trained model must use its actions: a small predictor trained for a few

@@ -135,6 +135,21 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
             .into())
         }
     };
+    // A flag of a term the recipe does not train would be ignored without a word.
+    let has_act = matches!(recipe, Recipe::Act | Recipe::ActMcr);
+    let has_mcr = matches!(recipe, Recipe::Mcr | Recipe::TfMcr | Recipe::ActMcr);
+    if act_permutation && !has_act {
+        return Err(InputError(format!(
+            "--act-negatives permutation: recipe {recipe} has no InfoNCE term; use --recipe act or act+mcr"
+        ))
+        .into());
+    }
+    if (a.mcr_target != "perturbation" || a.mcr_idle) && !has_mcr {
+        return Err(InputError(format!(
+            "--mcr-target / --mcr-idle: recipe {recipe} has no MCR phase; use --recipe mcr, tf+mcr or act+mcr"
+        ))
+        .into());
+    }
     let opts = TrainOptions {
         recipe,
         preset,
