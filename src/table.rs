@@ -183,6 +183,7 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
                 goal_cost: c.goal_cost,
                 change_scale: c.change_scale,
                 cost_head: c.cost_head,
+                error_cost: c.error_cost,
             })
         })
         .collect::<anyhow::Result<Vec<_>>>()?;

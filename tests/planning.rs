@@ -1119,11 +1119,11 @@ fn stop_ends_an_episode_and_its_timing_is_reported() {
     assert!(in_goal.success && in_goal.failure.is_none(), "{in_goal:?}");
 }
 
-#[test]
-fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
-    // Pose features tell near from far, so a threshold must exist.
-    let model = tiny_model_of("stop-cal-model", "pose", 128);
-    let data = tiny_dataset("stop-cal-data", 2, 48, false);
+/// An untrained tiny model on `pose` features and a tiny dataset with its
+/// pose cache (`per_scene` trajectories of 48 steps in each of 3 scenes).
+fn pose_model_and_data(name: &str, per_scene: usize) -> (PathBuf, PathBuf) {
+    let model = tiny_model_of(&format!("{name}-model"), "pose", 128);
+    let data = tiny_dataset(&format!("{name}-data"), per_scene, 48, false);
     let o = wmnav(&[
         "encode",
         "--encoder",
@@ -1132,6 +1132,13 @@ fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
         data.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    (model, data)
+}
+
+#[test]
+fn calibrate_stop_writes_a_threshold_the_agent_uses_and_refuses_a_stale_one() {
+    // Pose features tell near from far, so a threshold must exist.
+    let (model, data) = pose_model_and_data("stop-cal", 2);
     let o = wmnav(&[
         "calibrate-stop".as_ref(),
         "--model".as_ref(),
@@ -1313,4 +1320,50 @@ fn cem_with_perfect_dynamics_and_a_rendered_image_cost_heads_for_the_near_goal()
         err.to_string().contains("/no/such/head.safetensors"),
         "{err}"
     );
+}
+
+#[test]
+fn calibrate_error_fits_the_error_growing_with_the_turn_and_prints_the_setting() {
+    let (model, data) = pose_model_and_data("error-cal", 4);
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "calibrate-error",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--horizon",
+            "4",
+        ];
+        args.extend_from_slice(extra);
+        wmnav(&args)
+    };
+    let o = run(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fit: wmnav::error_calibration::ErrorFit = serde_json::from_str(
+        &std::fs::read_to_string(model.join("checkpoint/error.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(fit.format, "wmnav-error/1");
+    assert_eq!(fit.steps.len(), 4);
+    assert!(fit.windows > 20, "{fit:?}");
+    // The untrained predictor's prediction does not follow the actions, so
+    // the further the recorded path turns, the further the true frame is
+    // from it: a positive turn slope, a larger error on turning windows.
+    let first = &fit.steps[0];
+    assert!(first.turn > 0.0, "{first:?}");
+    assert!(first.r2 > 0.0 && first.r2 <= 1.0, "{first:?}");
+    // The printed setting is the fit's turn slopes, in the planner's format.
+    let out = String::from_utf8_lossy(&o.stdout);
+    let line = out.lines().last().unwrap();
+    let t: toml::Table = line.parse().unwrap();
+    let e: wmnav_planner::error_cost::ErrorCost = t["error_cost"].clone().try_into().unwrap();
+    assert!(e.dist.is_empty(), "{line}");
+    for (a, b) in e.turn.iter().zip(fit.error_cost(false).turn) {
+        assert!((a - b).abs() < 1e-4, "{line}");
+    }
+    // A wrong flag is named with its fix.
+    let o = run(&["--windows", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--windows 0"), "{}", stderr(&o));
 }

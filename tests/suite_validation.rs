@@ -74,6 +74,18 @@ fn bad_agent_settings_thresholds_seeds_and_entries_are_refused_with_the_file_nam
             eps.into(),
             "change_scale = 0",
         ),
+        (
+            "name = \"wm\"\nsettings = { model = \"m\", error_cost = { turn = [0.1, nan] } }".into(),
+            "",
+            eps.into(),
+            "error_cost.turn = NaN",
+        ),
+        (
+            "name = \"wm\"\nsettings = { model = \"m\", error_cost = { turns = [0.1] } }".into(),
+            "",
+            eps.into(),
+            "turns",
+        ),
         ("name = \"oracle\"".into(), "seeds = [0, 0]", eps.into(), "seed 0 is listed twice"),
         (
             "name = \"oracle\"".into(),

@@ -30,6 +30,7 @@
 
 pub mod bench;
 pub mod dataset;
+pub mod error_calibration;
 pub mod features;
 pub mod input_error;
 pub mod machine;

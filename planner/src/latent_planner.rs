@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::cem::{Cem, CemConfig, CemConfigError, CemPlan};
 use crate::cost_head::CostHead;
+use crate::error_cost::ErrorCost;
 use crate::se2::Action;
 use crate::wm::fast_adaln::Query;
 use crate::wm::losses::{planning_cost, GoalCost};
@@ -168,6 +169,7 @@ pub fn plan_costs_with(
         cost,
         head,
         change_scale,
+        error: None,
     }
     .costs(model)
 }
@@ -195,6 +197,9 @@ pub struct PlanRequest<'a> {
     /// of them, and `s` > 1 stretches its change back before the cost
     /// compares it with a real goal frame. 1 (the paper's): as predicted.
     pub change_scale: f64,
+    /// The model's own error priced on top of each candidate's cost
+    /// ([`ErrorCost`]; None: the paper's cost alone).
+    pub error: Option<&'a ErrorCost>,
 }
 
 impl PlanRequest<'_> {
@@ -209,6 +214,23 @@ impl PlanRequest<'_> {
 /// shared context and goal); otherwise one candle rollout per request.
 /// A request's costs do not depend on what it is batched with.
 pub fn plan_costs_batch(
+    model: &dyn Predictor,
+    requests: &[PlanRequest<'_>],
+) -> candle_core::Result<Vec<Vec<f64>>> {
+    let mut costs = predicted_costs_batch(model, requests)?;
+    for (r, c) in requests.iter().zip(&mut costs) {
+        if let Some(e) = r.error.filter(|e| !e.is_empty()) {
+            for (c, p) in c.iter_mut().zip(r.plans) {
+                *c += e.price(p, r.cost);
+            }
+        }
+    }
+    Ok(costs)
+}
+
+/// [`plan_costs_batch`] without the [`PlanRequest::error`] term: the goal
+/// cost of the predicted features alone.
+fn predicted_costs_batch(
     model: &dyn Predictor,
     requests: &[PlanRequest<'_>],
 ) -> candle_core::Result<Vec<Vec<f64>>> {
@@ -323,6 +345,7 @@ pub struct LatentPlanner {
     cost: GoalCost,
     head: Option<std::sync::Arc<CostHead>>,
     change_scale: f64,
+    error: ErrorCost,
 }
 
 impl LatentPlanner {
@@ -333,7 +356,15 @@ impl LatentPlanner {
             cost: GoalCost::Final,
             head: None,
             change_scale: 1.0,
+            error: ErrorCost::default(),
         })
+    }
+
+    /// The same planner pricing the model's own error on top of each
+    /// candidate's cost ([`ErrorCost`]; empty: the paper's cost alone).
+    pub fn with_error_cost(mut self, error: ErrorCost) -> Self {
+        self.error = error;
+        self
     }
 
     /// The same planner scoring each prediction's change stretched by
@@ -386,6 +417,7 @@ impl LatentPlanner {
         goal: &Tensor,
     ) -> candle_core::Result<CemPlan> {
         let (cost, head, change_scale) = (self.cost, self.head.as_deref(), self.change_scale);
+        let error = Some(&self.error);
         self.cem.plan(rng, |plans| {
             PlanRequest {
                 context,
@@ -395,6 +427,7 @@ impl LatentPlanner {
                 cost,
                 head,
                 change_scale,
+                error,
             }
             .costs(model)
         })
@@ -447,6 +480,7 @@ pub fn plan_lockstep(
                 cost: jobs[i].planner.cost,
                 head: jobs[i].planner.head.as_deref(),
                 change_scale: jobs[i].planner.change_scale,
+                error: Some(&jobs[i].planner.error),
             })
             .collect();
         let costs = plan_costs_batch(model, &requests)?;

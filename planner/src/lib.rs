@@ -38,6 +38,7 @@ pub mod cem;
 pub mod cost_head;
 pub mod dino;
 pub mod encoder;
+pub mod error_cost;
 pub mod latent_planner;
 pub mod metrics;
 pub mod nn;

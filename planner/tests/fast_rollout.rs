@@ -272,6 +272,7 @@ fn the_mean_goal_cost_is_the_same_on_both_paths() {
         cost,
         head: None,
         change_scale: 1.0,
+        error: None,
     };
     let candle_mean = plan_costs_batch(&m, &[req(GoalCost::Mean)])
         .unwrap()
@@ -356,6 +357,7 @@ fn a_longer_context_is_cut_to_the_models_own() {
         cost: GoalCost::Final,
         head: None,
         change_scale: 1.0,
+        error: None,
     };
     let first = long.narrow(1, 0, 1).unwrap();
     let candle = random_model(cfg);
@@ -443,6 +445,7 @@ fn a_cost_head_scores_the_same_on_both_paths() {
             cost,
             head,
             change_scale: 1.0,
+            error: None,
         };
         for m in [&candle as &dyn Predictor, &packed] {
             let paper = plan_costs_batch(m, &[req(None)]).unwrap().remove(0);
@@ -507,6 +510,7 @@ fn a_stretched_change_scores_the_same_on_both_paths() {
             cost,
             head: None,
             change_scale,
+            error: None,
         };
         // By definition, from the candle rollout.
         let s = 1.6;
@@ -544,5 +548,60 @@ fn a_stretched_change_scores_the_same_on_both_paths() {
                 .any(|(a, b)| (a - b).abs() > 1e-3),
             "{cost:?}: a stretch changes the cost"
         );
+    }
+}
+
+/// The model's own error as a cost (`PlanRequest::error`): each candidate's
+/// cost is the predicted cost plus its `ErrorCost::price`, on both paths
+/// and for both goal costs, so a turning candidate pays more than a
+/// straight one with the same predicted cost.
+#[test]
+fn the_error_cost_adds_its_price_on_both_paths() {
+    use wmnav_planner::error_cost::ErrorCost;
+    let cfg = configs()[1];
+    let h = 5;
+    let Episode {
+        context,
+        past,
+        goal,
+        plans,
+    } = episode(cfg, 12, (6, h), (0.1, 0.3, 0.15));
+    let candle = random_model(cfg);
+    let packed = PackedAdaLn::new(random_model(cfg)).unwrap();
+    let error = ErrorCost {
+        turn: vec![0.3, 0.2, 0.1],
+        dist: vec![0.05],
+    };
+    for cost in [GoalCost::Final, GoalCost::Mean] {
+        for m in [&candle as &dyn Predictor, &packed] {
+            let req = |error| PlanRequest {
+                context: &context,
+                past: &past,
+                goal: &goal,
+                plans: &plans,
+                cost,
+                head: None,
+                change_scale: 1.0,
+                error,
+            };
+            let paper = plan_costs_batch(m, &[req(None)]).unwrap().remove(0);
+            let priced = plan_costs_batch(m, &[req(Some(&error))]).unwrap().remove(0);
+            let mut moved = 0;
+            for ((p, q), plan) in paper.iter().zip(&priced).zip(&plans) {
+                let price = error.price(plan, cost);
+                assert!(
+                    (q - (p + price)).abs() < 1e-12,
+                    "{cost:?}: {q} vs {p} + {price}"
+                );
+                moved += usize::from(price > 1e-3);
+            }
+            assert!(
+                moved > plans.len() / 2,
+                "{cost:?}: the candidates turn and drive"
+            );
+            // An empty term is the paper's cost exactly.
+            let none = ErrorCost::default();
+            assert_eq!(plan_costs_batch(m, &[req(Some(&none))]).unwrap()[0], paper);
+        }
     }
 }

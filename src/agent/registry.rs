@@ -178,6 +178,25 @@ fn check_resolved(spec: &AgentSpec) -> Result<(), UnknownAgent> {
                     ),
                 ));
             }
+            if let Some((list, i)) = c.error_cost.first_invalid() {
+                let v = if list == "turn" {
+                    c.error_cost.turn[i]
+                } else {
+                    c.error_cost.dist[i]
+                };
+                return Err(out_of_range(
+                    spec,
+                    (
+                        if list == "turn" {
+                            "error_cost.turn"
+                        } else {
+                            "error_cost.dist"
+                        },
+                        v,
+                        "(-inf, inf) (per-step slopes, as wmnav calibrate-error prints them)",
+                    ),
+                ));
+            }
             match c.stop_cost {
                 Some(v) if !(v.is_finite() && (-1.0..=3.0).contains(&v)) => Err(out_of_range(
                     spec,

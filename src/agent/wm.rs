@@ -25,6 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::{load_encoder, Encoder, PoseEncoder, POSE_DIM, POSE_GRID};
+use wmnav_planner::error_cost::ErrorCost;
 use wmnav_planner::latent_planner::{model_name, plan_lockstep, PlanJob};
 use wmnav_planner::{
     Action, CemConfig, CemPlan, GoalCost, LatentPlanner, UnicyclePrior, WorldModel,
@@ -85,6 +86,13 @@ pub struct WmConfig {
     /// much. 1 (default): the paper's cost, the prediction as it is.
     #[serde(default = "default_change_scale")]
     pub change_scale: f64,
+    /// The model's own error priced on top of each candidate's cost
+    /// (`wmnav_planner::error_cost`): per-step slopes on the plan's summed
+    /// heading change (`turn`, per rad) and distance (`dist`, per m), as
+    /// `wmnav calibrate-error` fits them on the training split.
+    /// Empty (default): the paper's cost alone.
+    #[serde(default)]
+    pub error_cost: ErrorCost,
 }
 
 impl WmConfig {
@@ -101,6 +109,7 @@ impl WmConfig {
             execute_steps: default_execute_steps(),
             cost_head: None,
             change_scale: default_change_scale(),
+            error_cost: ErrorCost::default(),
         }
     }
 }
@@ -361,7 +370,8 @@ impl WmAgent {
             .map_err(|e| Box::new(wmnav_planner::ModelError::from(e)))?
             .with_goal_cost(config.goal_cost)
             .with_cost_head(head)
-            .with_change_scale(config.change_scale);
+            .with_change_scale(config.change_scale)
+            .with_error_cost(config.error_cost.clone());
         Ok(WmAgent {
             config,
             loaded,

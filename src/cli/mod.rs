@@ -2,6 +2,7 @@
 
 mod bench_cmd;
 mod encode_cmd;
+mod error_cmd;
 mod eval_cmd;
 mod input_error;
 mod offline_cmd;
@@ -60,6 +61,8 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Calibrate a world model's STOP threshold on recorded trajectories (writes stop.json into the model folder).
     CalibrateStop(stop_cmd::StopArgs),
+    /// Fit a world model's own error against how much a plan turns and drives (error.json): the `wm` agent's `error_cost` setting.
+    CalibrateError(error_cmd::ErrorArgs),
     /// Plan on recorded test windows and compare with the recorded trajectory: AOE, MAOE, ADE, MADE, cost monotonicity.
     OfflineEval(offline_cmd::OfflineArgs),
     /// The paper's Table 1 on the testbed: offline metrics and closed-loop success for every recipe, random and oracle.
@@ -91,6 +94,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Episode(a) => eval_cmd::episode(a),
         Command::OfflineEval(a) => offline_cmd::run(a),
         Command::CalibrateStop(a) => stop_cmd::run(a),
+        Command::CalibrateError(a) => error_cmd::run(a),
         Command::Table1(a) => table_cmd::run(a),
     }
 }

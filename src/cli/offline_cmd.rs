@@ -172,6 +172,7 @@ fn planning_of(model: Option<&Path>, sets: &[String]) -> Result<Planning, InputE
         goal_cost: config.goal_cost,
         change_scale: config.change_scale,
         cost_head: config.cost_head,
+        error_cost: config.error_cost,
     })
 }
 

@@ -34,7 +34,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::PoseEncoder;
-use wmnav_planner::latent_planner::{model_name, plan_costs_with};
+use wmnav_planner::error_cost::ErrorCost;
+use wmnav_planner::latent_planner::{model_name, PlanRequest};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -124,6 +125,10 @@ pub struct Planning {
     /// the paper's cost).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cost_head: Option<PathBuf>,
+    /// The model's own error priced on top of the cost (the `wm` agent's
+    /// `error_cost` setting, `wmnav_planner::error_cost`; empty: none).
+    #[serde(default, skip_serializing_if = "ErrorCost::is_empty")]
+    pub error_cost: ErrorCost,
 }
 
 fn unit_scale() -> f64 {
@@ -161,6 +166,9 @@ impl Planning {
         if let Some(head) = &self.cost_head {
             s += &format!(", cost head {}", head.display());
         }
+        if !self.error_cost.is_empty() {
+            s += ", error cost";
+        }
         s
     }
 }
@@ -173,6 +181,7 @@ impl OfflineOptions {
             goal_cost: self.goal_cost,
             change_scale: 1.0,
             cost_head: None,
+            error_cost: ErrorCost::default(),
         })
     }
 }
@@ -589,6 +598,7 @@ pub fn offline_eval_with(
             goal_cost: opts.goal_cost,
             change_scale: 1.0,
             cost_head: None,
+            error_cost: ErrorCost::default(),
         }),
         models: rows,
         notes: references.iter().filter_map(|r| r.note()).collect(),
@@ -675,6 +685,7 @@ fn evaluate_model(
         goal_cost,
         head: head.as_deref(),
         change_scale: scale,
+        error: &planning.error_cost,
     };
     let k = cem_cfg.horizon;
     let plotted = plot_windows.len();
@@ -704,7 +715,8 @@ fn evaluate_model(
         let mut planner = LatentPlanner::new(cem_cfg)?
             .with_goal_cost(goal_cost)
             .with_cost_head(head.clone())
-            .with_change_scale(scale);
+            .with_change_scale(scale)
+            .with_error_cost(planning.error_cost.clone());
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ (wi as u64).wrapping_mul(0x9e37));
         let t0 = Instant::now();
         let plan = planner.plan(m.predictor.as_ref(), &mut rng, &ctx, &past, &goal)?;
@@ -974,6 +986,7 @@ struct Scoring<'a> {
     goal_cost: GoalCost,
     head: Option<&'a CostHead>,
     change_scale: f64,
+    error: &'a ErrorCost,
 }
 
 impl Scoring<'_> {
@@ -983,13 +996,18 @@ impl Scoring<'_> {
         on: (&Tensor, &Tensor, &Tensor),
         plans: &[Vec<Action>],
     ) -> candle_core::Result<Vec<f64>> {
-        plan_costs_with(
-            self.predictor,
-            on,
+        let (context, past, goal) = on;
+        PlanRequest {
+            context,
+            past,
+            goal,
             plans,
-            self.goal_cost,
-            (self.head, self.change_scale),
-        )
+            cost: self.goal_cost,
+            head: self.head,
+            change_scale: self.change_scale,
+            error: Some(self.error),
+        }
+        .costs(self.predictor)
     }
 }
 
