@@ -147,19 +147,20 @@ pub fn plan_costs_of(
     plans: &[Vec<Action>],
     cost: GoalCost,
 ) -> candle_core::Result<Vec<f64>> {
-    plan_costs_with(model, (context, past, goal), plans, cost, (None, 1.0))
+    plan_costs_with(model, (context, past, goal), plans, cost, (None, 1.0, None))
 }
 
 /// [`plan_costs_of`] read through a cost head (None: the pooled cosine)
 /// with each prediction's change from the last context frame stretched by
-/// `change_scale` before it is scored ([`PlanRequest::head`],
-/// [`PlanRequest::change_scale`]).
+/// `change_scale` before it is scored, and the model's own error priced on
+/// top ([`PlanRequest::head`], [`PlanRequest::change_scale`],
+/// [`PlanRequest::error`]).
 pub fn plan_costs_with(
     model: &dyn Predictor,
     (context, past, goal): (&Tensor, &Tensor, &Tensor),
     plans: &[Vec<Action>],
     cost: GoalCost,
-    (head, change_scale): (Option<&CostHead>, f64),
+    (head, change_scale, error): (Option<&CostHead>, f64, Option<&ErrorCost>),
 ) -> candle_core::Result<Vec<f64>> {
     PlanRequest {
         context,
@@ -169,7 +170,7 @@ pub fn plan_costs_with(
         cost,
         head,
         change_scale,
-        error: None,
+        error,
     }
     .costs(model)
 }

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::encoder::PoseEncoder;
 use wmnav_planner::error_cost::ErrorCost;
-use wmnav_planner::latent_planner::{model_name, PlanRequest};
+use wmnav_planner::latent_planner::{model_name, plan_costs_with};
 use wmnav_planner::metrics::{
     bootstrap_mean_ci, mean_errors, spearman, trajectory_errors, MeanErrors, TrajectoryErrors,
 };
@@ -996,18 +996,13 @@ impl Scoring<'_> {
         on: (&Tensor, &Tensor, &Tensor),
         plans: &[Vec<Action>],
     ) -> candle_core::Result<Vec<f64>> {
-        let (context, past, goal) = on;
-        PlanRequest {
-            context,
-            past,
-            goal,
+        plan_costs_with(
+            self.predictor,
+            on,
             plans,
-            cost: self.goal_cost,
-            head: self.head,
-            change_scale: self.change_scale,
-            error: Some(self.error),
-        }
-        .costs(self.predictor)
+            self.goal_cost,
+            (self.head, self.change_scale, Some(self.error)),
+        )
     }
 }
 
