@@ -12,6 +12,11 @@
 //!   [`TURN_DEG`] off the heading, at least [`MIN_END_M`] away), the share
 //!   whose plan ends more than [`SIDE_DEG`] to that side (straight ahead
 //!   scores 0 here);
+//! - **first step to the side**: of the same side windows, the share whose
+//!   plan's first step turns more than [`FIRST_TURN_DEG`] toward the goal's
+//!   side: the one action of the plan the closed loop carries out before it
+//!   plans again (docs/table1.md "Which offline figure follows the loop":
+//!   it ordered six planner settings' loop results where AOE did not);
 //! - **one-sided stops**: the share of steps where the plan stands still
 //!   (its waypoint within `metrics::MIN_WAYPOINT_NORM` of the start) while
 //!   the robot drove, which the orientation error counts as 90 degrees.
@@ -29,6 +34,9 @@ pub const AHEAD_DEG: f64 = 10.0;
 pub const TURN_DEG: f64 = 20.0;
 /// A plan ending more than this bearing (degrees) to the goal's side went its way.
 pub const SIDE_DEG: f64 = 5.0;
+/// A plan whose first step turns more than this (degrees) toward the goal's
+/// side starts its way.
+pub const FIRST_TURN_DEG: f64 = 2.0;
 /// Goals nearer than this (m) have no clear bearing and are left out.
 pub const MIN_END_M: f64 = 0.3;
 
@@ -44,6 +52,10 @@ pub struct HeadingFigures {
     pub side_windows: usize,
     /// Share of them whose plan went to that side.
     pub goal_side: Option<(f64, (f64, f64))>,
+    /// Share of them whose plan's first step turned toward that side (None
+    /// in an offline.json written before it existed).
+    #[serde(default)]
+    pub first_step_side: Option<(f64, (f64, f64))>,
     /// Share of all steps where the plan stood still and the robot drove.
     pub one_sided_stops: Option<(f64, (f64, f64))>,
 }
@@ -63,7 +75,8 @@ impl HeadingFigures {
         if kept.is_empty() {
             return None;
         }
-        let (mut ahead, mut side, mut stops) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut ahead, mut side, mut first, mut stops) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
         for w in kept {
             let (goal, goal_m) = bearing(w.recorded.last().expect("non-empty"));
@@ -74,6 +87,10 @@ impl HeadingFigures {
             if goal_m >= MIN_END_M && goal.abs() > TURN_DEG {
                 side.push(f64::from(u8::from(
                     plan.signum() == goal.signum() && plan.abs() > SIDE_DEG,
+                )));
+                let turn = w.planned[0].theta.to_degrees();
+                first.push(f64::from(u8::from(
+                    turn.signum() == goal.signum() && turn.abs() > FIRST_TURN_DEG,
                 )));
             }
             for (p, g) in w.planned.iter().zip(&w.recorded) {
@@ -93,6 +110,7 @@ impl HeadingFigures {
             false_turns: share(&ahead),
             side_windows: side.len(),
             goal_side: share(&side),
+            first_step_side: share(&first),
             one_sided_stops: share(&stops),
         })
     }
@@ -144,6 +162,13 @@ mod tests {
         assert_eq!((h.ahead_windows, h.side_windows), (2, 2));
         assert_eq!(h.false_turns.unwrap().0, 0.5);
         assert_eq!(h.goal_side.unwrap().0, 0.5);
+        // The test lines never turn the body: no first step goes its way...
+        assert_eq!(h.first_step_side.unwrap().0, 0.0);
+        // ...until the right-going plan's first step turns 10 degrees right.
+        let mut turned = w.clone();
+        turned[2].planned[0].theta = (-10f64).to_radians();
+        let t = HeadingFigures::of(&turned, 200, 0).unwrap();
+        assert_eq!(t.first_step_side.unwrap().0, 0.5);
         // 6 of 30 steps: the standing plan against a robot that drove 4 cm a step.
         assert!((h.one_sided_stops.unwrap().0 - 6.0 / 30.0).abs() < 1e-12);
         // Straight ahead never turns and never reaches a side.

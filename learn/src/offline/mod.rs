@@ -1209,8 +1209,10 @@ fn heading_table(r: &OfflineReport) -> String {
          within {} deg of the current heading (and at least {} m away), the share whose plan ends more \
          than {} deg off it. Goal side: of the {} windows whose end point lies more than {} deg to one \
          side, the share whose plan ends more than {} deg to that side. One-sided stops: steps where \
-         the plan stands still while the robot drove (each counts 90 deg in AOE). Brackets: bootstrap \
-         95 %.\n\n| row | false turns | goal side | one-sided stops |\n|---|---|---|---|\n",
+         the plan stands still while the robot drove (each counts 90 deg in AOE). First step to the \
+         side: of the same side windows, the share whose plan's first step (the action the closed \
+         loop carries out) turns more than {} deg toward it. Brackets: bootstrap \
+         95 %.\n\n| row | false turns | goal side | first step to the side | one-sided stops |\n|---|---|---|---|---|\n",
         h0.ahead_windows,
         heading::AHEAD_DEG,
         heading::MIN_END_M,
@@ -1218,13 +1220,15 @@ fn heading_table(r: &OfflineReport) -> String {
         h0.side_windows,
         heading::TURN_DEG,
         heading::SIDE_DEG,
+        heading::FIRST_TURN_DEG,
     );
     for (m, h) in rows {
         s += &format!(
-            "| {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} |\n",
             row_label(m),
             cell(h.false_turns),
             cell(h.goal_side),
+            cell(h.first_step_side),
             cell(h.one_sided_stops)
         );
     }
