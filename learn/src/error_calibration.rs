@@ -13,7 +13,9 @@ use std::path::Path;
 
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
-use wmnav_planner::error_cost::ErrorCost;
+use wmnav_planner::error_cost::{summed_progress, ErrorCost};
+use wmnav_planner::wm::losses::planning_cost;
+use wmnav_planner::Action;
 
 use crate::dataset::{Dataset, Split};
 use crate::train::FeatureWindows;
@@ -125,21 +127,6 @@ pub fn least_squares(x: &[[f64; 2]], y: &[f64]) -> Option<([f64; 3], f64)> {
     Some((beta, if tot > 0.0 { 1.0 - res / tot } else { 0.0 }))
 }
 
-fn pooled_rows(t: &Tensor) -> candle_core::Result<Vec<Vec<f32>>> {
-    t.mean(1)?.to_vec2::<f32>()
-}
-
-fn cosine_distance(a: &[f32], b: &[f32]) -> f64 {
-    let (mut d, mut na, mut nb) = (0f64, 0f64, 0f64);
-    for (x, y) in a.iter().zip(b) {
-        let (x, y) = (f64::from(*x), f64::from(*y));
-        d += x * y;
-        na += x * x;
-        nb += y * y;
-    }
-    1.0 - d / (na * nb).sqrt().max(1e-12)
-}
-
 /// Fits the model in `model` on `data`'s `split` over `windows` fixed
 /// windows of `horizon` steps and writes `error.json` beside its weights.
 pub fn calibrate_model(
@@ -152,13 +139,13 @@ pub fn calibrate_model(
     let wm = wmnav_planner::WorldModel::load(model, &candle_core::Device::Cpu)?;
     let ds = Dataset::open(data)?;
     let cfg = *wm.config();
-    crate::model_inputs::load_pooled_split(&ds, &wm.state.encoder, split, cfg.grid)?
-        .check_trained_on(
-            data,
-            &wm.state.encoder,
-            (model, wm.state.encoder_fingerprint.as_deref()),
-        )?;
-    let source = FeatureWindows::load(&ds, &wm.state.encoder, split, cfg.grid, cfg.context)?;
+    let pooled = crate::model_inputs::load_pooled_split(&ds, &wm.state.encoder, split, cfg.grid)?;
+    pooled.check_trained_on(
+        data,
+        &wm.state.encoder,
+        (model, wm.state.encoder_fingerprint.as_deref()),
+    )?;
+    let source = FeatureWindows::from_split(pooled, cfg.context);
     let Some(batch) = source.fixed_windows(windows, horizon)? else {
         return Err(crate::input_error::InputError(format!(
             "{}: the {} split has no window of {horizon} steps after a {}-frame context; \
@@ -173,23 +160,29 @@ pub fn calibrate_model(
     let pred = wm
         .predictor
         .rollout(&batch.context, &batch.past, &batch.plan)?;
-    let plans = batch.plan.to_vec3::<f32>()?;
+    // Each window's [T_t, D_t] per step, as the planner's price reads a plan.
+    let progress: Vec<Vec<[f64; 2]>> = batch
+        .plan
+        .to_vec3::<f32>()?
+        .into_iter()
+        .map(|w| {
+            let plan: Vec<Action> = w
+                .into_iter()
+                .map(|a| Action::from_array([0, 1, 2, 3].map(|k| f64::from(a[k]))))
+                .collect();
+            summed_progress(&plan)
+        })
+        .collect();
     let mut steps = Vec::with_capacity(horizon);
     for t in 0..horizon {
-        let p = pooled_rows(&pred.narrow(1, t, 1)?.squeeze(1)?)?;
-        let z = pooled_rows(&batch.targets.narrow(1, t, 1)?.squeeze(1)?)?;
-        let u: Vec<f64> = (0..b).map(|i| cosine_distance(&p[i], &z[i])).collect();
-        let x: Vec<[f64; 2]> = plans
-            .iter()
-            .map(|w| {
-                w[..=t].iter().fold([0.0, 0.0], |[turn, dist], a| {
-                    [
-                        turn + f64::from(a[2]).atan2(f64::from(a[3])).abs(),
-                        dist + f64::from(a[0]).hypot(f64::from(a[1])),
-                    ]
-                })
-            })
+        // The planning cost of the prediction against the true frame.
+        let at = |x: &Tensor| x.narrow(1, t, 1)?.squeeze(1);
+        let u: Vec<f64> = planning_cost(&at(&pred)?, &at(&batch.targets)?)?
+            .to_vec1::<f32>()?
+            .into_iter()
+            .map(f64::from)
             .collect();
+        let x: Vec<[f64; 2]> = progress.iter().map(|w| w[t]).collect();
         let Some((beta, r2)) = least_squares(&x, &u) else {
             return Err(crate::input_error::InputError(format!(
                 "{}: every recorded plan of the {} split turns and drives alike up to step {}; \

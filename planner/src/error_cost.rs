@@ -35,12 +35,12 @@ pub struct ErrorCost {
 }
 
 impl ErrorCost {
-    /// Slopes that are not finite numbers: the first, as `(list, index)`.
-    pub fn first_invalid(&self) -> Option<(&'static str, usize)> {
-        let bad = |v: &[f64]| v.iter().position(|x| !x.is_finite());
+    /// The first slope that is not a finite number, with its setting's key.
+    pub fn first_invalid(&self) -> Option<(&'static str, f64)> {
+        let bad = |v: &[f64]| v.iter().copied().find(|x| !x.is_finite());
         bad(&self.turn)
-            .map(|i| ("turn", i))
-            .or_else(|| bad(&self.dist).map(|i| ("dist", i)))
+            .map(|v| ("error_cost.turn", v))
+            .or_else(|| bad(&self.dist).map(|v| ("error_cost.dist", v)))
     }
 
     /// Whether it adds nothing.
@@ -59,10 +59,8 @@ impl ErrorCost {
         if self.is_empty() || plan.is_empty() {
             return 0.0;
         }
-        let (mut turn, mut dist, mut sum, mut last) = (0.0, 0.0, 0.0, 0.0);
-        for (t, a) in plan.iter().enumerate() {
-            turn += a.sin_dtheta.atan2(a.cos_dtheta).abs();
-            dist += a.dx.hypot(a.dy);
+        let (mut sum, mut last) = (0.0, 0.0);
+        for (t, [turn, dist]) in summed_progress(plan).into_iter().enumerate() {
             last = Self::slope(&self.turn, t) * turn + Self::slope(&self.dist, t) * dist;
             sum += last;
         }
@@ -71,6 +69,19 @@ impl ErrorCost {
             GoalCost::Mean => sum / plan.len() as f64,
         }
     }
+}
+
+/// Per step t of `plan`, `[T_t, D_t]`: the summed absolute heading change
+/// (rad) and the summed distance (m) of its actions up to and with t, what
+/// the price reads and `wmnav calibrate-error` fits on.
+pub fn summed_progress(plan: &[Action]) -> Vec<[f64; 2]> {
+    plan.iter()
+        .scan([0.0, 0.0], |[turn, dist], a| {
+            *turn += a.dtheta().abs();
+            *dist += a.dx.hypot(a.dy);
+            Some([*turn, *dist])
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -178,20 +178,11 @@ fn check_resolved(spec: &AgentSpec) -> Result<(), UnknownAgent> {
                     ),
                 ));
             }
-            if let Some((list, i)) = c.error_cost.first_invalid() {
-                let v = if list == "turn" {
-                    c.error_cost.turn[i]
-                } else {
-                    c.error_cost.dist[i]
-                };
+            if let Some((key, v)) = c.error_cost.first_invalid() {
                 return Err(out_of_range(
                     spec,
                     (
-                        if list == "turn" {
-                            "error_cost.turn"
-                        } else {
-                            "error_cost.dist"
-                        },
+                        key,
                         v,
                         "(-inf, inf) (per-step slopes, as wmnav calibrate-error prints them)",
                     ),
