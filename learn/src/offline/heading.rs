@@ -17,6 +17,13 @@
 //!   side: the one action of the plan the closed loop carries out before it
 //!   plans again (docs/table1.md "Which offline figure follows the loop":
 //!   it ordered six planner settings' loop results where AOE did not);
+//! - **paths behind the start**: the windows whose recorded waypoints (those
+//!   at least `MIN_WAYPOINT_NORM` from the start) lie on average more than
+//!   [`BEHIND_DEG`] off the heading, their mean AOE and their part of the
+//!   row's AOE (their summed AOE over every window with one): the noisy
+//!   oracle turns in place and backs up a few centimetres there, which
+//!   CEM's forward-only prior cannot drive, so even a perfect predictor
+//!   scores badly on them (docs/table1.md "The pose line");
 //! - **one-sided stops**: the share of steps where the plan stands still
 //!   (its waypoint within `metrics::MIN_WAYPOINT_NORM` of the start) while
 //!   the robot drove, which the orientation error counts as 90 degrees.
@@ -37,6 +44,9 @@ pub const SIDE_DEG: f64 = 5.0;
 /// A plan whose first step turns more than this (degrees) toward the goal's
 /// side starts its way.
 pub const FIRST_TURN_DEG: f64 = 2.0;
+/// Recorded waypoints more than this bearing (degrees) off the heading, on
+/// average, lie behind the start.
+pub const BEHIND_DEG: f64 = 90.0;
 /// Goals nearer than this (m) have no clear bearing and are left out.
 pub const MIN_END_M: f64 = 0.3;
 
@@ -56,6 +66,15 @@ pub struct HeadingFigures {
     /// in an offline.json written before it existed).
     #[serde(default)]
     pub first_step_side: Option<(f64, (f64, f64))>,
+    /// Windows whose recorded path lies behind the start (0 in an
+    /// offline.json written before it existed).
+    #[serde(default)]
+    pub behind_windows: usize,
+    /// Their mean AOE (degrees) and their part of the row's mean AOE (their
+    /// summed AOE over the number of windows with an AOE); None without such
+    /// windows.
+    #[serde(default)]
+    pub behind_aoe: Option<(f64, f64)>,
     /// Share of all steps where the plan stood still and the robot drove.
     pub one_sided_stops: Option<(f64, (f64, f64))>,
 }
@@ -77,6 +96,7 @@ impl HeadingFigures {
         }
         let (mut ahead, mut side, mut first, mut stops) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut behind, mut with_aoe) = (Vec::new(), 0usize);
         let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
         for w in kept {
             let (goal, goal_m) = bearing(w.recorded.last().expect("non-empty"));
@@ -92,6 +112,18 @@ impl HeadingFigures {
                 first.push(f64::from(u8::from(
                     turn.signum() == goal.signum() && turn.abs() > FIRST_TURN_DEG,
                 )));
+            }
+            if let Some(aoe) = w.errors.aoe {
+                with_aoe += 1;
+                let away: Vec<f64> = w
+                    .recorded
+                    .iter()
+                    .filter(|g| !still(g))
+                    .map(|g| bearing(g).0.abs())
+                    .collect();
+                if !away.is_empty() && away.iter().sum::<f64>() / away.len() as f64 > BEHIND_DEG {
+                    behind.push(aoe);
+                }
             }
             for (p, g) in w.planned.iter().zip(&w.recorded) {
                 stops.push(f64::from(u8::from(still(p) && !still(g))));
@@ -111,6 +143,11 @@ impl HeadingFigures {
             side_windows: side.len(),
             goal_side: share(&side),
             first_step_side: share(&first),
+            behind_windows: behind.len(),
+            behind_aoe: (!behind.is_empty()).then(|| {
+                let sum: f64 = behind.iter().sum();
+                (sum / behind.len() as f64, sum / with_aoe as f64)
+            }),
             one_sided_stops: share(&stops),
         })
     }
@@ -169,6 +206,17 @@ mod tests {
         turned[2].planned[0].theta = (-10f64).to_radians();
         let t = HeadingFigures::of(&turned, 200, 0).unwrap();
         assert_eq!(t.first_step_side.unwrap().0, 0.5);
+        // No recorded path lies behind the start...
+        assert_eq!((h.behind_windows, h.behind_aoe), (0, None));
+        // ...until one window's robot turns back: its AOE is the part of
+        // the row's mean it brings (the other windows' AOE are None here).
+        let mut back = w.clone();
+        back[1].recorded = line(150.0, 0.25);
+        back[1].errors.aoe = Some(120.0);
+        back[0].errors.aoe = Some(10.0);
+        let b = HeadingFigures::of(&back, 200, 0).unwrap();
+        assert_eq!(b.behind_windows, 1);
+        assert_eq!(b.behind_aoe, Some((120.0, 60.0)));
         // 6 of 30 steps: the standing plan against a robot that drove 4 cm a step.
         assert!((h.one_sided_stops.unwrap().0 - 6.0 / 30.0).abs() < 1e-12);
         // Straight ahead never turns and never reaches a side.

@@ -1211,8 +1211,10 @@ fn heading_table(r: &OfflineReport) -> String {
          side, the share whose plan ends more than {} deg to that side. One-sided stops: steps where \
          the plan stands still while the robot drove (each counts 90 deg in AOE). First step to the \
          side: of the same side windows, the share whose plan's first step (the action the closed \
-         loop carries out) turns more than {} deg toward it. Brackets: bootstrap \
-         95 %.\n\n| row | false turns | goal side | first step to the side | one-sided stops |\n|---|---|---|---|---|\n",
+         loop carries out) turns more than {} deg toward it. Paths behind: the {} windows whose recorded \
+         waypoints lie on average more than {} deg off the heading (the robot turned in place and \
+         backed up), their mean AOE and (in brackets) the degrees they add to the row's mean AOE. Brackets: bootstrap \
+         95 %.\n\n| row | false turns | goal side | first step to the side | paths behind: AOE (part of the mean) | one-sided stops |\n|---|---|---|---|---|---|\n",
         h0.ahead_windows,
         heading::AHEAD_DEG,
         heading::MIN_END_M,
@@ -1221,14 +1223,18 @@ fn heading_table(r: &OfflineReport) -> String {
         heading::TURN_DEG,
         heading::SIDE_DEG,
         heading::FIRST_TURN_DEG,
+        h0.behind_windows,
+        heading::BEHIND_DEG,
     );
     for (m, h) in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} |\n",
             row_label(m),
             cell(h.false_turns),
             cell(h.goal_side),
             cell(h.first_step_side),
+            h.behind_aoe
+                .map_or("-".into(), |(mean, part)| format!("{mean:.1} ({part:.1})")),
             cell(h.one_sided_stops)
         );
     }
