@@ -22,10 +22,21 @@ pub struct UnicyclePrior {
     pub rho: f64,
     /// Speed limits the samples are clipped to (Husky: 1.0 m/s, 1.5 rad/s).
     pub v_max: f64,
+    /// Lowest forward speed the samples are clipped to, m/s. 0, the
+    /// default, plans forward only (the paper gives no lower limit); a
+    /// negative value lets CEM back up, as the recording policy does (its
+    /// noisy oracle's speeds are clipped to [-0.2, 1.0] m/s, so the data
+    /// holds reversing steps that a forward-only search cannot propose).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub v_min: f64,
     /// Yaw-rate limit, rad/s.
     pub omega_max: f64,
     /// Step duration, s (DESIGN.md: 0.5).
     pub dt: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// A value of a setting outside its range: `(field, value, range)`.
@@ -55,7 +66,8 @@ pub fn check_ranges(
 
 impl UnicyclePrior {
     /// Checks every field is finite and in range (speeds and limits
-    /// positive and at most 10 m/s or rad/s, standard deviations >= 0,
+    /// positive and at most 10 m/s or rad/s, `v_min` in [-10, 0] m/s,
+    /// standard deviations >= 0,
     /// `rho` in [-1, 1], `dt` in (0, 10] s).
     pub fn validate(&self) -> Result<(), RangeProblem> {
         let p = self;
@@ -81,6 +93,12 @@ impl UnicyclePrior {
                 "(0, 10] m/s",
             ),
             (
+                "v_min",
+                p.v_min,
+                (-10.0..=0.0).contains(&p.v_min),
+                "[-10, 0] m/s",
+            ),
+            (
                 "omega_max",
                 p.omega_max,
                 p.omega_max > 0.0 && p.omega_max <= 10.0,
@@ -99,6 +117,7 @@ impl Default for UnicyclePrior {
             omega_std: 0.7,
             rho: 0.5,
             v_max: 1.0,
+            v_min: 0.0,
             omega_max: 1.5,
             dt: 0.5,
         }
@@ -130,7 +149,7 @@ impl UnicyclePrior {
                     ev = self.rho * ev + innov * gaussian(rng);
                     ew = self.rho * ew + innov * gaussian(rng);
                 }
-                let v = (mean[t].0 + std[t].0 * ev).clamp(0.0, self.v_max);
+                let v = (mean[t].0 + std[t].0 * ev).clamp(self.v_min, self.v_max);
                 let w = (mean[t].1 + std[t].1 * ew).clamp(-self.omega_max, self.omega_max);
                 (v, w)
             })
@@ -175,6 +194,48 @@ mod tests {
             UnicyclePrior::default()
         );
         assert!(serde_json::from_str::<UnicyclePrior>(r#"{"omega": 0.35}"#).is_err());
+    }
+
+    #[test]
+    fn forward_only_by_default_and_backing_up_down_to_v_min() {
+        let slow = UnicyclePrior {
+            v_mean: 0.0,
+            ..UnicyclePrior::default()
+        };
+        let speeds = |p: &UnicyclePrior| -> Vec<f64> {
+            let mut rng = UnicyclePrior::rng(3);
+            (0..200)
+                .flat_map(|_| p.sample_velocities(&mut rng, 6))
+                .map(|(v, _)| v)
+                .collect()
+        };
+        let forward = speeds(&slow);
+        assert!(forward.iter().all(|&v| v >= 0.0));
+        let back = UnicyclePrior {
+            v_min: -0.2,
+            ..slow
+        };
+        assert!(back.validate().is_ok());
+        let reversing = speeds(&back);
+        assert!(reversing.iter().all(|&v| v >= -0.2));
+        // About half the draws of a zero-mean speed are negative, and with
+        // std 0.35 most of those are clipped at -0.2.
+        let at_floor = reversing.iter().filter(|&&v| v == -0.2).count();
+        let negative = reversing.iter().filter(|&&v| v < 0.0).count();
+        assert!(negative > reversing.len() / 3, "{negative} negative");
+        assert!(
+            at_floor > 0 && at_floor < negative,
+            "{at_floor} at the floor"
+        );
+        // A default prior serialises without the field (old settings files
+        // and reports stay as they were); a positive v_min is refused.
+        let json = serde_json::to_string(&UnicyclePrior::default()).unwrap();
+        assert!(!json.contains("v_min"), "{json}");
+        let bad = UnicyclePrior {
+            v_min: 0.1,
+            ..UnicyclePrior::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().0, "v_min");
     }
 
     #[test]
