@@ -25,8 +25,9 @@ fn main() -> ExitCode {
     // crate's records on stderr (other crates' records, e.g. wgpu's, are not shown).
     log::set_logger(&STDERR_LOGGER).expect("the only logger");
     log::set_max_level(log::LevelFilter::Info);
-    // Libraries report progress through tasks; the CLI draws them as bars.
-    wmnav::progress::install(std::sync::Arc::new(cli::progress_bars::Bars));
+    // Libraries report progress through tasks; the CLI draws them as bars
+    // (plain lines every 30 s when stderr is not a terminal).
+    wmnav::progress::install(std::sync::Arc::new(cli::progress_bars::Bars::for_stderr()));
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,
