@@ -109,8 +109,8 @@ fn clock(d: Duration) -> String {
 /// message if it has one.
 fn line_text(done: u64, total: u64, unit: &str, elapsed: Duration, message: &str) -> String {
     let mut text = format!("progress: {done}/{total} {unit}");
-    if total > 0 {
-        text += &format!(" ({} %)", done.min(total) * 100 / total);
+    if let Some(share) = (done.min(total) * 100).checked_div(total) {
+        text += &format!(" ({share} %)");
     }
     text += &format!(", {} elapsed", clock(elapsed));
     if done > 0 && done < total {
