@@ -52,3 +52,10 @@ pub use latent_planner::{LatentPlanner, ModelError, WorldModel};
 pub use se2::{Action, Waypoint};
 pub use unicycle_prior::UnicyclePrior;
 pub use wm::losses::GoalCost;
+
+/// serde's `skip_serializing_if` for a setting whose default is 0: files
+/// and reports written before the setting existed stay byte for byte the
+/// same while it is left at 0.
+pub fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}

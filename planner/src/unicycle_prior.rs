@@ -27,16 +27,12 @@ pub struct UnicyclePrior {
     /// negative value lets CEM back up, as the recording policy does (its
     /// noisy oracle's speeds are clipped to [-0.2, 1.0] m/s, so the data
     /// holds reversing steps that a forward-only search cannot propose).
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::is_zero")]
     pub v_min: f64,
     /// Yaw-rate limit, rad/s.
     pub omega_max: f64,
     /// Step duration, s (DESIGN.md: 0.5).
     pub dt: f64,
-}
-
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
 }
 
 /// A value of a setting outside its range: `(field, value, range)`.

@@ -37,16 +37,12 @@ pub struct DriverNoise {
     /// It shows the model the outcomes of the candidates CEM compares, whatever
     /// the state, where the noisy oracle's actions follow from the state.
     /// 0 (the default) records exactly as before.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "wmnav_planner::is_zero")]
     pub p_explore: f64,
 }
 
 /// Steps of an exploration segment (CEM's horizon, paper appendix B.5).
 pub const EXPLORE_STEPS: usize = 6;
-
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
 
 impl Default for DriverNoise {
     fn default() -> Self {

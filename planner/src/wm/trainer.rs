@@ -79,7 +79,7 @@ pub struct TrainerState {
     /// Weight of the pooled-direction term
     /// ([`super::losses::pooled_direction_loss`]) added to the rollout and
     /// MCR-anchor losses (0: the paper's loss alone).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::is_zero")]
     pub pool_weight: f64,
     /// Every phase's steps times this (1: the preset's schedule).
     #[serde(default = "one")]
@@ -102,10 +102,6 @@ pub const IDLE_ACTION: [f32; 4] = [0.0, 0.0, 0.0, 1.0];
 
 fn one() -> f64 {
     1.0
-}
-
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
 }
 
 /// The end-pose MCR target (a choice the paper leaves open; not its eq. 5
