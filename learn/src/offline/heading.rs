@@ -115,13 +115,12 @@ impl HeadingFigures {
             }
             if let Some(aoe) = w.errors.aoe {
                 with_aoe += 1;
-                let away: Vec<f64> = w
+                let (sum, n) = w
                     .recorded
                     .iter()
                     .filter(|g| !still(g))
-                    .map(|g| bearing(g).0.abs())
-                    .collect();
-                if !away.is_empty() && away.iter().sum::<f64>() / away.len() as f64 > BEHIND_DEG {
+                    .fold((0.0, 0usize), |(s, n), g| (s + bearing(g).0.abs(), n + 1));
+                if n > 0 && sum / n as f64 > BEHIND_DEG {
                     behind.push(aoe);
                 }
             }
