@@ -155,6 +155,69 @@ fn exploration_segments_are_seeded_and_change_the_actions() {
     }
 }
 
+/// Runs of at least `len` consecutive steps that move backwards (dx below
+/// -1 mm), over every split's trajectories of a dataset, and the steps.
+fn backward_runs(dir: &Path, len: usize) -> (usize, usize) {
+    let ds = Dataset::open(dir).unwrap();
+    let (mut runs, mut steps) = (0, 0);
+    for split in [Split::Train, Split::Val, Split::Test] {
+        for meta in &ds.manifest(split).unwrap().trajectories {
+            let mut run = 0;
+            for a in ds.load(meta).unwrap().actions {
+                steps += 1;
+                if a[0] < -1e-3 {
+                    run += 1;
+                    if run == len {
+                        runs += 1;
+                    }
+                } else {
+                    run = 0;
+                }
+            }
+        }
+    }
+    (runs, steps)
+}
+
+#[test]
+fn reversing_segments_are_seeded_and_back_up_for_whole_horizons() {
+    let (a, b, off) = (temp("reverse-a"), temp("reverse-b"), temp("reverse-off"));
+    let mut cfg = RecordConfig::new(RecordKind::Mixed, 3, 2, 64, 7);
+    cfg.noise.p_reverse = 0.1;
+    record(&cfg, &a, false).unwrap();
+    record(&cfg, &b, false).unwrap();
+    assert_eq!(
+        files(&a),
+        files(&b),
+        "the same seed records the same reversing"
+    );
+    record(
+        &RecordConfig::new(RecordKind::Mixed, 3, 2, 64, 7),
+        &off,
+        false,
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(a.join("dataset.json")).unwrap();
+    assert!(text.contains("\"p_reverse\": 0.1"), "{text}");
+    let text = std::fs::read_to_string(off.join("dataset.json")).unwrap();
+    assert!(
+        !text.contains("p_reverse"),
+        "p = 0 writes dataset.json as before: {text}"
+    );
+    // The noisy oracle alone backs up in bursts of one to three steps; the
+    // segments back up for a whole CEM horizon (six steps), and the guarded
+    // executor may shorten a step near a wall but not turn it forwards.
+    let ((ra, na), (roff, noff)) = (backward_runs(&a, 6), backward_runs(&off, 6));
+    assert_eq!(na, noff);
+    assert!(
+        ra >= 3 && ra > 3 * roff,
+        "six-step reversing runs: {ra} with segments, {roff} without, in {na} steps"
+    );
+    for d in [a, b, off] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
 #[test]
 fn splits_are_disjoint_by_scene_and_exclude_the_library() {
     let d = temp("splits");
@@ -261,6 +324,18 @@ fn record_command_refuses_other_settings_in_the_same_folder() {
     let o = run("2");
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("recorded with other settings"));
+    // A probability outside [0, 1]: exit 2, the flag and the range named.
+    for flag in ["--explore", "--reverse"] {
+        let o = record_cli(&[
+            flag.as_ref(),
+            "1.5".as_ref(),
+            "--out".as_ref(),
+            temp("cli-bad").as_os_str(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{flag}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(flag) && err.contains("[0, 1]"), "{err}");
+    }
 }
 
 #[test]

@@ -43,6 +43,11 @@ pub struct RecordArgs {
     /// oracle alone; docs/dataset-format.md).
     #[arg(long, default_value_t = 0.0)]
     explore: f64,
+    /// Per-step probability that the driver starts a 6-step reversing
+    /// segment: backwards at up to 0.2 m/s, turning, executed open loop (0:
+    /// none; docs/dataset-format.md).
+    #[arg(long, default_value_t = 0.0)]
+    reverse: f64,
     /// Output folder; rerunning into it resumes.
     #[arg(long)]
     out: PathBuf,
@@ -69,6 +74,14 @@ pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
         .into());
     }
     cfg.noise.p_explore = a.explore;
+    if !(0.0..=1.0).contains(&a.reverse) {
+        return Err(super::InputError(format!(
+            "--reverse {} is out of range: use a probability in [0, 1] (0: no reversing segments)",
+            a.reverse
+        ))
+        .into());
+    }
+    cfg.noise.p_reverse = a.reverse;
     if a.size == 0 || a.size > 1024 {
         return Err(super::InputError(format!(
             "--size {} is out of range: use 1 to 1024 pixels",

@@ -1,7 +1,8 @@
 //! The recording policy: the privileged oracle driven with noise so that the
 //! recorded actions cover what CEM will propose: AR(1) steering noise, random
 //! intermediate goals (some next to obstacles, for near-misses), stops and
-//! turns in place; and, with `--explore`, open-loop segments drawn from CEM's prior.
+//! turns in place; with `--explore`, open-loop segments drawn from CEM's prior;
+//! and, with `--reverse`, open-loop segments that back up for a whole horizon.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -39,10 +40,35 @@ pub struct DriverNoise {
     /// 0 (the default) records exactly as before.
     #[serde(default, skip_serializing_if = "wmnav_planner::is_zero")]
     pub p_explore: f64,
+    /// Per-step probability of starting a reversing segment: [`REVERSE_STEPS`]
+    /// speed commands drawn from [`reverse_prior`] (backwards at up to the
+    /// oracle's own -0.2 m/s, turning as CEM's prior does), executed open loop
+    /// through the guarded executor. The noisy oracle backs up only in bursts
+    /// of one to three steps; a planner allowed to back up
+    /// (`cem.prior.v_min`) proposes whole horizons of it, which a model has to
+    /// have seen. 0 (the default) records exactly as before.
+    #[serde(default, skip_serializing_if = "wmnav_planner::is_zero")]
+    pub p_reverse: f64,
 }
 
 /// Steps of an exploration segment (CEM's horizon, paper appendix B.5).
 pub const EXPLORE_STEPS: usize = 6;
+
+/// Steps of a reversing segment: one CEM horizon (paper appendix B.5).
+pub const REVERSE_STEPS: usize = 6;
+
+/// The speeds of a reversing segment: CEM's default prior (yaw rate ~ N(0,
+/// 0.7) rad/s, AR(1) rho 0.5) with its forward speed replaced by v ~ N(-0.1,
+/// 0.1) m/s clamped to [-0.2, 0], the recording policy's reversing range.
+pub fn reverse_prior() -> wmnav_planner::UnicyclePrior {
+    wmnav_planner::UnicyclePrior {
+        v_mean: -0.1,
+        v_std: 0.1,
+        v_min: -0.2,
+        v_max: 0.0,
+        ..wmnav_planner::UnicyclePrior::default()
+    }
+}
 
 impl Default for DriverNoise {
     fn default() -> Self {
@@ -54,6 +80,7 @@ impl Default for DriverNoise {
             p_turn: 0.05,
             p_near_miss: 0.25,
             p_explore: 0.0,
+            p_reverse: 0.0,
         }
     }
 }
@@ -62,7 +89,7 @@ enum Mode {
     Follow,
     Stop(u32),
     Turn(u32, f64),
-    /// The remaining speeds of an exploration segment, last first.
+    /// The remaining speeds of an exploration or reversing segment, last first.
     Explore(Vec<(f64, f64)>),
 }
 
@@ -172,6 +199,10 @@ impl<'a> NoisyDriver<'a> {
             } else if self.noise.p_explore > 0.0 && self.rng.random_bool(self.noise.p_explore) {
                 let prior = wmnav_planner::UnicyclePrior::default();
                 let mut speeds = prior.sample_velocities(&mut self.rng, EXPLORE_STEPS);
+                speeds.reverse();
+                self.mode = Mode::Explore(speeds);
+            } else if self.noise.p_reverse > 0.0 && self.rng.random_bool(self.noise.p_reverse) {
+                let mut speeds = reverse_prior().sample_velocities(&mut self.rng, REVERSE_STEPS);
                 speeds.reverse();
                 self.mode = Mode::Explore(speeds);
             }
