@@ -90,7 +90,7 @@ enum Mode {
     Stop(u32),
     Turn(u32, f64),
     /// The remaining speeds of an exploration or reversing segment, last first.
-    Explore(Vec<(f64, f64)>),
+    OpenLoop(Vec<(f64, f64)>),
 }
 
 /// The noisy oracle of one trajectory.
@@ -200,11 +200,11 @@ impl<'a> NoisyDriver<'a> {
                 let prior = wmnav_planner::UnicyclePrior::default();
                 let mut speeds = prior.sample_velocities(&mut self.rng, EXPLORE_STEPS);
                 speeds.reverse();
-                self.mode = Mode::Explore(speeds);
+                self.mode = Mode::OpenLoop(speeds);
             } else if self.noise.p_reverse > 0.0 && self.rng.random_bool(self.noise.p_reverse) {
                 let mut speeds = reverse_prior().sample_velocities(&mut self.rng, REVERSE_STEPS);
                 speeds.reverse();
-                self.mode = Mode::Explore(speeds);
+                self.mode = Mode::OpenLoop(speeds);
             }
         }
         let (v, w) = match self.mode {
@@ -224,7 +224,7 @@ impl<'a> NoisyDriver<'a> {
                 };
                 (0.0, w)
             }
-            Mode::Explore(ref mut speeds) => {
+            Mode::OpenLoop(ref mut speeds) => {
                 let vw = speeds.pop().unwrap_or((0.0, 0.0));
                 if speeds.is_empty() {
                     self.mode = Mode::Follow;
