@@ -66,22 +66,8 @@ pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
     };
     let mut cfg = RecordConfig::new(kind, scenes, a.trajectories, a.steps, a.seed);
     cfg.scene_files = a.scene_files;
-    if !(0.0..=1.0).contains(&a.explore) {
-        return Err(super::InputError(format!(
-            "--explore {} is out of range: use a probability in [0, 1] (0: no exploration)",
-            a.explore
-        ))
-        .into());
-    }
-    cfg.noise.p_explore = a.explore;
-    if !(0.0..=1.0).contains(&a.reverse) {
-        return Err(super::InputError(format!(
-            "--reverse {} is out of range: use a probability in [0, 1] (0: no reversing segments)",
-            a.reverse
-        ))
-        .into());
-    }
-    cfg.noise.p_reverse = a.reverse;
+    cfg.noise.p_explore = probability("--explore", a.explore, "no exploration")?;
+    cfg.noise.p_reverse = probability("--reverse", a.reverse, "no reversing segments")?;
     if a.size == 0 || a.size > 1024 {
         return Err(super::InputError(format!(
             "--size {} is out of range: use 1 to 1024 pixels",
@@ -103,4 +89,16 @@ pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
     );
     println!("dataset: {}", a.out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `value` of `flag` when it is a probability; a message naming the flag,
+/// the range and what 0 means otherwise.
+fn probability(flag: &str, value: f64, zero: &str) -> Result<f64, super::InputError> {
+    if (0.0..=1.0).contains(&value) {
+        Ok(value)
+    } else {
+        Err(super::InputError(format!(
+            "{flag} {value} is out of range: use a probability in [0, 1] (0: {zero})"
+        )))
+    }
 }
