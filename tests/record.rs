@@ -156,16 +156,18 @@ fn exploration_segments_are_seeded_and_change_the_actions() {
 }
 
 /// Runs of at least `len` consecutive steps that move backwards (dx below
-/// -1 mm), over every split's trajectories of a dataset, and the steps.
-fn backward_runs(dir: &Path, len: usize) -> (usize, usize) {
+/// -1 mm), the backward steps and all steps, over every split's
+/// trajectories of a dataset.
+fn backward_runs(dir: &Path, len: usize) -> (usize, usize, usize) {
     let ds = Dataset::open(dir).unwrap();
-    let (mut runs, mut steps) = (0, 0);
+    let (mut runs, mut back, mut steps) = (0, 0, 0);
     for split in [Split::Train, Split::Val, Split::Test] {
         for meta in &ds.manifest(split).unwrap().trajectories {
             let mut run = 0;
             for a in ds.load(meta).unwrap().actions {
                 steps += 1;
                 if a[0] < -1e-3 {
+                    back += 1;
                     run += 1;
                     if run == len {
                         runs += 1;
@@ -176,7 +178,7 @@ fn backward_runs(dir: &Path, len: usize) -> (usize, usize) {
             }
         }
     }
-    (runs, steps)
+    (runs, back, steps)
 }
 
 #[test]
@@ -205,13 +207,19 @@ fn reversing_segments_are_seeded_and_back_up_for_whole_horizons() {
         "p = 0 writes dataset.json as before: {text}"
     );
     // The noisy oracle alone backs up in bursts of one to three steps; the
-    // segments back up for a whole CEM horizon (six steps), and the guarded
-    // executor may shorten a step near a wall but not turn it forwards.
-    let ((ra, na), (roff, noff)) = (backward_runs(&a, 6), backward_runs(&off, 6));
+    // segments back up for a whole CEM horizon (six steps; the first may
+    // still roll forwards under the acceleration limit, a speed drawn at 0
+    // ends a run). Measured on this data: runs of five or more 8 against 1,
+    // backward steps 110 against 45 of 384.
+    let ((ra, ba, na), (roff, boff, noff)) = (backward_runs(&a, 5), backward_runs(&off, 5));
     assert_eq!(na, noff);
     assert!(
-        ra >= 3 && ra > 3 * roff,
-        "six-step reversing runs: {ra} with segments, {roff} without, in {na} steps"
+        ra >= 4 && ra > 3 * roff,
+        "reversing runs of five or more steps: {ra} with segments, {roff} without, in {na} steps"
+    );
+    assert!(
+        2 * ba > 3 * boff,
+        "steps backwards: {ba} with segments, {boff} without, of {na}"
     );
     for d in [a, b, off] {
         let _ = std::fs::remove_dir_all(d);
