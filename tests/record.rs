@@ -98,18 +98,27 @@ fn recording_is_deterministic_per_seed_and_resumes_exactly() {
 /// Mean |forward speed| and the share of steps turning faster than 1 rad/s,
 /// over every split's trajectories of a dataset.
 fn action_stats(dir: &Path) -> (f64, f64, usize) {
-    let ds = Dataset::open(dir).unwrap();
     let (mut v, mut fast, mut n) = (0.0, 0usize, 0usize);
-    for split in [Split::Train, Split::Val, Split::Test] {
-        for meta in &ds.manifest(split).unwrap().trajectories {
-            for a in ds.load(meta).unwrap().actions {
-                v += f64::from(a[0]).abs() / 0.5;
-                fast += usize::from((f64::from(a[2]).atan2(f64::from(a[3])) / 0.5).abs() > 1.0);
-                n += 1;
-            }
+    for actions in trajectory_actions(dir) {
+        for a in actions {
+            v += f64::from(a[0]).abs() / 0.5;
+            fast += usize::from((f64::from(a[2]).atan2(f64::from(a[3])) / 0.5).abs() > 1.0);
+            n += 1;
         }
     }
     (v / n as f64, fast as f64 / n as f64, n)
+}
+
+/// The recorded actions of every trajectory of every split of a dataset.
+fn trajectory_actions(dir: &Path) -> Vec<Vec<[f32; 4]>> {
+    let ds = Dataset::open(dir).unwrap();
+    let mut out = Vec::new();
+    for split in [Split::Train, Split::Val, Split::Test] {
+        for meta in &ds.manifest(split).unwrap().trajectories {
+            out.push(ds.load(meta).unwrap().actions);
+        }
+    }
+    out
 }
 
 #[test]
@@ -159,22 +168,17 @@ fn exploration_segments_are_seeded_and_change_the_actions() {
 /// -1 mm), the backward steps and all steps, over every split's
 /// trajectories of a dataset.
 fn backward_runs(dir: &Path, len: usize) -> (usize, usize, usize) {
-    let ds = Dataset::open(dir).unwrap();
     let (mut runs, mut back, mut steps) = (0, 0, 0);
-    for split in [Split::Train, Split::Val, Split::Test] {
-        for meta in &ds.manifest(split).unwrap().trajectories {
-            let mut run = 0;
-            for a in ds.load(meta).unwrap().actions {
-                steps += 1;
-                if a[0] < -1e-3 {
-                    back += 1;
-                    run += 1;
-                    if run == len {
-                        runs += 1;
-                    }
-                } else {
-                    run = 0;
-                }
+    for actions in trajectory_actions(dir) {
+        let mut run = 0;
+        for a in actions {
+            steps += 1;
+            if a[0] < -1e-3 {
+                back += 1;
+                run += 1;
+                runs += usize::from(run == len);
+            } else {
+                run = 0;
             }
         }
     }

@@ -93,6 +93,14 @@ enum Mode {
     OpenLoop(Vec<(f64, f64)>),
 }
 
+impl Mode {
+    /// A segment that drives `speeds` in order, open loop.
+    fn open_loop(mut speeds: Vec<(f64, f64)>) -> Mode {
+        speeds.reverse();
+        Mode::OpenLoop(speeds)
+    }
+}
+
 /// The noisy oracle of one trajectory.
 pub struct NoisyDriver<'a> {
     oracle: OracleAgent,
@@ -198,13 +206,10 @@ impl<'a> NoisyDriver<'a> {
                 self.mode = Mode::Turn(self.rng.random_range(2..=4), w);
             } else if self.noise.p_explore > 0.0 && self.rng.random_bool(self.noise.p_explore) {
                 let prior = wmnav_planner::UnicyclePrior::default();
-                let mut speeds = prior.sample_velocities(&mut self.rng, EXPLORE_STEPS);
-                speeds.reverse();
-                self.mode = Mode::OpenLoop(speeds);
+                self.mode = Mode::open_loop(prior.sample_velocities(&mut self.rng, EXPLORE_STEPS));
             } else if self.noise.p_reverse > 0.0 && self.rng.random_bool(self.noise.p_reverse) {
-                let mut speeds = reverse_prior().sample_velocities(&mut self.rng, REVERSE_STEPS);
-                speeds.reverse();
-                self.mode = Mode::OpenLoop(speeds);
+                let prior = reverse_prior();
+                self.mode = Mode::open_loop(prior.sample_velocities(&mut self.rng, REVERSE_STEPS));
             }
         }
         let (v, w) = match self.mode {
