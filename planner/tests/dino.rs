@@ -283,6 +283,7 @@ fn no_gradient_reaches_the_encoder_during_world_model_training() {
         candle_nn::VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &dev),
     )
     .unwrap();
+    wmnav_planner::wm::trainer::seeded_init(&varmap, 3, false).unwrap();
     let context = feats.narrow(0, 0, 4).unwrap().unsqueeze(0).unwrap();
     let targets = feats.narrow(0, 4, 1).unwrap().unsqueeze(0).unwrap();
     let past = Tensor::ones((1, 3, 4), candle_core::DType::F32, &dev).unwrap();

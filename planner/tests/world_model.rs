@@ -10,6 +10,7 @@ use wmnav_planner::wm::losses::{
     info_nce, mcr_loss, planning_cost, pool, pooled_direction_loss, rollout_loss,
 };
 use wmnav_planner::wm::perturb::{ar1_noise, MCR_RHO};
+use wmnav_planner::wm::trainer::seeded_init;
 use wmnav_planner::wm::{
     AdaLnPredictor, DinoWmPredictor, Predictor, PredictorConfig, PredictorKind,
 };
@@ -32,10 +33,14 @@ fn tiny(kind: PredictorKind) -> PredictorConfig {
 
 fn build(cfg: PredictorConfig, map: &VarMap) -> Box<dyn Predictor> {
     let vb = VarBuilder::from_varmap(map, DType::F32, &Device::Cpu);
-    match cfg.kind {
+    let m: Box<dyn Predictor> = match cfg.kind {
         PredictorKind::AdaLn => Box::new(AdaLnPredictor::new(cfg, vb).unwrap()),
         PredictorKind::DinoWm => Box::new(DinoWmPredictor::new(cfg, vb).unwrap()),
-    }
+    };
+    // candle's own initialiser draws from an unseeded generator: without
+    // this, every run of these tests checks different weights.
+    seeded_init(map, 7, false).unwrap();
+    m
 }
 
 fn randn(shape: &[usize], seed: u64) -> Tensor {

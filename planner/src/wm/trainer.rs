@@ -174,8 +174,9 @@ fn build(cfg: PredictorConfig, varmap: &VarMap, device: &Device) -> Result<Box<d
 /// (its CPU generator cannot be seeded): linear weights and biases uniform in
 /// +-1/sqrt(fan_in), position tables N(0, 0.02), AdaLN-Zero layers left at
 /// zero, and, for a predictor of the change (`delta`), the output layer at
-/// zero too, so the untrained model copies the last frame.
-fn seeded_init(varmap: &VarMap, seed: u64, zero_out: bool) -> Result<()> {
+/// zero too, so the untrained model copies the last frame. Tests that build a
+/// predictor by hand call it too, so their weights do not change from run to run.
+pub fn seeded_init(varmap: &VarMap, seed: u64, zero_out: bool) -> Result<()> {
     let data = varmap.data().lock().expect("varmap lock");
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
