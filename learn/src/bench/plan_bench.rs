@@ -19,6 +19,7 @@ use wmnav_planner::wm::trainer::{Trainer, TrainerState};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
 use wmnav_planner::{Action, CemConfig, UnicyclePrior};
 
+use super::noise::normal;
 use crate::machine::MachineInfo;
 use crate::stats::median;
 
@@ -96,8 +97,8 @@ pub fn plan_flops(cfg: &PredictorConfig, cem: &CemConfig) -> f64 {
 /// Candle's f32 matmul rate on a 1024^3 product, median of 5, GFLOP/s.
 pub fn matmul_peak() -> anyhow::Result<f64> {
     let n = 1024;
-    let a = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
-    let b = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
+    let a = normal((n, n), 1.0, 1)?;
+    let b = normal((n, n), 1.0, 2)?;
     a.matmul(&b)?;
     let times: Vec<f64> = (0..5)
         .map(|_| {
@@ -164,14 +165,14 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
         let model = seeded_model(cfg, preset, path)?;
         let n = cfg.tokens();
         let c = cfg.context;
-        let episodes: Vec<(Tensor, Tensor, Tensor)> = (0..batch)
-            .map(|_| -> anyhow::Result<_> {
-                let context = Tensor::randn(0f32, 1.0, (1, c, n, d), &Device::Cpu)?;
+        let episodes: Vec<(Tensor, Tensor, Tensor)> = (0..batch as u64)
+            .map(|e| -> anyhow::Result<_> {
+                let context = normal((1, c, n, d), 1.0, 10 + 2 * e)?;
                 let idle: Vec<f32> = (0..c - 1)
                     .flat_map(|_| Action::IDLE.to_array().map(|v| v as f32))
                     .collect();
                 let past = Tensor::from_vec(idle, (1, c - 1, 4), &Device::Cpu)?;
-                let goal = Tensor::randn(0f32, 1.0, (n, d), &Device::Cpu)?;
+                let goal = normal((n, d), 1.0, 11 + 2 * e)?;
                 Ok((context, past, goal))
             })
             .collect::<anyhow::Result<_>>()?;

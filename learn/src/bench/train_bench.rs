@@ -4,13 +4,14 @@
 
 use std::time::Instant;
 
-use candle_core::{Device, Tensor};
+use candle_core::Device;
 use serde::Serialize;
 use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::recipe::{schedule, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
 use wmnav_planner::wm::PredictorKind;
 
+use super::noise::normal;
 use crate::machine::{peak_rss_mib, MachineInfo};
 use crate::stats::median;
 
@@ -20,13 +21,13 @@ struct Noise {
 }
 
 impl WindowSource for Noise {
-    fn sample(&mut self, batch: usize, k: usize, _seed: u64) -> candle_core::Result<WindowBatch> {
-        let dev = Device::Cpu;
+    fn sample(&mut self, batch: usize, k: usize, seed: u64) -> candle_core::Result<WindowBatch> {
+        let s = seed.wrapping_mul(4);
         Ok(WindowBatch {
-            context: Tensor::randn(0f32, 1.0, (batch, 4, self.n, self.d), &dev)?,
-            past: Tensor::randn(0f32, 0.3, (batch, 3, 4), &dev)?,
-            plan: Tensor::randn(0f32, 0.3, (batch, k, 4), &dev)?,
-            targets: Tensor::randn(0f32, 1.0, (batch, k, self.n, self.d), &dev)?,
+            context: normal((batch, 4, self.n, self.d), 1.0, s)?,
+            past: normal((batch, 3, 4), 0.3, s + 1)?,
+            plan: normal((batch, k, 4), 0.3, s + 2)?,
+            targets: normal((batch, k, self.n, self.d), 1.0, s + 3)?,
         })
     }
 }
