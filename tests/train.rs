@@ -103,6 +103,21 @@ fn train_resume_and_mcr_from_base() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("pass --resume"));
     assert_eq!(log(&base).len(), 3);
+    // A run killed between checkpoints has logged steps past its checkpoint
+    // (here: step 4, and half a line cut off by the kill); resuming trains
+    // them again and the log holds each step once.
+    let text = std::fs::read_to_string(base.join("log.jsonl")).unwrap();
+    let past = text
+        .lines()
+        .last()
+        .unwrap()
+        .replacen("\"step\":3", "\"step\":4", 1);
+    assert!(past.contains("\"step\":4"), "{past}");
+    std::fs::write(
+        base.join("log.jsonl"),
+        format!("{text}{past}\n{}", &past[..past.len() / 2]),
+    )
+    .unwrap();
     let o = run(&[
         "--recipe",
         "base",

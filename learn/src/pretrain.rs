@@ -104,12 +104,36 @@ pub fn export_encoder(
 }
 
 /// A run folder's `log.jsonl`, opened for appending (created if absent):
-/// one JSON line per logged step, kept across resumes.
-pub fn open_run_log(out: &Path) -> std::io::Result<std::fs::File> {
+/// one JSON line per logged step, kept across resumes. Lines past `step`
+/// (the checkpoint the run starts from; 0 for a fresh run) are dropped
+/// first: a run stopped between checkpoints logged steps it will train
+/// again, and a resumed log holds every step once.
+pub fn open_run_log(out: &Path, step: usize) -> std::io::Result<std::fs::File> {
+    let path = out.join("log.jsonl");
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let kept: Vec<&str> = text
+            .lines()
+            .filter(|l| {
+                serde_json::from_str::<serde_json::Value>(l)
+                    .ok()
+                    .and_then(|v| v.get("step")?.as_u64())
+                    .is_some_and(|s| s <= step as u64)
+            })
+            .collect();
+        if kept.len() != text.lines().count() {
+            let tmp = out.join("log.jsonl.tmp");
+            let mut body = kept.join("\n");
+            if !body.is_empty() {
+                body.push('\n');
+            }
+            std::fs::write(&tmp, body)?;
+            std::fs::rename(&tmp, &path)?;
+        }
+    }
     std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(out.join("log.jsonl"))
+        .open(path)
 }
 
 /// An encoder run folder's rules: resuming needs `checkpoint/MARKER`; a
@@ -175,7 +199,7 @@ pub fn pretrain(opts: &PretrainOptions) -> anyhow::Result<usize> {
     let total = cfg.steps;
     let bar = crate::progress::task(total as u64, "steps", opts.progress);
     bar.set_position(trainer.state.step as u64);
-    let mut log = open_run_log(&opts.out)?;
+    let mut log = open_run_log(&opts.out, trainer.state.step)?;
     let card = |t: &DinoTrainer, seconds: f64| EncoderCard {
         encoder: "tiny-dino".into(),
         config: t.state.config,

@@ -233,7 +233,7 @@ pub fn train_reach(opts: &ReachOptions) -> anyhow::Result<usize> {
         })
         .collect();
     std::fs::create_dir_all(&opts.out)?;
-    let mut log = crate::pretrain::open_run_log(&opts.out)?;
+    let mut log = crate::pretrain::open_run_log(&opts.out, trainer.state.step)?;
     let cfg = trainer.state.config;
     let mut data: Vec<String> = vec![opts.data.display().to_string()];
     data.extend(opts.extra.iter().map(|e| e.display().to_string()));

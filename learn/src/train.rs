@@ -428,7 +428,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let total = trainer.total_steps();
     let bar = crate::progress::task(total as u64, "steps", opts.progress);
     bar.set_position(trainer.state.step as u64);
-    let mut log = crate::pretrain::open_run_log(&opts.out)?;
+    let mut log = crate::pretrain::open_run_log(&opts.out, trainer.state.step)?;
     let mut done = 0;
     while !trainer.done() && opts.max_steps.is_none_or(|m| done < m) {
         let t0 = std::time::Instant::now();
