@@ -150,6 +150,80 @@ fn train_resume_and_mcr_from_base() {
 }
 
 #[test]
+fn ctrl_c_saves_the_step_reached_and_the_run_resumes() {
+    let data = dataset("ctrlc");
+    let run = temp("ctrlc");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "train",
+            "--recipe",
+            "base",
+            "--data",
+            data.to_str().unwrap(),
+            "--encoder",
+            "pixels",
+            "--out",
+            run.to_str().unwrap(),
+            "--checkpoint-every",
+            "100000",
+            "--val-every",
+            "100000",
+        ];
+        a.extend_from_slice(extra);
+        a.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wmnav"))
+        .args(args(&[]))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for a few logged steps (no checkpoint is due for 100,000), then Ctrl-C.
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(run.join("log.jsonl"))
+        .map(|t| t.lines().count() < 3)
+        .unwrap_or(true)
+    {
+        assert!(
+            t0.elapsed().as_secs() < 300 && child.try_wait().unwrap().is_none(),
+            "the run logged no steps"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let sent = Command::new("sh")
+        .args(["-c", &format!("kill -INT {}", child.id())])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("--resume"), "{err}");
+    // The checkpoint is at the last logged step, not at a multiple of --checkpoint-every.
+    let state: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run.join("checkpoint/trainer.json")).unwrap(),
+    )
+    .unwrap();
+    let steps: Vec<usize> = log(&run).iter().map(|x| x.step).collect();
+    let reached = steps.len();
+    assert!(reached >= 3, "{steps:?}");
+    assert_eq!(steps, (1..=reached).collect::<Vec<_>>());
+    assert_eq!(state["step"].as_u64(), Some(reached as u64), "{state}");
+    // Resuming continues from that step: nothing trained twice or lost.
+    let o = wmnav(
+        &args(&["--resume", "--max-steps", "2"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        log(&run).iter().map(|x| x.step).collect::<Vec<_>>(),
+        (1..=reached + 2).collect::<Vec<_>>()
+    );
+}
+
+#[test]
 fn a_one_frame_context_and_another_width_train_and_are_kept() {
     let data = dataset("context");
     let run = temp("context1");

@@ -9,7 +9,8 @@
 //!   code path shared by training, offline evaluation and the closed-loop
 //!   agent;
 //! - [`train`], [`pretrain`], [`reach_train`]: training runs (world models,
-//!   tiny-dino, reach-vit) with logs, checkpoints and resume;
+//!   tiny-dino, reach-vit) with logs, checkpoints and resume; [`interrupt`]
+//!   the stop request (Ctrl-C) `train` checks between steps;
 //! - [`offline`], [`probe`], [`stop_calibration`]: offline evaluation of
 //!   planners, the encoder probe and the STOP threshold.
 //!
@@ -33,6 +34,7 @@ pub mod dataset;
 pub mod error_calibration;
 pub mod features;
 pub mod input_error;
+pub mod interrupt;
 pub mod machine;
 pub mod model_inputs;
 pub mod offline;

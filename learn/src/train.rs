@@ -271,7 +271,9 @@ fn training_windows(
     Ok(w)
 }
 
-/// Trains (or resumes) a run; returns the steps done by this call.
+/// Trains (or resumes) a run; returns the steps done by this call. When
+/// [`crate::interrupt::requested`] (Ctrl-C in `wmnav train`) it stops after
+/// the current step and saves the checkpoint at that step.
 pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let ds = Dataset::open(&opts.data)?;
     let dev = Device::Cpu;
@@ -470,6 +472,10 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         done += 1;
         if s.step % opts.checkpoint_every.max(1) == 0 {
             trainer.save(&ckpt)?;
+        }
+        if crate::interrupt::requested() {
+            // Stopped by hand (Ctrl-C): the save below keeps this step.
+            break;
         }
     }
     trainer.save(&ckpt)?;

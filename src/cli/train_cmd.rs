@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
+use wmnav::interrupt;
 use wmnav::train::{train, TrainOptions};
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 
@@ -195,7 +196,22 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         val_windows: a.val_windows.max(1),
         progress: true,
     };
+    // Ctrl-C stops after the current step with a checkpoint at it; a second
+    // one quits at once (losing the steps since the last checkpoint).
+    let _ = ctrlc::set_handler(|| {
+        if interrupt::request() {
+            std::process::exit(130);
+        }
+        eprintln!("\nCtrl-C: stopping after this step (press it again to quit at once)");
+    });
     let steps = train(&opts)?;
+    if interrupt::requested() {
+        eprintln!(
+            "interrupted after {steps} steps: checkpoint saved in {}; continue with the same command and --resume",
+            a.out.join("checkpoint").display()
+        );
+        return Ok(ExitCode::from(130));
+    }
     println!(
         "trained {steps} steps; run in {} (log.jsonl, checkpoint/)",
         a.out.display()
