@@ -52,7 +52,7 @@ pub mod table;
 // tests have always used.
 pub use wmnav_learn::{
     error_calibration, features, input_error, interrupt, machine, model_inputs, offline, pretrain,
-    probe, progress, reach_train, stop_calibration, train,
+    probe, progress, reach_train, stop_calibration, train, train_curve,
 };
 
 pub use wmnav_learn as learn;

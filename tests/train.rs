@@ -132,6 +132,38 @@ fn train_resume_and_mcr_from_base() {
         log(&base).iter().map(|x| x.step).collect::<Vec<_>>(),
         vec![1, 2, 3, 4, 5]
     );
+    // Its curve: a table on stdout, curve.md and curve.svg; the validation
+    // steps of both invocations, the minutes adding up over the resume.
+    let pic = temp("curve");
+    let o = wmnav(&[
+        "train-curve",
+        base.to_str().unwrap(),
+        "--every",
+        "2",
+        "--out",
+        pic.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    let rows: Vec<Vec<&str>> = table
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| step"))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    let steps: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(steps, ["1", "2", "4"], "{table}");
+    let minutes: Vec<f64> = rows.iter().map(|r| r[5].parse().unwrap()).collect();
+    assert!(minutes.windows(2).all(|m| m[0] <= m[1]), "{table}");
+    let svg = std::fs::read_to_string(pic.join("curve.svg")).unwrap();
+    assert_eq!(svg.matches("<polyline").count(), 2, "{svg}");
+    assert_eq!(
+        std::fs::read_to_string(pic.join("curve.md")).unwrap(),
+        table
+    );
+    // A folder without a log is named, exit 2.
+    let o = wmnav(&["train-curve", pic.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("log.jsonl"));
     // MCR from the Base run starts at its MCR phase, K = 8.
     let o = run(&[
         "--recipe",

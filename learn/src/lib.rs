@@ -45,3 +45,4 @@ pub mod reach_train;
 pub mod stats;
 pub mod stop_calibration;
 pub mod train;
+pub mod train_curve;

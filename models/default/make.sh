@@ -12,14 +12,7 @@
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
-$WMNAV record --out data/default
-$WMNAV record --seed 1 --scenes 40 --out data/extra
-$WMNAV record --seed 2 --scenes 100 --out data/extra2
-L=$(for f in scenes/library/*.toml; do echo --scene-file $f; done)
-$WMNAV record $L --trajectories 100 --seed 5 --out data/library
-for d in data/default data/extra data/extra2 data/library; do
-  $WMNAV encode --encoder tiny-dino-head --data $d
-done
+WMNAV=$WMNAV scripts/shipped-data.sh
 $WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library \
   --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 3 --out runs/tdh-lx2-s3
 mkdir -p models/default

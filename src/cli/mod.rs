@@ -1,6 +1,7 @@
 //! Flag definitions and dispatch of every `wmnav` subcommand.
 
 mod bench_cmd;
+mod curve_cmd;
 mod encode_cmd;
 mod error_cmd;
 mod eval_cmd;
@@ -59,6 +60,8 @@ enum Command {
     EncoderProbe(encode_cmd::ProbeArgs),
     /// Train a world model on a feature cache with a recipe (tf, tf+mcr, base, mcr, act, act+mcr, dinowm).
     Train(train_cmd::TrainArgs),
+    /// Draw and tabulate training runs' validation curves (loss against minutes and steps, with the copy-last and shuffled-action references) from their log.jsonl.
+    TrainCurve(curve_cmd::CurveArgs),
     /// Calibrate a world model's STOP threshold on recorded trajectories (writes stop.json into the model folder).
     CalibrateStop(stop_cmd::StopArgs),
     /// Fit a world model's own error against how much a plan turns and drives (error.json): the `wm` agent's `error_cost` setting.
@@ -84,6 +87,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(a) => eval_cmd::demo(a),
         Command::Record(a) => record_cmd::run(a),
         Command::Train(a) => train_cmd::run(a),
+        Command::TrainCurve(a) => curve_cmd::run(a),
         Command::Encode(a) => encode_cmd::encode(a),
         Command::EncoderProbe(a) => encode_cmd::encoder_probe(a),
         Command::PretrainEncoder(a) => pretrain_cmd::run(a),
