@@ -349,15 +349,17 @@ impl DinoTrainer {
         Ok(w)
     }
 
-    /// Writes `dir/{student,teacher,optimizer}.safetensors` and `dir/dino.json`.
+    /// Writes `dir/{student,teacher,optimizer}.safetensors` and
+    /// `dir/dino.json`, whole or not at all ([`crate::nn::replace_folder`]).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir)?;
-        self.student.save(dir.join("student.safetensors"))?;
-        candle_core::safetensors::save(&self.teacher, dir.join("teacher.safetensors"))?;
-        let mut opt = self.opt.state();
-        opt.insert("center".into(), self.center.clone());
-        candle_core::safetensors::save(&opt, dir.join("optimizer.safetensors"))?;
-        crate::nn::save_state(&dir.join("dino.json"), &self.state)
+        crate::nn::replace_folder(dir, |dir| {
+            self.student.save(dir.join("student.safetensors"))?;
+            candle_core::safetensors::save(&self.teacher, dir.join("teacher.safetensors"))?;
+            let mut opt = self.opt.state();
+            opt.insert("center".into(), self.center.clone());
+            candle_core::safetensors::save(&opt, dir.join("optimizer.safetensors"))?;
+            crate::nn::save_state(&dir.join("dino.json"), &self.state)
+        })
     }
 
     /// Reads a checkpoint written by `save`.

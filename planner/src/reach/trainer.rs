@@ -324,12 +324,14 @@ impl ReachTrainer {
         })
     }
 
-    /// Writes `dir/{weights,optimizer}.safetensors` and `dir/reach.json`.
+    /// Writes `dir/{weights,optimizer}.safetensors` and `dir/reach.json`,
+    /// whole or not at all ([`crate::nn::replace_folder`]).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir)?;
-        self.vars.save(dir.join("weights.safetensors"))?;
-        candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
-        crate::nn::save_state(&dir.join("reach.json"), &self.state)
+        crate::nn::replace_folder(dir, |dir| {
+            self.vars.save(dir.join("weights.safetensors"))?;
+            candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
+            crate::nn::save_state(&dir.join("reach.json"), &self.state)
+        })
     }
 
     /// Reads a checkpoint written by `save`.

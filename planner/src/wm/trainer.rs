@@ -459,12 +459,14 @@ impl Trainer {
         self.varmap.load(dir.join("weights.safetensors"))
     }
 
-    /// Writes `dir/weights.safetensors`, `dir/optimizer.safetensors` and `dir/trainer.json`.
+    /// Writes `dir/weights.safetensors`, `dir/optimizer.safetensors` and
+    /// `dir/trainer.json`, whole or not at all ([`crate::nn::replace_folder`]).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir)?;
-        self.varmap.save(dir.join("weights.safetensors"))?;
-        candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
-        crate::nn::save_state(&dir.join("trainer.json"), &self.state)
+        crate::nn::replace_folder(dir, |dir| {
+            self.varmap.save(dir.join("weights.safetensors"))?;
+            candle_core::safetensors::save(&self.opt.state(), dir.join("optimizer.safetensors"))?;
+            crate::nn::save_state(&dir.join("trainer.json"), &self.state)
+        })
     }
 
     /// Reads a checkpoint written by `save`.
