@@ -118,6 +118,9 @@ fn train_resume_and_mcr_from_base() {
         format!("{text}{past}\n{}", &past[..past.len() / 2]),
     )
     .unwrap();
+    // And its last save was cut off between the two renames of
+    // nn::replace_folder: only checkpoint.previous is left.
+    std::fs::rename(base.join("checkpoint"), base.join("checkpoint.previous")).unwrap();
     let o = run(&[
         "--recipe",
         "base",
@@ -127,7 +130,10 @@ fn train_resume_and_mcr_from_base() {
         "2",
         "--resume",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("restored from checkpoint.previous"), "{err}");
+    assert!(!base.join("checkpoint.previous").exists());
     assert_eq!(
         log(&base).iter().map(|x| x.step).collect::<Vec<_>>(),
         vec![1, 2, 3, 4, 5]

@@ -279,6 +279,8 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
     let dev = Device::Cpu;
     let ckpt = checkpoint_dir(&opts.out);
     let resumed = if opts.resume {
+        wmnav_planner::nn::recover_folder(&ckpt)
+            .with_context(|| format!("cannot restore {}.previous", ckpt.display()))?;
         anyhow::ensure!(
             ckpt.join("trainer.json").exists(),
             InputError(format!(

@@ -151,6 +151,18 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
+    // A save cut off between its two renames leaves checkpoint.previous
+    // only; `learn::train` restores it too, this says so.
+    let ckpt = a.out.join("checkpoint");
+    if a.resume
+        && wmnav_planner::nn::recover_folder(&ckpt)
+            .map_err(|e| anyhow::anyhow!("cannot restore {}.previous: {e}", ckpt.display()))?
+    {
+        eprintln!(
+            "{}: restored from checkpoint.previous (a save was cut off between its renames)",
+            ckpt.display()
+        );
+    }
     let opts = TrainOptions {
         recipe,
         preset,

@@ -28,9 +28,11 @@ fn sibling(dir: &Path, suffix: &str) -> PathBuf {
 /// carried over; then the old folder is renamed `<dir>.previous`, the new
 /// one renamed `dir`, and the previous one removed. When `write` fails,
 /// `dir` is left as it was. A kill between the two renames (microseconds)
-/// leaves only `<dir>.previous`, the last whole checkpoint, to be renamed
-/// back by hand.
+/// leaves only `<dir>.previous`, the last whole checkpoint, which
+/// [`recover_folder`] (called here first, and by `wmnav train --resume`)
+/// renames back.
 pub fn replace_folder(dir: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    recover_folder(dir)?;
     let saving = sibling(dir, "saving");
     let previous = sibling(dir, "previous");
     if saving.exists() {
@@ -56,6 +58,17 @@ pub fn replace_folder(dir: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Re
         std::fs::remove_dir_all(&previous)?;
     }
     Ok(())
+}
+
+/// Puts back the checkpoint a kill between [`replace_folder`]'s two renames
+/// left as `<dir>.previous` (with `dir` missing). Returns whether it did.
+pub fn recover_folder(dir: &Path) -> std::io::Result<bool> {
+    let previous = sibling(dir, "previous");
+    if dir.exists() || !previous.is_dir() {
+        return Ok(false);
+    }
+    std::fs::rename(&previous, dir)?;
+    Ok(true)
 }
 
 #[cfg(test)]
@@ -113,5 +126,24 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["checkpoint"], "no .saving or .previous left");
+    }
+
+    #[test]
+    fn a_kill_between_the_renames_is_recovered() {
+        let dir = temp("recover");
+        assert!(!recover_folder(&dir).unwrap(), "nothing to recover");
+        replace_folder(&dir, |d| Ok(std::fs::write(d.join("weights"), "w1")?)).unwrap();
+        std::fs::write(dir.join("stop.json"), "stop").unwrap();
+        // What a kill after `rename(dir, previous)` leaves behind.
+        std::fs::rename(&dir, sibling(&dir, "previous")).unwrap();
+        assert!(recover_folder(&dir).unwrap());
+        assert_eq!(read(&dir.join("weights")), "w1");
+        assert!(!recover_folder(&dir).unwrap(), "only once");
+        // The same state met by the next save: the old files are carried over.
+        std::fs::rename(&dir, sibling(&dir, "previous")).unwrap();
+        replace_folder(&dir, |d| Ok(std::fs::write(d.join("weights"), "w2")?)).unwrap();
+        assert_eq!(read(&dir.join("weights")), "w2");
+        assert_eq!(read(&dir.join("stop.json")), "stop", "carried over");
+        assert!(!sibling(&dir, "previous").exists());
     }
 }

@@ -14,7 +14,7 @@ mod state_file;
 mod vit_block;
 
 pub use attention::{attend, layer_norm, lin, plain_layer_norm, self_attention, split_qkv};
-pub use checkpoint_folder::replace_folder;
+pub use checkpoint_folder::{recover_folder, replace_folder};
 pub use optim::{AdamW, AdamWConfig};
 pub use rope::Rope;
 pub use state_file::{load_state, save_state};
