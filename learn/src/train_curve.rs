@@ -60,7 +60,7 @@ pub fn read_curve(run: &Path) -> anyhow::Result<Curve> {
         .unwrap_or_else(|| run.display().to_string());
     let n = text.lines().count();
     let (mut offset, mut last_elapsed, mut minutes) = (0.0, 0.0, 0.0);
-    let (mut steps, mut points) = (0, Vec::new());
+    let (mut steps, mut points, mut bare) = (0, Vec::new(), 0);
     for (i, l) in text.lines().enumerate() {
         let line: LogLine = match serde_json::from_str(l) {
             Ok(v) => v,
@@ -81,6 +81,9 @@ pub fn read_curve(run: &Path) -> anyhow::Result<Curve> {
         last_elapsed = line.elapsed_s;
         minutes = (offset + line.elapsed_s) / 60.0;
         steps = steps.max(line.step);
+        if line.diagnostics.is_none() && line.val_loss.is_some() {
+            bare += 1;
+        }
         if let Some(d) = line.diagnostics {
             points.push(CurvePoint {
                 step: line.step,
@@ -91,6 +94,13 @@ pub fn read_curve(run: &Path) -> anyhow::Result<Curve> {
                 diagnostics: d,
             });
         }
+    }
+    if points.is_empty() && bare > 0 {
+        return Err(InputError(format!(
+            "{}: {bare} validation lines without diagnostics: the log predates the fixed validation windows (2026-12), whose val_loss was drawn afresh each time and is not comparable; train the run again for a curve",
+            path.display()
+        ))
+        .into());
     }
     if points.is_empty() {
         return Err(InputError(format!(
@@ -392,6 +402,15 @@ mod tests {
         assert!(e.to_string().contains("log.jsonl:2"), "{e}");
         let e = read_curve(&run_with("noval", &line(1, 1.0, None))).unwrap_err();
         assert!(e.to_string().contains("no validation line"), "{e}");
+        // A log from before the fixed validation windows: val_loss alone.
+        let mut old: LogLine = serde_json::from_str(&line(1, 1.0, Some(1.0))).unwrap();
+        old.diagnostics = None;
+        let e = read_curve(&run_with("old", &serde_json::to_string(&old).unwrap())).unwrap_err();
+        assert!(e.is::<InputError>());
+        assert!(
+            e.to_string().contains("predates the fixed validation"),
+            "{e}"
+        );
     }
 
     #[test]
