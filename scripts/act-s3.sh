@@ -22,7 +22,9 @@ if [ ! -f $RUN/checkpoint/trainer.json ] && [ -f checkpoints/s3-actperm/checkpoi
 fi
 RESUME=""
 [ -f $RUN/checkpoint/trainer.json ] && RESUME=--resume
-$WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library \
+# checkpoints/s3-actperm holds the finished run without its AdamW moments
+# (10 MB, not needed to evaluate): nothing is left to train then.
+[ -n "$RESUME" ] && [ ! -f $RUN/checkpoint/optimizer.safetensors ] || $WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library \
   --encoder tiny-dino-head --grid 1x1 --seed 0 --schedule-scale 3 --recipe act --act-negatives permutation \
   --out $RUN $RESUME
 $WMNAV record --seed 7 --scenes 40 --out data/fresh
