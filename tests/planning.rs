@@ -641,6 +641,31 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
             && md.contains("128 x 6, 4 elites, final cost"),
         "{md}"
     );
+    // Paired differences: each model row against the model above it and
+    // every control and reference row, each the mean of the per-window
+    // differences over the windows both scored.
+    let pairs = r["paired"].as_array().unwrap();
+    let others = rows.iter().filter(|m| m["kind"] != "model").count();
+    assert!(others >= 3, "the controls");
+    assert_eq!(pairs.len(), 2 * others + 1, "{pairs:?}");
+    let second_first = pairs
+        .iter()
+        .find(|p| p["row"] == rows[1]["name"] && p["other"] == rows[0]["name"])
+        .expect("the second model against the first");
+    let ade = |i: usize| -> Vec<f64> {
+        rows[i]["per_window"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w["errors"]["ade"].as_f64().unwrap())
+            .collect()
+    };
+    let (a0, a1) = (ade(0), ade(1));
+    let mean = a1.iter().zip(&a0).map(|(b, a)| b - a).sum::<f64>() / a0.len() as f64;
+    let got = second_first["ade"]["mean"].as_f64().unwrap();
+    assert!((got - mean).abs() < 1e-9, "{got} against {mean}");
+    assert_eq!(second_first["ade"]["windows"], 3);
+    assert!(md.contains("## Paired differences"), "{md}");
     // --set wins over the file key by key (the file's iterations stay);
     // --goal-cost is the same as --set goal_cost=...
     let over = temp("offline-planner-over");

@@ -18,6 +18,7 @@
 //! wrong about the data; if not, the search falls short).
 
 pub mod heading;
+pub mod paired;
 pub mod plots;
 pub mod reference;
 
@@ -52,6 +53,7 @@ use crate::machine::MachineInfo;
 use crate::model_inputs::{context_tensors, load_pooled_split, PooledSplit};
 use crate::train::{FeatureWindows, VAL_K};
 use heading::HeadingFigures;
+use paired::{paired_differences, paired_table, PairedDifference};
 use reference::{ReferencePlanner, ReferenceWindow};
 
 /// Noise scales of the perturbed sequences of the monotonicity diagnostic
@@ -420,6 +422,10 @@ pub struct OfflineReport {
     /// What the reference planners had to say (see [`ReferencePlanner::note`]).
     #[serde(default)]
     pub notes: Vec<String>,
+    /// Every model row against the model rows before it and every control
+    /// and reference row, paired over the windows ([`paired`]).
+    #[serde(default)]
+    pub paired: Vec<PairedDifference>,
 }
 
 /// A window: trajectory index and its current (last context) frame.
@@ -600,6 +606,7 @@ pub fn offline_eval_with(
             cost_head: None,
             error_cost: ErrorCost::default(),
         }),
+        paired: paired_differences(&rows, opts.seed),
         models: rows,
         notes: references.iter().filter_map(|r| r.note()).collect(),
     };
@@ -1127,6 +1134,7 @@ pub fn markdown(r: &OfflineReport) -> String {
         );
     }
     s += &planning_lines(r);
+    s += &paired_table(&r.models, &r.paired);
     let diag: Vec<&ModelOffline> = r
         .models
         .iter()

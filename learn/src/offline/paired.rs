@@ -1,0 +1,305 @@
+//! Paired differences between offline rows: a model row against every
+//! control and reference row and against the model rows before it, over
+//! the windows both rows scored.
+//!
+//! Two rows' intervals overlapping does not mean they are level: every
+//! row is scored on the same windows, and most of a row's spread is the
+//! windows' own difficulty, which a paired difference cancels. The
+//! per-window difference `row - other` (negative: the row's plans are
+//! closer to the recorded path) is bootstrapped over the windows with the
+//! report's seed, as the rows' own intervals are. "Beats a control" in
+//! issue 13's sense is then a paired interval below zero.
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::{bootstrap_mean_ci, row_label, ModelOffline, RowKind, RESAMPLES};
+
+/// The mean of a per-window difference and its bootstrap 95 % interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairedFigure {
+    /// Mean over the windows of `row - other`.
+    pub mean: f64,
+    /// Percentile-bootstrap 95 % interval of that mean.
+    pub interval: (f64, f64),
+    /// Windows both rows have the figure on (AOE is undefined where
+    /// neither waypoint of any step has a direction).
+    pub windows: usize,
+}
+
+impl PairedFigure {
+    /// Where the interval lies against zero.
+    pub fn verdict(&self) -> Verdict {
+        match self.interval {
+            (_, hi) if hi < 0.0 => Verdict::Below,
+            (lo, _) if lo > 0.0 => Verdict::Above,
+            _ => Verdict::Level,
+        }
+    }
+}
+
+/// A paired interval against zero.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// The whole interval is below zero: the row beats the other.
+    Below,
+    /// The interval contains zero: not resolved.
+    Level,
+    /// The whole interval is above zero: the other beats the row.
+    Above,
+}
+
+/// One row against another.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairedDifference {
+    /// The model row (its `name`).
+    pub row: String,
+    /// The row it is compared with.
+    pub other: String,
+    /// AOE difference, degrees (None when no window has both AOEs).
+    pub aoe: Option<PairedFigure>,
+    /// ADE difference, m.
+    pub ade: Option<PairedFigure>,
+}
+
+/// Every model row against every control and reference row and against
+/// the model rows listed before it, in the report's row order.
+pub fn paired_differences(rows: &[ModelOffline], seed: u64) -> Vec<PairedDifference> {
+    let mut out = Vec::new();
+    for (i, row) in rows.iter().enumerate() {
+        if row.kind != RowKind::Model {
+            continue;
+        }
+        let earlier = rows[..i].iter().filter(|o| o.kind == RowKind::Model);
+        let others = rows.iter().filter(|o| o.kind != RowKind::Model);
+        for other in earlier.chain(others) {
+            out.push(pair(row, other, seed));
+        }
+    }
+    out
+}
+
+/// `row - other` over the windows both scored, matched by window label.
+pub fn pair(row: &ModelOffline, other: &ModelOffline, seed: u64) -> PairedDifference {
+    let theirs: HashMap<&str, _> = other
+        .per_window
+        .iter()
+        .map(|w| (w.window.as_str(), w.errors))
+        .collect();
+    let (mut aoe, mut ade) = (Vec::new(), Vec::new());
+    for w in &row.per_window {
+        let Some(o) = theirs.get(w.window.as_str()) else {
+            continue;
+        };
+        ade.push(w.errors.ade - o.ade);
+        if let (Some(a), Some(b)) = (w.errors.aoe, o.aoe) {
+            aoe.push(a - b);
+        }
+    }
+    let figure = |d: Vec<f64>| {
+        (!d.is_empty()).then(|| PairedFigure {
+            mean: d.iter().sum::<f64>() / d.len() as f64,
+            interval: bootstrap_mean_ci(&d, RESAMPLES, seed),
+            windows: d.len(),
+        })
+    };
+    PairedDifference {
+        row: row.name.clone(),
+        other: other.name.clone(),
+        aoe: figure(aoe),
+        ade: figure(ade),
+    }
+}
+
+/// offline.md's "Paired differences" section (empty without a model row
+/// that has something to be paired with).
+pub fn paired_table(rows: &[ModelOffline], pairs: &[PairedDifference]) -> String {
+    if pairs.is_empty() {
+        return String::new();
+    }
+    let label: HashMap<&str, String> = rows
+        .iter()
+        .map(|m| (m.name.as_str(), row_label(m)))
+        .collect();
+    let name = |n: &str| label.get(n).cloned().unwrap_or_else(|| n.to_string());
+    let cell = |f: Option<PairedFigure>, digits: usize| {
+        f.map_or("-".into(), |f| {
+            let word = match f.verdict() {
+                Verdict::Below => "below",
+                Verdict::Level => "level",
+                Verdict::Above => "above",
+            };
+            format!(
+                "{:+.d$} [{:+.d$}, {:+.d$}] {word}",
+                f.mean,
+                f.interval.0,
+                f.interval.1,
+                d = digits
+            )
+        })
+    };
+    let mut s = String::from(
+        "\n## Paired differences\n\nEach model row against the model rows above it and every \
+         control and reference row: the mean over the windows both rows scored of the row's error \
+         minus the other's (negative: the row's plans are closer to the recorded path), with a \
+         bootstrap 95 % interval over those windows. below / above: the whole interval is below / \
+         above zero; level: it holds zero (not resolved). Windows: those both rows have the AOE \
+         on.\n\n| row | against | AOE difference (deg) | ADE difference (m) | windows |\n|---|---|---|---|---|\n",
+    );
+    for p in pairs {
+        s += &format!(
+            "| {} | {} | {} | {} | {} |\n",
+            name(&p.row),
+            name(&p.other),
+            cell(p.aoe, 1),
+            cell(p.ade, 3),
+            p.aoe.map_or(0, |f| f.windows)
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::WindowFigures;
+    use super::*;
+    use wmnav_planner::metrics::TrajectoryErrors;
+
+    fn window(label: &str, aoe: Option<f64>, ade: f64) -> WindowFigures {
+        WindowFigures {
+            window: label.into(),
+            errors: TrajectoryErrors {
+                aoe,
+                maoe: aoe,
+                ade,
+                made: ade,
+            },
+            monotonicity: None,
+            cem_beats_recorded: None,
+            candidate_ranking: None,
+            cheapest_draw: None,
+            idle_beats_recorded: None,
+            planned: Vec::new(),
+            recorded: Vec::new(),
+        }
+    }
+
+    fn row(name: &str, kind: RowKind, windows: Vec<WindowFigures>) -> ModelOffline {
+        let id = (name.into(), name.into(), "-".into(), "-".into());
+        ModelOffline::from_windows(id, (kind, false), windows, 0)
+    }
+
+    #[test]
+    fn a_row_better_on_every_window_is_below_and_windows_match_by_label() {
+        // The control lists the windows in another order: a pairing by
+        // position would subtract unrelated windows (the same mean here,
+        // with an interval 70 deg wide).
+        let labels = ["a", "b", "c", "d", "e", "f", "g", "h"];
+        let hard: Vec<f64> = (0..8).map(|i| 10.0 * i as f64).collect();
+        let model = row(
+            "m",
+            RowKind::Model,
+            labels
+                .iter()
+                .zip(&hard)
+                .map(|(l, h)| window(l, Some(h + 1.0), 0.1 * h + 0.1))
+                .collect(),
+        );
+        let control = row(
+            "straight",
+            RowKind::Control,
+            labels
+                .iter()
+                .zip(&hard)
+                .rev()
+                .map(|(l, h)| window(l, Some(h + 3.0), 0.1 * h + 0.3))
+                .collect(),
+        );
+        let p = pair(&model, &control, 0);
+        let aoe = p.aoe.expect("every window has an AOE");
+        assert!((aoe.mean + 2.0).abs() < 1e-9, "{aoe:?}");
+        assert!((aoe.interval.0 + 2.0).abs() < 1e-9 && (aoe.interval.1 + 2.0).abs() < 1e-9);
+        assert_eq!(aoe.windows, 8);
+        assert_eq!(aoe.verdict(), Verdict::Below);
+        let ade = p.ade.expect("ade");
+        assert!((ade.mean + 0.2).abs() < 1e-9, "{ade:?}");
+        assert_eq!(ade.verdict(), Verdict::Below);
+        // The unpaired intervals overlap (the windows' spread is 70 deg):
+        // only the pairing resolves it.
+        assert!(model.intervals.aoe.1 > control.intervals.aoe.0);
+        // The other way round it is above.
+        assert_eq!(
+            pair(&control, &model, 0).aoe.unwrap().verdict(),
+            Verdict::Above
+        );
+    }
+
+    #[test]
+    fn a_difference_of_either_sign_is_level_and_undefined_aoe_is_left_out() {
+        let model = row(
+            "m",
+            RowKind::Model,
+            vec![
+                window("a", Some(10.0), 0.5),
+                window("b", Some(30.0), 0.5),
+                window("c", None, 0.5),
+                window("d", Some(20.0), 0.5),
+                window("only-mine", Some(0.0), 0.0),
+            ],
+        );
+        let other = row(
+            "random",
+            RowKind::Control,
+            vec![
+                window("a", Some(20.0), 0.4),
+                window("b", Some(20.0), 0.6),
+                window("c", Some(5.0), 0.5),
+                window("d", Some(20.0), 0.5),
+            ],
+        );
+        let p = pair(&model, &other, 3);
+        let aoe = p.aoe.unwrap();
+        assert_eq!(
+            aoe.windows, 3,
+            "c has no AOE of the model's, only-mine no partner"
+        );
+        assert!(aoe.mean.abs() < 1e-9);
+        assert_eq!(aoe.verdict(), Verdict::Level);
+        let ade = p.ade.unwrap();
+        assert_eq!(ade.windows, 4);
+        assert_eq!(ade.verdict(), Verdict::Level);
+    }
+
+    #[test]
+    fn every_model_row_is_paired_with_the_models_above_it_and_every_other_row() {
+        let w = || vec![window("a", Some(1.0), 0.1), window("b", Some(2.0), 0.2)];
+        let rows = vec![
+            row("first", RowKind::Model, w()),
+            row("second", RowKind::Model, w()),
+            row("straight", RowKind::Control, w()),
+            row("arc", RowKind::Reference, w()),
+        ];
+        let pairs = paired_differences(&rows, 0);
+        let names: Vec<(&str, &str)> = pairs
+            .iter()
+            .map(|p| (p.row.as_str(), p.other.as_str()))
+            .collect();
+        assert_eq!(
+            names,
+            [
+                ("first", "straight"),
+                ("first", "arc"),
+                ("second", "first"),
+                ("second", "straight"),
+                ("second", "arc")
+            ]
+        );
+        let md = paired_table(&rows, &pairs);
+        assert!(
+            md.contains("| second | first | +0.0 [+0.0, +0.0] level |"),
+            "{md}"
+        );
+        assert!(paired_table(&rows, &[]).is_empty());
+    }
+}
