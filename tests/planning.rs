@@ -679,6 +679,64 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
     }
     assert_eq!(rows[1]["planning"]["cem"]["iterations"], 2);
     assert_eq!(r["control_planning"]["cem"]["samples"], 16);
+    // offline-compare pairs the two reports' model rows window by window:
+    // the same weights planned with 16 draws against with 128 (and 8 x 2).
+    let cmp = temp("offline-planner-compare");
+    let o = wmnav(&[
+        "offline-compare",
+        out.to_str().unwrap(),
+        over.to_str().unwrap(),
+        "--out",
+        cmp.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let pairs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cmp.join("compare.json")).unwrap()).unwrap();
+    assert_eq!(
+        pairs.as_array().unwrap().len(),
+        4,
+        "2 x 2 model rows: {pairs}"
+    );
+    let first = read(&out);
+    let ade = |r: &serde_json::Value, i: usize| -> Vec<f64> {
+        r["models"][i]["per_window"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w["errors"]["ade"].as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (ade(&first, 0), ade(&r, 0));
+    let mean = b.iter().zip(&a).map(|(b, a)| b - a).sum::<f64>() / a.len() as f64;
+    let got = pairs[0]["ade"]["mean"].as_f64().unwrap();
+    assert!((got - mean).abs() < 1e-9, "{got} against {mean}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("| row | against | AOE difference"));
+    // Reports of other windows, and a file that is not a report, are refused by name.
+    let moved = temp("offline-planner-other-seed.json");
+    let mut other = first.clone();
+    other["seed"] = serde_json::json!(7);
+    std::fs::write(&moved, other.to_string()).unwrap();
+    let o = wmnav(&[
+        "offline-compare",
+        out.to_str().unwrap(),
+        moved.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("seed is 7 in"), "{}", stderr(&o));
+    let bad = temp("offline-planner-not-a-report.json");
+    std::fs::write(&bad, "{\"models\": 3}").unwrap();
+    let o = wmnav(&[
+        "offline-compare",
+        out.to_str().unwrap(),
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("not-a-report.json")
+            && stderr(&o).contains("not an offline-eval report"),
+        "{}",
+        stderr(&o)
+    );
     // A setting the wm agent does not have is refused by name.
     let o = run(&["--set", "cem.sample=16"], &temp("offline-planner-typo"));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));

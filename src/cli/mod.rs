@@ -7,6 +7,7 @@ mod error_cmd;
 mod eval_cmd;
 mod input_error;
 mod offline_cmd;
+mod offline_compare_cmd;
 mod pretrain_cmd;
 pub mod progress_bars;
 mod reach_cmd;
@@ -68,6 +69,8 @@ enum Command {
     CalibrateError(error_cmd::ErrorArgs),
     /// Plan on recorded test windows and compare with the recorded trajectory: AOE, MAOE, ADE, MADE, cost monotonicity.
     OfflineEval(offline_cmd::OfflineArgs),
+    /// Pair two offline-eval reports of the same windows, model row by model row (AOE and ADE differences with bootstrap intervals).
+    OfflineCompare(offline_compare_cmd::OfflineCompareArgs),
     /// The paper's Table 1 on the testbed: offline metrics and closed-loop success for every recipe, random and oracle.
     Table1(table_cmd::TableArgs),
     /// Render a first-person view, an episode's goal image, or a top-down map to PNG.
@@ -97,6 +100,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Compare(a) => eval_cmd::compare_runs(a),
         Command::Episode(a) => eval_cmd::episode(a),
         Command::OfflineEval(a) => offline_cmd::run(a),
+        Command::OfflineCompare(a) => offline_compare_cmd::run(a),
         Command::CalibrateStop(a) => stop_cmd::run(a),
         Command::CalibrateError(a) => error_cmd::run(a),
         Command::Table1(a) => table_cmd::run(a),

@@ -14,7 +14,8 @@ use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::{bootstrap_mean_ci, row_label, ModelOffline, RowKind, RESAMPLES};
+use super::{bootstrap_mean_ci, row_label, ModelOffline, OfflineReport, RowKind, RESAMPLES};
+use crate::input_error::InputError;
 
 /// The mean of a per-window difference and its bootstrap 95 % interval.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -112,12 +113,103 @@ pub fn pair(row: &ModelOffline, other: &ModelOffline, seed: u64) -> PairedDiffer
     }
 }
 
+/// Two `offline-eval` reports' model rows, paired window by window: every
+/// model row of `second` against every model row of `first` (`wmnav
+/// offline-compare`), the rows named `"{label} {name}"`. Both reports must
+/// score the same windows: the same data, split, horizon, seed and number
+/// of windows, and every window of `second`'s rows found in `first`'s
+/// (the stride, which the report does not keep, shows there); otherwise an
+/// [`InputError`] names what differs.
+pub fn compare_reports(
+    (first, first_label): (&OfflineReport, &str),
+    (second, second_label): (&OfflineReport, &str),
+) -> Result<Vec<PairedDifference>, InputError> {
+    let same = [
+        ("data", first.data.clone(), second.data.clone()),
+        ("split", first.split.clone(), second.split.clone()),
+        (
+            "windows",
+            first.windows.to_string(),
+            second.windows.to_string(),
+        ),
+        (
+            "horizon",
+            first.horizon.to_string(),
+            second.horizon.to_string(),
+        ),
+        ("seed", first.seed.to_string(), second.seed.to_string()),
+    ];
+    for (field, a, b) in same {
+        if a != b {
+            return Err(InputError(format!(
+                "{second_label} and {first_label} score different windows: {field} is {b} in {second_label} and {a} in {first_label}; \
+                 run offline-eval for both with the same --data, --split, --windows, --stride and --seed"
+            )));
+        }
+    }
+    let models = |r: &OfflineReport| -> Vec<ModelOffline> {
+        r.models
+            .iter()
+            .filter(|m| m.kind == RowKind::Model)
+            .cloned()
+            .collect()
+    };
+    let (a, b) = (models(first), models(second));
+    for (r, label) in [(&a, first_label), (&b, second_label)] {
+        if r.is_empty() {
+            return Err(InputError(format!(
+                "{label} has no model row (only controls and references); compare reports of offline-eval --model runs"
+            )));
+        }
+    }
+    let known: std::collections::HashSet<&str> =
+        a[0].per_window.iter().map(|w| w.window.as_str()).collect();
+    let found = b[0]
+        .per_window
+        .iter()
+        .filter(|w| known.contains(w.window.as_str()))
+        .count();
+    if found < b[0].per_window.len() {
+        return Err(InputError(format!(
+            "{second_label} and {first_label} score different windows ({found} of {} in common); \
+             run offline-eval for both with the same --data, --split, --windows, --stride and --seed",
+            b[0].per_window.len()
+        )));
+    }
+    let mut out = Vec::new();
+    for row in &b {
+        for other in &a {
+            let mut p = pair(row, other, second.seed);
+            p.row = format!("{second_label} {}", p.row);
+            p.other = format!("{first_label} {}", p.other);
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
+
 /// offline.md's "Paired differences" section (empty without a model row
 /// that has something to be paired with).
 pub fn paired_table(rows: &[ModelOffline], pairs: &[PairedDifference]) -> String {
     if pairs.is_empty() {
         return String::new();
     }
+    format!(
+        "\n## Paired differences\n\nEach model row against the model rows above it and every \
+         control and reference row: {PAIRED_MEANING}\n\n{}",
+        pairs_markdown(rows, pairs)
+    )
+}
+
+/// What every paired table's figures mean.
+pub const PAIRED_MEANING: &str = "the mean over the windows both rows scored of the row's error \
+    minus the other's (negative: the row's plans are closer to the recorded path), with a bootstrap \
+    95 % interval over those windows. below / above: the whole interval is below / above zero; \
+    level: it holds zero (not resolved). Windows: those both rows have the AOE on.";
+
+/// The table of `pairs`, rows named by `rows`' labels (privileged rows
+/// marked) where they are there, else by the pair's own names.
+pub fn pairs_markdown(rows: &[ModelOffline], pairs: &[PairedDifference]) -> String {
     let label: HashMap<&str, String> = rows
         .iter()
         .map(|m| (m.name.as_str(), row_label(m)))
@@ -140,12 +232,7 @@ pub fn paired_table(rows: &[ModelOffline], pairs: &[PairedDifference]) -> String
         })
     };
     let mut s = String::from(
-        "\n## Paired differences\n\nEach model row against the model rows above it and every \
-         control and reference row: the mean over the windows both rows scored of the row's error \
-         minus the other's (negative: the row's plans are closer to the recorded path), with a \
-         bootstrap 95 % interval over those windows. below / above: the whole interval is below / \
-         above zero; level: it holds zero (not resolved). Windows: those both rows have the AOE \
-         on.\n\n| row | against | AOE difference (deg) | ADE difference (m) | windows |\n|---|---|---|---|---|\n",
+        "| row | against | AOE difference (deg) | ADE difference (m) | windows |\n|---|---|---|---|---|\n",
     );
     for p in pairs {
         s += &format!(
@@ -269,6 +356,80 @@ mod tests {
         let ade = p.ade.unwrap();
         assert_eq!(ade.windows, 4);
         assert_eq!(ade.verdict(), Verdict::Level);
+    }
+
+    fn report(seed: u64, rows: Vec<ModelOffline>) -> OfflineReport {
+        OfflineReport {
+            machine: crate::machine::MachineInfo::detect(),
+            data: "data/default".into(),
+            split: "test".into(),
+            windows: 2,
+            horizon: 6,
+            seed,
+            goal_cost: Default::default(),
+            control_planning: None,
+            models: rows,
+            notes: Vec::new(),
+            paired: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn two_reports_are_paired_row_by_row_and_other_windows_are_refused() {
+        let w = |d: f64| {
+            vec![
+                window("a", Some(1.0 + d), 0.1 + d),
+                window("b", Some(2.0 + d), 0.2 + d),
+            ]
+        };
+        let old = report(
+            0,
+            vec![
+                row("default", RowKind::Model, w(0.0)),
+                row("straight", RowKind::Control, w(9.0)),
+            ],
+        );
+        let new = report(
+            0,
+            vec![
+                row("default", RowKind::Model, w(-0.5)),
+                row("act", RowKind::Model, w(1.0)),
+            ],
+        );
+        let pairs = compare_reports((&old, "old"), (&new, "new")).unwrap();
+        let names: Vec<(&str, &str)> = pairs
+            .iter()
+            .map(|p| (p.row.as_str(), p.other.as_str()))
+            .collect();
+        assert_eq!(
+            names,
+            [("new default", "old default"), ("new act", "old default")],
+            "controls are not paired"
+        );
+        assert!((pairs[0].aoe.unwrap().mean + 0.5).abs() < 1e-9);
+        assert!((pairs[1].ade.unwrap().mean - 1.0).abs() < 1e-9);
+        // Another seed: refused, naming the field.
+        let other_seed = report(1, vec![row("default", RowKind::Model, w(0.0))]);
+        let e = compare_reports((&old, "old"), (&other_seed, "new")).unwrap_err();
+        assert!(
+            e.0.contains("seed is 1 in new and 0 in old") && e.0.contains("--seed"),
+            "{e}"
+        );
+        // The same header but other windows (another stride): refused.
+        let moved = report(
+            0,
+            vec![row(
+                "default",
+                RowKind::Model,
+                vec![window("a", Some(1.0), 0.1), window("c", Some(1.0), 0.1)],
+            )],
+        );
+        let e = compare_reports((&old, "old"), (&moved, "new")).unwrap_err();
+        assert!(e.0.contains("1 of 2 in common"), "{e}");
+        // Controls alone: nothing to compare.
+        let controls = report(0, vec![row("straight", RowKind::Control, w(0.0))]);
+        let e = compare_reports((&controls, "old"), (&new, "new")).unwrap_err();
+        assert!(e.0.contains("old has no model row"), "{e}");
     }
 
     #[test]
