@@ -15,6 +15,7 @@ use crate::agent::AgentSpec;
 use crate::eval::{evaluate, EvalOptions};
 use crate::input_error::InputError;
 use crate::machine::MachineInfo;
+use crate::offline::paired::{paired_differences, paired_table, PairedDifference};
 use crate::offline::{offline_eval, ModelOffline, OfflineOptions};
 use crate::suite::{Shard, Suite};
 
@@ -94,6 +95,10 @@ pub struct Table {
     pub missing: Vec<String>,
     /// Rows in the paper's order.
     pub rows: Vec<TableRow>,
+    /// Every model row against the model rows above it and every control
+    /// and reference row, paired over the offline windows
+    /// (`offline::paired`): what "beats a control" is read off.
+    pub paired: Vec<PairedDifference>,
 }
 
 fn closed_loop(
@@ -251,6 +256,9 @@ pub fn build_table(opts: &TableOptions) -> anyhow::Result<Table> {
         shard: format!("{}/{}", opts.shard.index, opts.shard.count),
         missing,
         rows,
+        // Computed again rather than read: a reused offline.json from
+        // before the pairs existed has none.
+        paired: paired_differences(&offline.models, offline.seed),
     };
     std::fs::write(
         opts.out.join("table1.json"),
@@ -325,5 +333,7 @@ pub fn markdown(t: &Table) -> String {
     if !t.missing.is_empty() {
         s += &format!("\nNot trained (left out): {}.\n", t.missing.join(", "));
     }
+    let offline: Vec<ModelOffline> = t.rows.iter().filter_map(|r| r.offline.clone()).collect();
+    s += &paired_table(&offline, &t.paired);
     s
 }

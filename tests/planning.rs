@@ -1126,6 +1126,16 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
         md.contains("| mcr |") && md.contains("| oracle (privileged) |"),
         "{md}"
     );
+    // The model row against each of the five control and reference rows,
+    // paired over the windows, in the JSON and under the table.
+    let pairs = t["paired"].as_array().unwrap();
+    assert_eq!(pairs.len(), 5, "{pairs:?}");
+    assert!(pairs.iter().all(|p| p["row"] == "mcr"), "{pairs:?}");
+    assert!(pairs.iter().any(|p| p["other"] == "straight"));
+    assert!(
+        md.contains("## Paired differences") && md.contains("| mcr | straight |"),
+        "{md}"
+    );
     // A second run reuses the offline part and the closed-loop folders.
     let o = wmnav(&a);
     assert!(o.status.success(), "{}", stderr(&o));
