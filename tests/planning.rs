@@ -666,6 +666,12 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
     assert!((got - mean).abs() < 1e-9, "{got} against {mean}");
     assert_eq!(second_first["ade"]["windows"], 3);
     assert!(md.contains("## Paired differences"), "{md}");
+    let svg = std::fs::read_to_string(out.join("paired.svg")).unwrap();
+    assert_eq!(
+        svg.matches(r#"class="ci""#).count(),
+        2 * pairs.len(),
+        "an AOE and an ADE bar per pair"
+    );
     // --set wins over the file key by key (the file's iterations stay);
     // --goal-cost is the same as --set goal_cost=...
     let over = temp("offline-planner-over");

@@ -811,6 +811,19 @@ fn write_outputs(
         serde_json::to_string_pretty(report)?,
     )?;
     std::fs::write(opts.out.join("offline.md"), markdown(report))?;
+    if !report.paired.is_empty() {
+        let label = |n: &str| {
+            report
+                .models
+                .iter()
+                .find(|m| m.name == n)
+                .map_or_else(|| n.to_string(), row_label)
+        };
+        std::fs::write(
+            opts.out.join("paired.svg"),
+            plots::paired_svg(&report.paired, label),
+        )?;
+    }
     if !plot_windows.is_empty() {
         let names: Vec<String> = report
             .models
@@ -1135,6 +1148,9 @@ pub fn markdown(r: &OfflineReport) -> String {
     }
     s += &planning_lines(r);
     s += &paired_table(&r.models, &r.paired);
+    if !r.paired.is_empty() {
+        s += "\nThe same as a picture: paired.svg (green: the interval below zero, red: above, grey: across it).\n";
+    }
     let diag: Vec<&ModelOffline> = r
         .models
         .iter()

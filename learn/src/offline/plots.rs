@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 
 use wmnav_planner::Waypoint;
 
+use super::paired::{PairedDifference, PairedFigure, Verdict};
 use super::PlotWindow;
 
 /// One colour per model, in order (the recorded trajectory is black).
@@ -240,6 +241,107 @@ pub fn landscape_svg(name: &str, points: &[(f64, f64)], rho: f64) -> String {
         let _ = writeln!(
             s,
             r##"<circle cx="{x:.1}" cy="{y:.1}" r="2.5" fill="#1f77b4" fill-opacity="0.6"/>"##
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Which figure of a pair a panel draws.
+type FigureOf = fn(&PairedDifference) -> Option<PairedFigure>;
+
+/// The paired differences ([`super::paired`]) as a forest plot: one line
+/// per pair, the AOE difference (deg) on the left and the ADE difference
+/// (m) on the right, the bootstrap 95 % interval as a bar and the mean as
+/// a dot, zero dashed. A bar wholly below zero (the row beats the other)
+/// is green, wholly above red, across zero grey. `label` names a row.
+pub fn paired_svg(pairs: &[PairedDifference], label: impl Fn(&str) -> String) -> String {
+    let (names_w, panel, row_h, top) = (360.0_f64, 260.0_f64, 20.0_f64, 48.0_f64);
+    let (width, height) = (
+        names_w + 2.0 * panel + 50.0,
+        top + row_h * pairs.len() as f64 + 30.0,
+    );
+    let span = |f: FigureOf| {
+        let m = pairs
+            .iter()
+            .filter_map(f)
+            .map(|p| p.interval.0.abs().max(p.interval.1.abs()).max(p.mean.abs()))
+            .filter(|v| v.is_finite())
+            .fold(0.0_f64, f64::max);
+        if m > 0.0 {
+            1.08 * m
+        } else {
+            1.0
+        }
+    };
+    let panels: [(&str, FigureOf, usize); 2] = [
+        ("AOE difference (deg)", |p| p.aoe, 1),
+        ("ADE difference (m)", |p| p.ade, 3),
+    ];
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="10" y="18" font-size="14">Paired differences: row minus the other, bootstrap 95 % (left of zero: the row is closer to the recorded path)</text>"#
+    );
+    for (k, (title, get, digits)) in panels.iter().enumerate() {
+        let x0 = names_w + 20.0 + k as f64 * (panel + 20.0);
+        let r = span(*get);
+        let x = |v: f64| x0 + panel / 2.0 + v / r * panel / 2.0;
+        let bottom = top + row_h * pairs.len() as f64;
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="38" text-anchor="middle">{}</text>"#,
+            x0 + panel / 2.0,
+            esc(title)
+        );
+        let _ = writeln!(
+            s,
+            r##"<line x1="{0:.1}" y1="{top:.1}" x2="{0:.1}" y2="{bottom:.1}" stroke="#444" stroke-dasharray="4 3"/>"##,
+            x(0.0)
+        );
+        for (v, anchor) in [(-r, "start"), (r, "end")] {
+            let _ = writeln!(
+                s,
+                r##"<text x="{:.1}" y="{:.1}" text-anchor="{anchor}" fill="#666">{:+.d$}</text>"##,
+                x(v),
+                bottom + 16.0,
+                v,
+                d = digits
+            );
+        }
+        for (i, p) in pairs.iter().enumerate() {
+            let Some(f) = get(p) else { continue };
+            let y = top + row_h * (i as f64 + 0.5);
+            let c = match f.verdict() {
+                Verdict::Below => "#2ca02c",
+                Verdict::Above => "#d62728",
+                Verdict::Level => "#7f7f7f",
+            };
+            let _ = writeln!(
+                s,
+                r#"<line class="ci" x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{c}" stroke-width="3"/>"#,
+                x(f.interval.0),
+                x(f.interval.1)
+            );
+            let _ = writeln!(
+                s,
+                r#"<circle cx="{:.1}" cy="{y:.1}" r="4" fill="{c}"/>"#,
+                x(f.mean)
+            );
+        }
+    }
+    for (i, p) in pairs.iter().enumerate() {
+        let y = top + row_h * (i as f64 + 0.5) + 4.0;
+        let _ = writeln!(
+            s,
+            r#"<text x="10" y="{y:.1}">{} − {}</text>"#,
+            esc(&label(&p.row)),
+            esc(&label(&p.other))
         );
     }
     s.push_str("</svg>\n");
