@@ -333,7 +333,6 @@ pub fn markdown(t: &Table) -> String {
     if !t.missing.is_empty() {
         s += &format!("\nNot trained (left out): {}.\n", t.missing.join(", "));
     }
-    let offline: Vec<ModelOffline> = t.rows.iter().filter_map(|r| r.offline.clone()).collect();
-    s += &paired_table(&offline, &t.paired);
+    s += &paired_table(t.rows.iter().filter_map(|r| r.offline.as_ref()), &t.paired);
     s
 }

@@ -585,6 +585,22 @@ fn offline_eval_writes_metrics_and_plots() {
 /// Offline, each model row plans as the closed loop would: with its
 /// planner.toml over the paper's settings, `--set` over both; the controls
 /// keep the paper's. A model file with another horizon is refused by name.
+/// The mean over windows of `row`'s ADE minus `other`'s, read from two
+/// offline.json model rows that scored the same windows in the same order.
+fn mean_ade_difference(row: &serde_json::Value, other: &serde_json::Value) -> f64 {
+    let ade = |m: &serde_json::Value| -> Vec<f64> {
+        m["per_window"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w["errors"]["ade"].as_f64().unwrap())
+            .collect()
+    };
+    let (b, a) = (ade(row), ade(other));
+    assert_eq!(a.len(), b.len());
+    b.iter().zip(&a).map(|(b, a)| b - a).sum::<f64>() / a.len() as f64
+}
+
 #[test]
 fn offline_eval_plans_each_model_with_its_planner_file() {
     let data = tiny_dataset("offline-planner-data", 2, 20, true);
@@ -652,16 +668,7 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
         .iter()
         .find(|p| p["row"] == rows[1]["name"] && p["other"] == rows[0]["name"])
         .expect("the second model against the first");
-    let ade = |i: usize| -> Vec<f64> {
-        rows[i]["per_window"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|w| w["errors"]["ade"].as_f64().unwrap())
-            .collect()
-    };
-    let (a0, a1) = (ade(0), ade(1));
-    let mean = a1.iter().zip(&a0).map(|(b, a)| b - a).sum::<f64>() / a0.len() as f64;
+    let mean = mean_ade_difference(&rows[1], &rows[0]);
     let got = second_first["ade"]["mean"].as_f64().unwrap();
     assert!((got - mean).abs() < 1e-9, "{got} against {mean}");
     assert_eq!(second_first["ade"]["windows"], 3);
@@ -704,16 +711,7 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
         "2 x 2 model rows: {pairs}"
     );
     let first = read(&out);
-    let ade = |r: &serde_json::Value, i: usize| -> Vec<f64> {
-        r["models"][i]["per_window"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|w| w["errors"]["ade"].as_f64().unwrap())
-            .collect()
-    };
-    let (a, b) = (ade(&first, 0), ade(&r, 0));
-    let mean = b.iter().zip(&a).map(|(b, a)| b - a).sum::<f64>() / a.len() as f64;
+    let mean = mean_ade_difference(&r["models"][0], &first["models"][0]);
     let got = pairs[0]["ade"]["mean"].as_f64().unwrap();
     assert!((got - mean).abs() < 1e-9, "{got} against {mean}");
     assert!(String::from_utf8_lossy(&o.stdout).contains("| row | against | AOE difference"));

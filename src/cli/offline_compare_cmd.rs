@@ -59,7 +59,7 @@ pub fn run(a: OfflineCompareArgs) -> anyhow::Result<ExitCode> {
         second.windows,
         second.horizon,
         second.seed,
-        pairs_markdown(&[], &pairs)
+        pairs_markdown([], &pairs)
     );
     print!("{md}");
     if let Some(out) = a.out {

@@ -812,16 +812,9 @@ fn write_outputs(
     )?;
     std::fs::write(opts.out.join("offline.md"), markdown(report))?;
     if !report.paired.is_empty() {
-        let label = |n: &str| {
-            report
-                .models
-                .iter()
-                .find(|m| m.name == n)
-                .map_or_else(|| n.to_string(), row_label)
-        };
         std::fs::write(
             opts.out.join("paired.svg"),
-            plots::paired_svg(&report.paired, label),
+            plots::paired_svg(&report.models, &report.paired),
         )?;
     }
     if !plot_windows.is_empty() {

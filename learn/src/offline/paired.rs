@@ -190,7 +190,10 @@ pub fn compare_reports(
 
 /// offline.md's "Paired differences" section (empty without a model row
 /// that has something to be paired with).
-pub fn paired_table(rows: &[ModelOffline], pairs: &[PairedDifference]) -> String {
+pub fn paired_table<'a>(
+    rows: impl IntoIterator<Item = &'a ModelOffline>,
+    pairs: &[PairedDifference],
+) -> String {
     if pairs.is_empty() {
         return String::new();
     }
@@ -207,14 +210,22 @@ pub const PAIRED_MEANING: &str = "the mean over the windows both rows scored of 
     95 % interval over those windows. below / above: the whole interval is below / above zero; \
     level: it holds zero (not resolved). Windows: those both rows have the AOE on.";
 
-/// The table of `pairs`, rows named by `rows`' labels (privileged rows
-/// marked) where they are there, else by the pair's own names.
-pub fn pairs_markdown(rows: &[ModelOffline], pairs: &[PairedDifference]) -> String {
-    let label: HashMap<&str, String> = rows
-        .iter()
-        .map(|m| (m.name.as_str(), row_label(m)))
+/// Names a pair's row by its label among `rows` (privileged rows marked),
+/// or by the name itself where `rows` has no such row.
+pub fn labeller<'a>(rows: impl IntoIterator<Item = &'a ModelOffline>) -> impl Fn(&str) -> String {
+    let label: HashMap<String, String> = rows
+        .into_iter()
+        .map(|m| (m.name.clone(), row_label(m)))
         .collect();
-    let name = |n: &str| label.get(n).cloned().unwrap_or_else(|| n.to_string());
+    move |n| label.get(n).cloned().unwrap_or_else(|| n.to_string())
+}
+
+/// The table of `pairs`, rows named by [`labeller`].
+pub fn pairs_markdown<'a>(
+    rows: impl IntoIterator<Item = &'a ModelOffline>,
+    pairs: &[PairedDifference],
+) -> String {
+    let name = labeller(rows);
     let cell = |f: Option<PairedFigure>, digits: usize| {
         f.map_or("-".into(), |f| {
             let word = match f.verdict() {

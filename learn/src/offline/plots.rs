@@ -7,8 +7,8 @@ use std::fmt::Write as _;
 
 use wmnav_planner::Waypoint;
 
-use super::paired::{PairedDifference, PairedFigure, Verdict};
-use super::PlotWindow;
+use super::paired::{labeller, PairedDifference, PairedFigure, Verdict};
+use super::{ModelOffline, PlotWindow};
 
 /// One colour per model, in order (the recorded trajectory is black).
 pub const MODEL_COLOURS: [&str; 10] = [
@@ -254,8 +254,13 @@ type FigureOf = fn(&PairedDifference) -> Option<PairedFigure>;
 /// per pair, the AOE difference (deg) on the left and the ADE difference
 /// (m) on the right, the bootstrap 95 % interval as a bar and the mean as
 /// a dot, zero dashed. A bar wholly below zero (the row beats the other)
-/// is green, wholly above red, across zero grey. `label` names a row.
-pub fn paired_svg(pairs: &[PairedDifference], label: impl Fn(&str) -> String) -> String {
+/// is green, wholly above red, across zero grey. Rows are named by
+/// [`labeller`] over `rows`.
+pub fn paired_svg<'a>(
+    rows: impl IntoIterator<Item = &'a ModelOffline>,
+    pairs: &[PairedDifference],
+) -> String {
+    let label = labeller(rows);
     let (names_w, panel, row_h, top) = (360.0_f64, 260.0_f64, 20.0_f64, 48.0_f64);
     let (width, height) = (
         names_w + 2.0 * panel + 50.0,
