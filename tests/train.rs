@@ -399,6 +399,18 @@ fn bad_input_is_named() {
             "tf",
             "recipe tf has no MCR phase",
         ),
+        (
+            "--act-weight",
+            "1.0",
+            "mcr",
+            "recipe mcr has no InfoNCE term",
+        ),
+        (
+            "--act-weight",
+            "nan",
+            "act",
+            "--act-weight NaN: use a finite weight",
+        ),
     ] {
         let o = wmnav(&[
             "train",
@@ -472,6 +484,7 @@ fn a_trained_model_uses_its_actions() {
         encoder: "pose".into(),
         act_negatives: None,
         act_permutation: false,
+        act_weight: wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,
         pool_weight: 0.0,

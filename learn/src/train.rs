@@ -204,6 +204,8 @@ pub struct TrainOptions {
     pub mcr_idle: bool,
     /// Weight of the pooled-direction loss term (`TrainerState::pool_weight`).
     pub pool_weight: f64,
+    /// Weight of ACT's InfoNCE term (`TrainerState::act_weight`; the paper's 0.25).
+    pub act_weight: f64,
     /// Every phase's steps times this (1: the preset's schedule).
     pub schedule_scale: f64,
     /// Every phase's learning rate times this (1: the preset's).
@@ -368,6 +370,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 None
             },
             act_permutation: opts.act_permutation,
+            act_weight: opts.act_weight,
             mcr_end_pose: opts.mcr_end_pose,
             mcr_idle: opts.mcr_idle,
             pool_weight: opts.pool_weight,

@@ -4,7 +4,9 @@
 use candle_core::{Device, Result, Tensor};
 use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::recipe::{Preset, Recipe, RECIPE_NAMES};
-use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
+use wmnav_planner::wm::trainer::{
+    Trainer, TrainerState, WindowBatch, WindowSource, PAPER_ACT_WEIGHT,
+};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
 
 /// Windows of a point moving along random directions, seen through a fixed random feature map.
@@ -97,6 +99,7 @@ fn state(recipe: Recipe) -> TrainerState {
         encoder: "synthetic".into(),
         act_negatives: Some(3),
         act_permutation: false,
+        act_weight: PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,
         pool_weight: 0.0,
@@ -163,6 +166,39 @@ fn act_with_temporal_permutation_negatives_trains_otherwise_than_cyclic() {
     assert_ne!(cyclic_out, permuted_out);
     // And the permutations are drawn from the seed: a second run is the same.
     assert_eq!(run(true), (permuted, permuted_out));
+}
+
+#[test]
+fn act_weight_scales_the_infonce_term_and_is_kept_with_the_run() {
+    let phases = wmnav_planner::wm::recipe::schedule(Recipe::Act, Preset::Cpu);
+    let (phase, step) = (&phases[1], phases[0].steps);
+    assert!(step > 100, "past the InfoNCE warm-up");
+    let b = Synthetic.sample(4, phase.k, 77).unwrap();
+    let loss = |w: f64| {
+        let mut s = state(Recipe::Act);
+        s.act_weight = w;
+        // The same seed: the same initial weights for every weight.
+        let t = Trainer::new(s, &Device::Cpu).unwrap();
+        t.loss(&b, phase, step).unwrap().to_scalar::<f32>().unwrap() as f64
+    };
+    let (none, paper, one) = (loss(0.0), loss(PAPER_ACT_WEIGHT), loss(1.0));
+    // The InfoNCE term is positive and enters linearly with its weight.
+    assert!(paper > none, "{paper} vs {none}");
+    let term = one - none;
+    assert!(
+        ((paper - none) - PAPER_ACT_WEIGHT * term).abs() < 1e-4 * term.max(1e-3),
+        "{none} {paper} {one}"
+    );
+    // Saved with the run when it is not the paper's; a run saved before the
+    // setting existed (no field) reads back with the paper's weight.
+    let mut s = state(Recipe::Act);
+    s.act_weight = 1.0;
+    let json = serde_json::to_value(&s).unwrap();
+    assert_eq!(json["act_weight"], 1.0);
+    let paper_json = serde_json::to_value(state(Recipe::Act)).unwrap();
+    assert!(paper_json.get("act_weight").is_none());
+    let back: TrainerState = serde_json::from_value(paper_json).unwrap();
+    assert_eq!(back.act_weight, PAPER_ACT_WEIGHT);
 }
 
 #[test]

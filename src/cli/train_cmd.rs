@@ -66,6 +66,10 @@ pub struct TrainArgs {
     /// ACT negatives: `cyclic` (other elements' plans) or `permutation` (the plan's steps reordered).
     #[arg(long, default_value = "cyclic")]
     act_negatives: String,
+    /// Weight of ACT's InfoNCE term (the paper's lambda_act, appendix "ACT
+    /// Hyperparameters": 0.25); only for --recipe act or act+mcr.
+    #[arg(long, default_value_t = wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT)]
+    act_weight: f64,
     /// What the MCR phase ranks by: `perturbation` (the paper's eq. 5 labels)
     /// or `end-pose` (perturbations and draws from CEM's prior, ranked by
     /// where they end against the recorded plan's end; docs/training.md).
@@ -145,6 +149,19 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
+    if !(a.act_weight.is_finite() && a.act_weight >= 0.0) {
+        return Err(InputError(format!(
+            "--act-weight {}: use a finite weight >= 0 (the paper's is 0.25)",
+            a.act_weight
+        ))
+        .into());
+    }
+    if a.act_weight != wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT && !has_act {
+        return Err(InputError(format!(
+            "--act-weight: recipe {recipe} has no InfoNCE term; use --recipe act or act+mcr"
+        ))
+        .into());
+    }
     if (a.mcr_target != "perturbation" || a.mcr_idle) && !has_mcr {
         return Err(InputError(format!(
             "--mcr-target / --mcr-idle: recipe {recipe} has no MCR phase; use --recipe mcr, tf+mcr or act+mcr"
@@ -181,6 +198,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
         act_permutation,
+        act_weight: a.act_weight,
         pool_weight: if a.pool_weight.is_finite() && a.pool_weight >= 0.0 {
             a.pool_weight
         } else {

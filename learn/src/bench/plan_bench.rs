@@ -15,7 +15,7 @@ use wmnav_planner::latent_planner::{
 use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::packed_linear::kernel_isa;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
-use wmnav_planner::wm::trainer::{Trainer, TrainerState};
+use wmnav_planner::wm::trainer::{Trainer, TrainerState, PAPER_ACT_WEIGHT};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
 use wmnav_planner::{Action, CemConfig, UnicyclePrior};
 
@@ -125,6 +125,7 @@ fn seeded_model(
         encoder: "random-vit".into(),
         act_negatives: None,
         act_permutation: false,
+        act_weight: PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,
         pool_weight: 0.0,

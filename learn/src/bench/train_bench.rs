@@ -8,7 +8,9 @@ use candle_core::Device;
 use serde::Serialize;
 use wmnav_planner::nn::AdamWConfig;
 use wmnav_planner::wm::recipe::{schedule, Preset, Recipe};
-use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
+use wmnav_planner::wm::trainer::{
+    Trainer, TrainerState, WindowBatch, WindowSource, PAPER_ACT_WEIGHT,
+};
 use wmnav_planner::wm::PredictorKind;
 
 use super::noise::normal;
@@ -107,6 +109,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     encoder: "synthetic".into(),
                     act_negatives: if preset == Preset::Cpu { Some(7) } else { None },
                     act_permutation: false,
+                    act_weight: PAPER_ACT_WEIGHT,
                     mcr_end_pose: false,
                     mcr_idle: false,
                     pool_weight: 0.0,

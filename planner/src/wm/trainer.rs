@@ -63,6 +63,15 @@ pub struct TrainerState {
     /// (appendix B.6's order-sensitive variant) instead of cyclic shifts across the batch.
     #[serde(default)]
     pub act_permutation: bool,
+    /// Weight of the InfoNCE term in the ACT objective (the paper's
+    /// lambda_act = 0.25, appendix "ACT Hyperparameters"; kept out of
+    /// trainer.json at that value, so runs made before it was a setting
+    /// read back with it).
+    #[serde(
+        default = "paper_act_weight",
+        skip_serializing_if = "is_paper_act_weight"
+    )]
+    pub act_weight: f64,
     /// What the MCR phase ranks by: the paper's perturbation distance
     /// (false), or the candidates' end-pose distance to the recorded end
     /// pose, over perturbations and draws from CEM's prior (true; see
@@ -102,6 +111,18 @@ pub const IDLE_ACTION: [f32; 4] = [0.0, 0.0, 0.0, 1.0];
 
 fn one() -> f64 {
     1.0
+}
+
+/// The paper's lambda_act (appendix "ACT Hyperparameters": the InfoNCE term's
+/// weight, after a 100-step warm-up, temperature 0.1).
+pub const PAPER_ACT_WEIGHT: f64 = 0.25;
+
+fn paper_act_weight() -> f64 {
+    PAPER_ACT_WEIGHT
+}
+
+fn is_paper_act_weight(w: &f64) -> bool {
+    *w == PAPER_ACT_WEIGHT
 }
 
 /// The end-pose MCR target (a choice the paper leaves open; not its eq. 5
@@ -306,7 +327,7 @@ impl Trainer {
                 } else {
                     shifted_negatives(m, windows, n_neg)?
                 };
-                loss + (info_nce(&goal, &positive, &negs, 0.1)? * 0.25)?
+                loss + (info_nce(&goal, &positive, &negs, 0.1)? * self.state.act_weight)?
             }
             Objective::Mcr => {
                 let bsz = b.plan.dim(0)?;
