@@ -288,6 +288,14 @@ mod tests {
         ModelOffline::from_windows(id, (kind, false), windows, 0)
     }
 
+    /// Each pair as (row, other), in order.
+    fn pair_names(pairs: &[PairedDifference]) -> Vec<(&str, &str)> {
+        pairs
+            .iter()
+            .map(|p| (p.row.as_str(), p.other.as_str()))
+            .collect()
+    }
+
     #[test]
     fn a_row_better_on_every_window_is_below_and_windows_match_by_label() {
         // The control lists the windows in another order: a pairing by
@@ -408,10 +416,7 @@ mod tests {
             ],
         );
         let pairs = compare_reports((&old, "old"), (&new, "new")).unwrap();
-        let names: Vec<(&str, &str)> = pairs
-            .iter()
-            .map(|p| (p.row.as_str(), p.other.as_str()))
-            .collect();
+        let names = pair_names(&pairs);
         assert_eq!(
             names,
             [("new default", "old default"), ("new act", "old default")],
@@ -453,10 +458,7 @@ mod tests {
             row("arc", RowKind::Reference, w()),
         ];
         let pairs = paired_differences(&rows, 0);
-        let names: Vec<(&str, &str)> = pairs
-            .iter()
-            .map(|p| (p.row.as_str(), p.other.as_str()))
-            .collect();
+        let names = pair_names(&pairs);
         assert_eq!(
             names,
             [
