@@ -65,6 +65,7 @@ fn tiny_model_of(name: &str, encoder: &str, feat_dim: usize) -> PathBuf {
         encoder: encoder.into(),
         act_negatives: None,
         act_permutation: false,
+        act_prior: false,
         act_weight: wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,

@@ -484,6 +484,7 @@ fn a_trained_model_uses_its_actions() {
         encoder: "pose".into(),
         act_negatives: None,
         act_permutation: false,
+        act_prior: false,
         act_weight: wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,

@@ -198,6 +198,8 @@ pub struct TrainOptions {
     pub max_steps: Option<usize>,
     /// ACT negatives by temporal permutation instead of cyclic shift.
     pub act_permutation: bool,
+    /// ACT negatives drawn from CEM's prior (`TrainerState::act_prior`).
+    pub act_prior: bool,
     /// The MCR phase ranks by end pose (`TrainerState::mcr_end_pose`).
     pub mcr_end_pose: bool,
     /// The MCR phase ranks and anchors the idle plan (`TrainerState::mcr_idle`).
@@ -370,6 +372,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 None
             },
             act_permutation: opts.act_permutation,
+            act_prior: opts.act_prior,
             act_weight: opts.act_weight,
             mcr_end_pose: opts.mcr_end_pose,
             mcr_idle: opts.mcr_idle,

@@ -99,6 +99,7 @@ fn state(recipe: Recipe) -> TrainerState {
         encoder: "synthetic".into(),
         act_negatives: Some(3),
         act_permutation: false,
+        act_prior: false,
         act_weight: PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,
@@ -142,13 +143,14 @@ fn every_recipe_trains_a_step() {
 }
 
 #[test]
-fn act_with_temporal_permutation_negatives_trains_otherwise_than_cyclic() {
+fn act_with_permutation_or_prior_negatives_trains_otherwise_than_cyclic() {
     // The first step of the cpu schedule's second phase (K = 4), past the 100-step warm-up.
     let second = wmnav_planner::wm::recipe::schedule(Recipe::Act, Preset::Cpu)[0].steps;
     assert!(second > 100);
-    let run = |permutation: bool| {
+    let run = |permutation: bool, prior: bool| {
         let mut s = state(Recipe::Act);
         s.act_permutation = permutation;
+        s.act_prior = prior;
         let mut t = Trainer::new(s, &Device::Cpu).unwrap();
         t.set_step(second);
         let mut losses = Vec::new();
@@ -159,13 +161,66 @@ fn act_with_temporal_permutation_negatives_trains_otherwise_than_cyclic() {
         }
         (losses, outputs(&t))
     };
-    let (cyclic, cyclic_out) = run(false);
-    let (permuted, permuted_out) = run(true);
-    // The flag reaches the loss: the same model, data and steps train otherwise.
+    let (cyclic, cyclic_out) = run(false, false);
+    let (permuted, permuted_out) = run(true, false);
+    let (prior, prior_out) = run(false, true);
+    // Each flag reaches the loss: the same model, data and steps train otherwise.
     assert_ne!(cyclic, permuted);
     assert_ne!(cyclic_out, permuted_out);
-    // And the permutations are drawn from the seed: a second run is the same.
-    assert_eq!(run(true), (permuted, permuted_out));
+    assert_ne!(cyclic, prior);
+    assert_ne!(permuted, prior);
+    assert_ne!(cyclic_out, prior_out);
+    // And the permutations and prior draws come from the seed: a second run is the same.
+    assert_eq!(run(true, false), (permuted, permuted_out));
+    assert_eq!(run(false, true), (prior, prior_out));
+    // The two are exclusive, and prior negatives are kept with the run only when chosen.
+    let mut both = state(Recipe::Act);
+    (both.act_permutation, both.act_prior) = (true, true);
+    assert!(Trainer::new(both, &Device::Cpu).is_err());
+    assert!(serde_json::to_value(state(Recipe::Act))
+        .unwrap()
+        .get("act_prior")
+        .is_none());
+    let mut s = state(Recipe::Act);
+    s.act_prior = true;
+    let back: TrainerState = serde_json::from_value(serde_json::to_value(&s).unwrap()).unwrap();
+    assert!(back.act_prior);
+}
+
+#[test]
+fn plan_negatives_are_each_plans_own_rollout() {
+    use wmnav_planner::wm::losses::plan_negatives;
+    let mut t = Trainer::new(state(Recipe::Act), &Device::Cpu).unwrap();
+    // A few steps, so that the zero-initialised action pathway is open.
+    for _ in 0..5 {
+        t.train_step(&mut Synthetic).unwrap();
+    }
+    let (bsz, k, n) = (3, 3, 2);
+    let b = Synthetic.sample(bsz, k, 78).unwrap();
+    let prior = wmnav_planner::unicycle_prior::UnicyclePrior::default();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(4);
+    let rows: Vec<f32> = (0..n * bsz)
+        .flat_map(|_| prior.sample(&mut rng, k))
+        .flat_map(|a| a.to_array().map(|v| v as f32))
+        .collect();
+    let plans = Tensor::from_vec(rows, (n * bsz, k, 4), &Device::Cpu).unwrap();
+    let m = t.model();
+    let batched = plan_negatives(m, (&b.context, &b.past), &plans).unwrap();
+    assert_eq!(batched.dims(), &[bsz, n, 8]);
+    for j in 0..n {
+        let own = plans.narrow(0, j * bsz, bsz).unwrap();
+        let one = last_pooled(&m.rollout(&b.context, &b.past, &own).unwrap());
+        let negative = batched.narrow(1, j, 1).unwrap().squeeze(1).unwrap();
+        let diff = max_abs_diff(&one, &negative);
+        assert!(diff < 1e-5, "negative {j}: {diff}");
+    }
+    // The two draws end apart, and a plan count that is not a multiple of the windows is refused.
+    let (a, c) = (
+        batched.narrow(1, 0, 1).unwrap().squeeze(1).unwrap(),
+        batched.narrow(1, 1, 1).unwrap().squeeze(1).unwrap(),
+    );
+    assert!(max_abs_diff(&a, &c) > 1e-6);
+    assert!(plan_negatives(m, (&b.context, &b.past), &plans.narrow(0, 0, 4).unwrap()).is_err());
 }
 
 #[test]

@@ -63,7 +63,8 @@ pub struct TrainArgs {
     /// Stop after N steps of this invocation (resume later with --resume).
     #[arg(long)]
     max_steps: Option<usize>,
-    /// ACT negatives: `cyclic` (other elements' plans) or `permutation` (the plan's steps reordered).
+    /// ACT negatives: `cyclic` (other elements' plans), `permutation` (the
+    /// plan's steps reordered) or `prior` (plans drawn from CEM's prior).
     #[arg(long, default_value = "cyclic")]
     act_negatives: String,
     /// Weight of ACT's InfoNCE term (the paper's lambda_act, appendix "ACT
@@ -130,12 +131,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    let act_permutation = match a.act_negatives.as_str() {
-        "cyclic" => false,
-        "permutation" => true,
+    let (act_permutation, act_prior) = match a.act_negatives.as_str() {
+        "cyclic" => (false, false),
+        "permutation" => (true, false),
+        "prior" => (false, true),
         o => {
             return Err(InputError(format!(
-                "unknown --act-negatives {o:?}: use cyclic or permutation"
+                "unknown --act-negatives {o:?}: use cyclic, permutation or prior"
             ))
             .into())
         }
@@ -143,9 +145,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
     // A flag of a term the recipe does not train would be ignored without a word.
     let has_act = matches!(recipe, Recipe::Act | Recipe::ActMcr);
     let has_mcr = matches!(recipe, Recipe::Mcr | Recipe::TfMcr | Recipe::ActMcr);
-    if act_permutation && !has_act {
+    if (act_permutation || act_prior) && !has_act {
         return Err(InputError(format!(
-            "--act-negatives permutation: recipe {recipe} has no InfoNCE term; use --recipe act or act+mcr"
+            "--act-negatives {}: recipe {recipe} has no InfoNCE term; use --recipe act or act+mcr",
+            a.act_negatives
         ))
         .into());
     }
@@ -198,6 +201,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
         act_permutation,
+        act_prior,
         act_weight: a.act_weight,
         pool_weight: if a.pool_weight.is_finite() && a.pool_weight >= 0.0 {
             a.pool_weight

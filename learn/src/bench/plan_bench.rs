@@ -125,6 +125,7 @@ fn seeded_model(
         encoder: "random-vit".into(),
         act_negatives: None,
         act_permutation: false,
+        act_prior: false,
         act_weight: PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,

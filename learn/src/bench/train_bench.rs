@@ -109,6 +109,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     encoder: "synthetic".into(),
                     act_negatives: if preset == Preset::Cpu { Some(7) } else { None },
                     act_permutation: false,
+                    act_prior: false,
                     act_weight: PAPER_ACT_WEIGHT,
                     mcr_end_pose: false,
                     mcr_idle: false,

@@ -185,8 +185,27 @@ pub fn permuted_negatives(
         .reshape((bsz * k, a))?
         .index_select(&index, 0)?
         .reshape((n * bsz, k, a))?;
+    plan_negatives(model, (context, past), &permuted)
+}
+
+/// The pooled final prediction `[B, n, D]` of every window under `n` other
+/// plans, `plans [n x B, K, A]` (plan `j` of element `e` at row `j B + e`),
+/// through one rollout of `n x B` elements: the negatives of
+/// [`permuted_negatives`] and of ACT with CEM-prior negatives
+/// (`TrainerState::act_prior`).
+pub fn plan_negatives(
+    model: &dyn Predictor,
+    (context, past): (&Tensor, &Tensor),
+    plans: &Tensor,
+) -> Result<Tensor> {
+    let bsz = context.dim(0)?;
+    let (rows, k, _) = plans.dims3()?;
+    if bsz == 0 || rows % bsz != 0 {
+        candle_core::bail!("plan_negatives: {rows} plans for {bsz} windows");
+    }
+    let n = rows / bsz;
     let repeat = |t: &Tensor| Tensor::cat(&vec![t; n], 0);
-    let pred = model.rollout(&repeat(context)?, &repeat(past)?, &permuted)?;
+    let pred = model.rollout(&repeat(context)?, &repeat(past)?, plans)?;
     let last = pool(&pred.narrow(1, k - 1, 1)?.squeeze(1)?)?;
     let d = last.dim(1)?;
     last.reshape((n, bsz, d))?.transpose(0, 1)?.contiguous()

@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{
-    info_nce, mcr_loss, permuted_negatives, planning_cost, pool, pooled_direction_loss,
-    rollout_loss, shifted_negatives, steps_loss, temporal_orders,
+    info_nce, mcr_loss, permuted_negatives, plan_negatives, planning_cost, pool,
+    pooled_direction_loss, rollout_loss, shifted_negatives, steps_loss, temporal_orders,
 };
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
@@ -63,6 +63,15 @@ pub struct TrainerState {
     /// (appendix B.6's order-sensitive variant) instead of cyclic shifts across the batch.
     #[serde(default)]
     pub act_permutation: bool,
+    /// ACT negatives drawn from CEM's own prior instead (the unicycle prior
+    /// the planner samples its first candidates from, section 3.4 and
+    /// appendix "CEM Planning Hyperparameters"): the InfoNCE term then asks
+    /// the recorded plan's prediction to be nearer the goal than the
+    /// predictions of the plans CEM compares. A choice the paper leaves open
+    /// (its ACT uses batch shifts or permutations, appendix B.6); exclusive
+    /// with `act_permutation`. Kept out of trainer.json when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub act_prior: bool,
     /// Weight of the InfoNCE term in the ACT objective (the paper's
     /// lambda_act = 0.25, appendix "ACT Hyperparameters"; kept out of
     /// trainer.json at that value, so runs made before it was a setting
@@ -250,6 +259,9 @@ fn named_vars(varmap: &VarMap) -> Vec<(String, candle_core::Var)> {
 impl Trainer {
     /// A fresh run; the initial weights follow `state.seed`.
     pub fn new(state: TrainerState, device: &Device) -> Result<Self> {
+        if state.act_prior && state.act_permutation {
+            candle_core::bail!("ACT negatives are either permutations or prior draws, not both");
+        }
         let varmap = VarMap::new();
         let model = build(state.config, &varmap, device)?;
         let zero_out = state.config.delta && state.config.kind == PredictorKind::AdaLn;
@@ -318,7 +330,19 @@ impl Trainer {
                 let positive = pool(&last(&pred)?)?;
                 let goal = pool(&last(&b.targets)?)?;
                 let windows = (&b.context, &b.past, &b.plan);
-                let negs = if self.state.act_permutation {
+                let negs = if self.state.act_prior {
+                    // Each window under plans drawn from CEM's prior, from the step's seed.
+                    let mut rng = ChaCha8Rng::seed_from_u64(
+                        self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0x9a1,
+                    );
+                    let prior = crate::unicycle_prior::UnicyclePrior::default();
+                    let rows: Vec<f32> = (0..n_neg * bsz)
+                        .flat_map(|_| prior.sample(&mut rng, k))
+                        .flat_map(|a| a.to_array().map(|v| v as f32))
+                        .collect();
+                    let plans = Tensor::from_vec(rows, (n_neg * bsz, k, 4), b.plan.device())?;
+                    plan_negatives(m, (&b.context, &b.past), &plans)?
+                } else if self.state.act_permutation {
                     // Each window under reorderings of its own plan, drawn from the step's seed.
                     let mut rng = ChaCha8Rng::seed_from_u64(
                         self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0xac7,
