@@ -389,9 +389,15 @@ fn bad_input_is_named() {
         ),
         (
             "--act-negatives",
+            "prior",
+            "tf+mcr",
+            "--act-negatives prior: recipe tf+mcr has no InfoNCE term",
+        ),
+        (
+            "--act-negatives",
             "shuffled",
             "act",
-            "unknown --act-negatives",
+            "use cyclic, permutation or prior",
         ),
         (
             "--mcr-target",
