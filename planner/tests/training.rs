@@ -187,23 +187,25 @@ fn act_with_permutation_or_prior_negatives_trains_otherwise_than_cyclic() {
     assert!(back.act_prior);
 }
 
-#[test]
-fn plan_negatives_are_each_plans_own_rollout() {
-    use wmnav_planner::wm::losses::plan_negatives;
+/// An ACT trainer after a few steps, so that the zero-initialised action
+/// pathway is open and different plans predict differently.
+fn act_trainer_with_open_actions() -> Trainer {
     let mut t = Trainer::new(state(Recipe::Act), &Device::Cpu).unwrap();
-    // A few steps, so that the zero-initialised action pathway is open.
     for _ in 0..5 {
         t.train_step(&mut Synthetic).unwrap();
     }
+    t
+}
+
+#[test]
+fn plan_negatives_are_each_plans_own_rollout() {
+    use wmnav_planner::wm::losses::{plan_negatives, prior_plans};
+    let t = act_trainer_with_open_actions();
     let (bsz, k, n) = (3, 3, 2);
     let b = Synthetic.sample(bsz, k, 78).unwrap();
     let prior = wmnav_planner::unicycle_prior::UnicyclePrior::default();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(4);
-    let rows: Vec<f32> = (0..n * bsz)
-        .flat_map(|_| prior.sample(&mut rng, k))
-        .flat_map(|a| a.to_array().map(|v| v as f32))
-        .collect();
-    let plans = Tensor::from_vec(rows, (n * bsz, k, 4), &Device::Cpu).unwrap();
+    let plans = prior_plans(&prior, &mut rng, n * bsz, k, &Device::Cpu).unwrap();
     let m = t.model();
     let batched = plan_negatives(m, (&b.context, &b.past), &plans).unwrap();
     assert_eq!(batched.dims(), &[bsz, n, 8]);
@@ -259,11 +261,7 @@ fn act_weight_scales_the_infonce_term_and_is_kept_with_the_run() {
 #[test]
 fn permutation_negatives_are_the_windows_own_plans_reordered() {
     use wmnav_planner::wm::losses::{permuted_negatives, temporal_orders};
-    let mut t = Trainer::new(state(Recipe::Act), &Device::Cpu).unwrap();
-    // A few steps, so that the zero-initialised action pathway is open.
-    for _ in 0..5 {
-        t.train_step(&mut Synthetic).unwrap();
-    }
+    let t = act_trainer_with_open_actions();
     let (bsz, k, n) = (5, 3, 2);
     let mut b = Synthetic.sample(bsz, k, 77).unwrap();
     // Synthetic windows repeat one action; make every step of a plan differ.

@@ -188,6 +188,23 @@ pub fn permuted_negatives(
     plan_negatives(model, (context, past), &permuted)
 }
 
+/// `count` plans of `k` steps drawn from `prior`, as a `[count, K, 4]`
+/// action tensor (the negatives of ACT with CEM-prior negatives,
+/// `TrainerState::act_prior`, laid out for [`plan_negatives`]).
+pub fn prior_plans(
+    prior: &crate::unicycle_prior::UnicyclePrior,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    count: usize,
+    k: usize,
+    device: &candle_core::Device,
+) -> Result<Tensor> {
+    let rows: Vec<f32> = (0..count)
+        .flat_map(|_| prior.sample(rng, k))
+        .flat_map(|a| a.to_array().map(|v| v as f32))
+        .collect();
+    Tensor::from_vec(rows, (count, k, 4), device)
+}
+
 /// The pooled final prediction `[B, n, D]` of every window under `n` other
 /// plans, `plans [n x B, K, A]` (plan `j` of element `e` at row `j B + e`),
 /// through one rollout of `n x B` elements: the negatives of

@@ -14,7 +14,8 @@ use serde::{Deserialize, Serialize};
 use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{
     info_nce, mcr_loss, permuted_negatives, plan_negatives, planning_cost, pool,
-    pooled_direction_loss, rollout_loss, shifted_negatives, steps_loss, temporal_orders,
+    pooled_direction_loss, prior_plans, rollout_loss, shifted_negatives, steps_loss,
+    temporal_orders,
 };
 use super::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO, MCR_SIGMAS};
 use super::recipe::{phase_at, schedule_scaled, Objective, Phase, Preset, Recipe};
@@ -336,11 +337,7 @@ impl Trainer {
                         self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0x9a1,
                     );
                     let prior = crate::unicycle_prior::UnicyclePrior::default();
-                    let rows: Vec<f32> = (0..n_neg * bsz)
-                        .flat_map(|_| prior.sample(&mut rng, k))
-                        .flat_map(|a| a.to_array().map(|v| v as f32))
-                        .collect();
-                    let plans = Tensor::from_vec(rows, (n_neg * bsz, k, 4), b.plan.device())?;
+                    let plans = prior_plans(&prior, &mut rng, n_neg * bsz, k, b.plan.device())?;
                     plan_negatives(m, (&b.context, &b.past), &plans)?
                 } else if self.state.act_permutation {
                     // Each window under reorderings of its own plan, drawn from the step's seed.
