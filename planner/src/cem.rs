@@ -40,6 +40,17 @@ pub struct CemConfig {
     pub prior: UnicyclePrior,
     /// Which sequence the plan returns (paper: the best of the final iteration).
     pub execute: Execute,
+    /// Keep driving straight ahead (the prior's mean motion, `(v_mean, 0)`
+    /// at every step) unless the search's cheapest candidate beats it by
+    /// more than this many first-iteration cost spreads ([`CemPlan::first_spread`]).
+    /// Ours, 0 = off (the paper has no default plan; section 3.4): a learned
+    /// cost that cannot tell a moderate turn from straight ahead within its
+    /// own error then keeps the default instead of the turn its error
+    /// favours, while a turn it prefers clearly is still taken. With a
+    /// margin > 0 the straight plan is scored beside the final iteration's
+    /// candidates (one more cost evaluation); it is never an elite, so the
+    /// search and its warm start are the same as without it.
+    pub straight_margin: f64,
 }
 
 /// Which sequence of a finished search is the plan.
@@ -66,6 +77,7 @@ impl Default for CemConfig {
             min_std: 0.02,
             prior: UnicyclePrior::default(),
             execute: Execute::Best,
+            straight_margin: 0.0,
         }
     }
 }
@@ -129,12 +141,20 @@ impl CemConfig {
                 });
             }
         }
-        crate::unicycle_prior::check_ranges(&[(
-            "min_std",
-            self.min_std,
-            (0.0..=10.0).contains(&self.min_std),
-            "[0, 10]",
-        )])
+        crate::unicycle_prior::check_ranges(&[
+            (
+                "min_std",
+                self.min_std,
+                (0.0..=10.0).contains(&self.min_std),
+                "[0, 10]",
+            ),
+            (
+                "straight_margin",
+                self.straight_margin,
+                (0.0..=100.0).contains(&self.straight_margin),
+                "[0, 100]",
+            ),
+        ])
         .map_err(|r| range(r, ""))?;
         self.prior.validate().map_err(|r| range(r, "prior."))?;
         if self.horizon == 0
@@ -153,9 +173,15 @@ impl CemConfig {
         Ok(())
     }
 
-    /// Cost evaluations per plan (samples x iterations).
+    /// Cost evaluations per plan (samples x iterations, and the straight
+    /// plan with a [`straight_margin`](Self::straight_margin)).
     pub fn evaluations(&self) -> usize {
-        self.samples * self.iterations
+        self.samples * self.iterations + usize::from(self.straight_margin > 0.0)
+    }
+
+    /// The prior's mean motion for the horizon: straight ahead at `v_mean`.
+    pub fn straight(&self) -> Vec<(f64, f64)> {
+        vec![(self.prior.v_mean, 0.0); self.horizon]
     }
 }
 
@@ -175,6 +201,9 @@ pub struct CemPlan {
     /// Standard deviation of the cost over the first iteration's candidates:
     /// how much the cost tells the prior's samples apart.
     pub first_spread: f64,
+    /// Whether the plan is straight ahead kept by
+    /// [`CemConfig::straight_margin`] (false when the margin is 0).
+    pub kept_straight: bool,
 }
 
 /// A CEM planner with its warm-start memory.
@@ -243,7 +272,7 @@ impl Cem {
                 let last = *prev.last().expect("plans are non-empty");
                 prev.iter().skip(1).copied().chain([last]).take(h).collect()
             }
-            _ => vec![(p.v_mean, 0.0); h],
+            _ => c.straight(),
         };
         CemSearch {
             config: c,
@@ -252,6 +281,7 @@ impl Cem {
             mean,
             elite_costs: Vec::with_capacity(c.iterations),
             first_spread: 0.0,
+            straight_cost: None,
             iteration: 0,
             seqs: Vec::new(),
         }
@@ -260,18 +290,23 @@ impl Cem {
     /// The plan of a finished search; remembers it for the warm start.
     pub fn finish(&mut self, search: CemSearch) -> CemPlan {
         assert!(search.done(), "finish a search after its last iteration");
-        let dt = search.config.prior.dt;
-        let velocities = match search.config.execute {
-            Execute::Best => search.best.1,
-            Execute::Mean => search.mean.clone(),
+        let c = search.config;
+        let kept_straight = search.straight_cost.is_some_and(|straight| {
+            straight - search.best.0 <= c.straight_margin * search.first_spread
+        });
+        let velocities = match (kept_straight, c.execute) {
+            (true, _) => c.straight(),
+            (false, Execute::Best) => search.best.1,
+            (false, Execute::Mean) => search.mean.clone(),
         };
         self.previous = Some(search.mean);
         CemPlan {
-            actions: to_actions(&velocities, dt),
+            actions: to_actions(&velocities, c.prior.dt),
             velocities,
             cost: search.best.0,
             elite_costs: search.elite_costs,
             first_spread: search.first_spread,
+            kept_straight,
         }
     }
 }
@@ -285,6 +320,8 @@ pub struct CemSearch {
     best: (f64, Vec<(f64, f64)>),
     elite_costs: Vec<f64>,
     first_spread: f64,
+    /// The straight plan's cost, scored with the final iteration.
+    straight_cost: Option<f64>,
     iteration: usize,
     seqs: Vec<Vec<(f64, f64)>>,
 }
@@ -296,20 +333,35 @@ impl CemSearch {
     }
 
     /// This iteration's candidates: `samples` sequences drawn around the
-    /// current mean and std (AR(1) noise, clamped), as actions.
+    /// current mean and std (AR(1) noise, clamped), as actions; in the final
+    /// iteration, with a [`CemConfig::straight_margin`], the straight plan
+    /// after them.
     pub fn candidates(&mut self, rng: &mut ChaCha8Rng) -> Vec<Vec<Action>> {
-        let p = self.config.prior;
-        self.seqs = (0..self.config.samples)
-            .map(|_| p.sample_around(rng, &self.mean, &self.std))
+        let c = self.config;
+        self.seqs = (0..c.samples)
+            .map(|_| c.prior.sample_around(rng, &self.mean, &self.std))
             .collect();
-        self.seqs.iter().map(|s| to_actions(s, p.dt)).collect()
+        if c.straight_margin > 0.0 && self.iteration + 1 == c.iterations {
+            self.seqs.push(c.straight());
+        }
+        self.seqs
+            .iter()
+            .map(|s| to_actions(s, c.prior.dt))
+            .collect()
     }
 
     /// Refits mean and std to the elites of the candidates' `costs`.
     pub fn update(&mut self, costs: &[f64]) {
         let c = self.config;
-        let seqs = std::mem::take(&mut self.seqs);
+        let mut seqs = std::mem::take(&mut self.seqs);
         assert_eq!(costs.len(), seqs.len(), "one cost per candidate");
+        let mut costs = costs;
+        if seqs.len() > c.samples {
+            // The straight plan: scored, never an elite.
+            seqs.truncate(c.samples);
+            self.straight_cost = Some(costs[c.samples]);
+            costs = &costs[..c.samples];
+        }
         if self.iteration == 0 {
             self.first_spread = mean_std(costs.iter().copied()).1;
         }
@@ -477,6 +529,60 @@ mod tests {
             fresh.begin().mean,
             vec![(cfg.prior.v_mean, 0.0); cfg.horizon]
         );
+    }
+
+    #[test]
+    fn straight_margin_keeps_straight_ahead_unless_clearly_beaten() {
+        // A goal 1.5 m ahead and 0.15 m left: the search finds a slight left
+        // arc; straight ahead (1.5 m in 3 s at 0.5 m/s) is nearly as good.
+        let target = (1.5, 0.15);
+        let plain = Cem::new(CemConfig::default())
+            .unwrap()
+            .plan(&mut UnicyclePrior::rng(6), quadratic(target))
+            .unwrap();
+        assert!(!plain.kept_straight);
+        let straight_cost =
+            quadratic(target)(&[to_actions(&CemConfig::default().straight(), 0.5)]).unwrap()[0];
+        let gap = straight_cost - plain.cost;
+        assert!(gap > 0.0, "the search beats straight ahead ({gap})");
+        let with = |margin: f64, target| {
+            Cem::new(CemConfig {
+                straight_margin: margin,
+                ..CemConfig::default()
+            })
+            .unwrap()
+            .plan(&mut UnicyclePrior::rng(6), quadratic(target))
+            .unwrap()
+        };
+        // The same search: a margin changes only which plan is executed.
+        let tiny = with(1e-9, target);
+        assert!(
+            !tiny.kept_straight,
+            "a gap of {gap} is beyond a tiny margin"
+        );
+        assert_eq!(tiny.velocities, plain.velocities);
+        assert_eq!(tiny.elite_costs, plain.elite_costs);
+        // A margin wider than the gap keeps straight ahead.
+        let wide = with(gap / plain.first_spread * 1.5, target);
+        assert!(wide.kept_straight);
+        assert_eq!(wide.velocities, CemConfig::default().straight());
+        assert_eq!(
+            wide.cost, plain.cost,
+            "the reported cost stays the cheapest candidate's"
+        );
+        // The same margin does not hold a goal that lies clearly to a side.
+        let side = with(gap / plain.first_spread * 1.5, (1.0, 1.0));
+        assert!(!side.kept_straight);
+        assert!(
+            side.velocities.iter().any(|&(_, w)| w > 0.1),
+            "it turns left"
+        );
+        // Out of range is refused.
+        assert!(Cem::new(CemConfig {
+            straight_margin: -1.0,
+            ..CemConfig::default()
+        })
+        .is_err());
     }
 
     #[test]
