@@ -327,6 +327,81 @@ fn a_one_frame_context_and_another_width_train_and_are_kept() {
 }
 
 #[test]
+fn act_mcr_from_an_act_run_keeps_its_act_settings() {
+    // The MCR continuation trains no InfoNCE term: its record says what the
+    // weights it starts from were trained with.
+    let data = dataset("act-from");
+    let (act, mcr, refused) = (temp("act-src"), temp("act-mcr"), temp("act-mcr-refused"));
+    let d = data.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--preset",
+            "cpu",
+            "--data",
+            d,
+            "--encoder",
+            "pixels",
+            "--grid",
+            "2x2",
+        ];
+        args.extend_from_slice(extra);
+        wmnav(&args)
+    };
+    let a = act.to_str().unwrap();
+    let o = run(&[
+        "--recipe",
+        "act",
+        "--act-negatives",
+        "prior",
+        "--act-weight",
+        "1.0",
+        "--out",
+        a,
+        "--max-steps",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let config = |run: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap()
+    };
+    let o = run(&[
+        "--recipe",
+        "act+mcr",
+        "--from",
+        a,
+        "--out",
+        mcr.to_str().unwrap(),
+        "--max-steps",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = config(&mcr);
+    assert_eq!(c["act_weight"], 1.0, "{c}");
+    assert_eq!(c["act_prior"], true, "{c}");
+    assert_eq!(log(&mcr)[0].k, 8, "it continues at the MCR phase");
+    // Other settings than the source's are refused, exit 2, naming both.
+    let o = run(&[
+        "--recipe",
+        "act+mcr",
+        "--from",
+        a,
+        "--act-weight",
+        "0.5",
+        "--out",
+        refused.to_str().unwrap(),
+        "--max-steps",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--act-negatives prior --act-weight 1") && err.contains("no InfoNCE term"),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_input_is_named() {
     let data = dataset("bad");
     let out = temp("bad");

@@ -253,6 +253,43 @@ pub struct LogLine {
     pub samples_per_s: f64,
 }
 
+/// A continuation that starts at the MCR phase (`act+mcr --from` an ACT
+/// run) trains no InfoNCE term: the ACT settings its trainer.json records
+/// are those of the weights it starts from, so they are the source run's.
+/// Flags left at their defaults take the source's values; flags that name
+/// other values than the source's are refused rather than written into a
+/// record they do not describe.
+fn carry_act_settings(
+    state: &mut TrainerState,
+    src: &TrainerState,
+    opts: &TrainOptions,
+    from: &Path,
+) -> Result<(), InputError> {
+    let has_act = |r: Recipe| matches!(r, Recipe::Act | Recipe::ActMcr);
+    if !(has_act(state.recipe) && has_act(src.recipe)) {
+        return Ok(());
+    }
+    let negatives = |permutation: bool, prior: bool| match (permutation, prior) {
+        (true, _) => "permutation",
+        (_, true) => "prior",
+        _ => "cyclic",
+    };
+    let given = (opts.act_permutation, opts.act_prior, opts.act_weight);
+    let source = (src.act_permutation, src.act_prior, src.act_weight);
+    let default = (false, false, wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT);
+    if given != default && given != source {
+        return Err(InputError(format!(
+            "--from {}: its weights were trained with --act-negatives {} --act-weight {}, and this run continues at the MCR phase, \
+             which trains no InfoNCE term; drop --act-negatives and --act-weight (the source's are kept) or pass the source's",
+            from.display(),
+            negatives(src.act_permutation, src.act_prior),
+            src.act_weight
+        )));
+    }
+    (state.act_permutation, state.act_prior, state.act_weight) = source;
+    Ok(())
+}
+
 fn checkpoint_dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
@@ -421,6 +458,9 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
                 _ => 0,
             };
             t.set_step(skip);
+            if skip > 0 {
+                carry_act_settings(&mut t.state, &src_state, opts, from)?;
+            }
         }
         std::fs::create_dir_all(&opts.out)?;
         std::fs::write(
