@@ -665,7 +665,14 @@ fn offline_eval_plans_each_model_with_its_planner_file() {
     let pairs = r["paired"].as_array().unwrap();
     let others = rows.iter().filter(|m| m["kind"] != "model").count();
     assert!(others >= 3, "the controls");
-    assert_eq!(pairs.len(), 2 * others + 1, "{pairs:?}");
+    // Then the perfect predictor against the end-point arc (the pose
+    // line's reading).
+    assert_eq!(pairs.len(), 2 * others + 2, "{pairs:?}");
+    let perfect = pairs.last().unwrap();
+    assert_eq!(
+        (&perfect["row"], &perfect["other"]),
+        (&"cem-dynamics".into(), &"end-point arc".into())
+    );
     let second_first = pairs
         .iter()
         .find(|p| p["row"] == rows[1]["name"] && p["other"] == rows[0]["name"])
@@ -1133,10 +1140,12 @@ fn table1_builds_rows_for_the_runs_present_and_resumes() {
         "{md}"
     );
     // The model row against each of the five control and reference rows,
-    // paired over the windows, in the JSON and under the table.
+    // paired over the windows, in the JSON and under the table; then the
+    // perfect predictor against the arc.
     let pairs = t["paired"].as_array().unwrap();
-    assert_eq!(pairs.len(), 5, "{pairs:?}");
-    assert!(pairs.iter().all(|p| p["row"] == "mcr"), "{pairs:?}");
+    assert_eq!(pairs.len(), 6, "{pairs:?}");
+    assert!(pairs[..5].iter().all(|p| p["row"] == "mcr"), "{pairs:?}");
+    assert_eq!(pairs[5]["row"], "cem-dynamics", "{pairs:?}");
     assert!(pairs.iter().any(|p| p["other"] == "straight"));
     assert!(
         md.contains("## Paired differences") && md.contains("| mcr | straight |"),

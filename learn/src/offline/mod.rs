@@ -940,7 +940,7 @@ fn control_rows(
         row("random", RowKind::Control, false, random),
         row("straight", RowKind::Control, false, straight),
         row("null-cost CEM", RowKind::Control, false, null),
-        row("end-point arc", RowKind::Reference, true, arc),
+        row(paired::ARC_ROW, RowKind::Reference, true, arc),
         row("cem-dynamics", RowKind::Reference, true, perfect),
     ]
 }

@@ -1,6 +1,7 @@
 //! Paired differences between offline rows: a model row against every
-//! control and reference row and against the model rows before it, over
-//! the windows both rows scored.
+//! control and reference row and against the model rows before it, and
+//! every other privileged reference against the end-point arc, over the
+//! windows both rows scored.
 //!
 //! Two rows' intervals overlapping does not mean they are level: every
 //! row is scored on the same windows, and most of a row's spread is the
@@ -64,8 +65,15 @@ pub struct PairedDifference {
     pub ade: Option<PairedFigure>,
 }
 
+/// The privileged reference every other reference row is paired with:
+/// the constant-speed arc to the recorded end point (offline-eval's row).
+pub const ARC_ROW: &str = "end-point arc";
+
 /// Every model row against every control and reference row and against
-/// the model rows listed before it, in the report's row order.
+/// the model rows listed before it, in the report's row order; then every
+/// other reference row (a perfect predictor: `cem-dynamics`, a
+/// `--render-reference`) against the [`ARC_ROW`], what issue 13's pose line
+/// is read against.
 pub fn paired_differences(rows: &[ModelOffline], seed: u64) -> Vec<PairedDifference> {
     let mut out = Vec::new();
     for (i, row) in rows.iter().enumerate() {
@@ -76,6 +84,17 @@ pub fn paired_differences(rows: &[ModelOffline], seed: u64) -> Vec<PairedDiffere
         let others = rows.iter().filter(|o| o.kind != RowKind::Model);
         for other in earlier.chain(others) {
             out.push(pair(row, other, seed));
+        }
+    }
+    if let Some(arc) = rows
+        .iter()
+        .find(|r| r.kind == RowKind::Reference && r.name == ARC_ROW)
+    {
+        for r in rows
+            .iter()
+            .filter(|r| r.kind == RowKind::Reference && r.name != ARC_ROW)
+        {
+            out.push(pair(r, arc, seed));
         }
     }
     out
@@ -199,7 +218,8 @@ pub fn paired_table<'a>(
     }
     format!(
         "\n## Paired differences\n\nEach model row against the model rows above it and every \
-         control and reference row: {PAIRED_MEANING}\n\n{}",
+         control and reference row, then each other privileged reference against the end-point \
+         arc: {PAIRED_MEANING}\n\n{}",
         pairs_markdown(rows, pairs)
     )
 }
@@ -451,11 +471,13 @@ mod tests {
     #[test]
     fn every_model_row_is_paired_with_the_models_above_it_and_every_other_row() {
         let w = || vec![window("a", Some(1.0), 0.1), window("b", Some(2.0), 0.2)];
+        let perfect = vec![window("a", Some(0.5), 0.1), window("b", Some(1.0), 0.2)];
         let rows = vec![
             row("first", RowKind::Model, w()),
             row("second", RowKind::Model, w()),
             row("straight", RowKind::Control, w()),
-            row("arc", RowKind::Reference, w()),
+            row(ARC_ROW, RowKind::Reference, w()),
+            row("cem-dynamics", RowKind::Reference, perfect),
         ];
         let pairs = paired_differences(&rows, 0);
         let names = pair_names(&pairs);
@@ -463,12 +485,18 @@ mod tests {
             names,
             [
                 ("first", "straight"),
-                ("first", "arc"),
+                ("first", ARC_ROW),
+                ("first", "cem-dynamics"),
                 ("second", "first"),
                 ("second", "straight"),
-                ("second", "arc")
-            ]
+                ("second", ARC_ROW),
+                ("second", "cem-dynamics"),
+                ("cem-dynamics", ARC_ROW),
+            ],
+            "the other references against the arc, not the controls"
         );
+        let reference = pairs.last().unwrap().aoe.unwrap();
+        assert!((reference.mean + 0.75).abs() < 1e-9, "{reference:?}");
         let md = paired_table(&rows, &pairs);
         assert!(
             md.contains("| second | first | +0.0 [+0.0, +0.0] level |"),
