@@ -42,6 +42,11 @@ fn log(run: &std::path::Path) -> Vec<LogLine> {
         .collect()
 }
 
+/// A run's config.json (the trainer state it started with).
+fn config(run: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn train_resume_and_mcr_from_base() {
     let data = dataset("resume");
@@ -288,8 +293,7 @@ fn a_one_frame_context_and_another_width_train_and_are_kept() {
         &["--context", "1", "--max-steps", "2", "--val-every", "1"],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cfg: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    let cfg = config(&run);
     assert_eq!(cfg["config"]["context"], 1, "{cfg}");
     let l = log(&run);
     assert!(l.iter().all(|x| x.loss.is_finite()), "{:?}", l);
@@ -316,8 +320,7 @@ fn a_one_frame_context_and_another_width_train_and_are_kept() {
         &["--width", "64", "--depth", "1", "--max-steps", "1"],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cfg: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(wide.join("config.json")).unwrap()).unwrap();
+    let cfg = config(&wide);
     let c = &cfg["config"];
     assert_eq!(
         (c["dim"].as_u64(), c["depth"].as_u64(), c["heads"].as_u64()),
@@ -362,9 +365,6 @@ fn act_mcr_from_an_act_run_keeps_its_act_settings() {
         "2",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let config = |run: &std::path::Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap()
-    };
     let o = run(&[
         "--recipe",
         "act+mcr",
