@@ -16,6 +16,17 @@ fn wmnav(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// `wmnav train` with the shared flags, then this call's.
+fn train(common: &[&str], extra: &[&str]) -> Output {
+    let args: Vec<&str> = ["train"]
+        .iter()
+        .chain(common)
+        .chain(extra)
+        .copied()
+        .collect();
+    wmnav(&args)
+}
+
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("wmnav-train-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -64,15 +75,7 @@ fn train_resume_and_mcr_from_base() {
         "--val-every",
         "2",
     ];
-    let run = |extra: &[&str]| {
-        let args: Vec<&str> = ["train"]
-            .iter()
-            .copied()
-            .chain(common.iter().copied())
-            .chain(extra.iter().copied())
-            .collect();
-        wmnav(&args)
-    };
+    let run = |extra: &[&str]| train(&common, extra);
     let o = run(&[
         "--recipe",
         "base",
@@ -336,21 +339,17 @@ fn act_mcr_from_an_act_run_keeps_its_act_settings() {
     let data = dataset("act-from");
     let (act, mcr, refused) = (temp("act-src"), temp("act-mcr"), temp("act-mcr-refused"));
     let d = data.to_str().unwrap();
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--preset",
-            "cpu",
-            "--data",
-            d,
-            "--encoder",
-            "pixels",
-            "--grid",
-            "2x2",
-        ];
-        args.extend_from_slice(extra);
-        wmnav(&args)
-    };
+    let common = [
+        "--preset",
+        "cpu",
+        "--data",
+        d,
+        "--encoder",
+        "pixels",
+        "--grid",
+        "2x2",
+    ];
+    let run = |extra: &[&str]| train(&common, extra);
     let a = act.to_str().unwrap();
     let o = run(&[
         "--recipe",

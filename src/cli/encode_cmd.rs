@@ -61,9 +61,10 @@ pub fn encode(a: EncodeArgs) -> anyhow::Result<ExitCode> {
     if a.encoder == "pose" {
         let s = encode_poses(&ds, true)?;
         println!(
-            "wrote privileged pose features of {} trajectories ({} already cached), {} frames in {:.1} s into {}",
+            "wrote privileged pose features of {} trajectories ({} already cached, {} rewritten as another layout made them), {} frames in {:.1} s into {}",
             s.written,
             s.skipped,
+            s.replaced,
             s.frames,
             s.seconds,
             cache_dir(&a.data, "pose").display()
