@@ -16,6 +16,20 @@ fn wmnav(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// The flags of a cpu-preset pixels run at 2 x 2 on `data`.
+fn tiny_pixels(data: &str) -> [&str; 8] {
+    [
+        "--preset",
+        "cpu",
+        "--data",
+        data,
+        "--encoder",
+        "pixels",
+        "--grid",
+        "2x2",
+    ]
+}
+
 /// `wmnav train` with the shared flags, then this call's.
 fn train(common: &[&str], extra: &[&str]) -> Output {
     let args: Vec<&str> = ["train"]
@@ -63,18 +77,7 @@ fn train_resume_and_mcr_from_base() {
     let data = dataset("resume");
     let (base, mcr) = (temp("base"), temp("mcr"));
     let d = data.to_str().unwrap();
-    let common = [
-        "--preset",
-        "cpu",
-        "--data",
-        d,
-        "--encoder",
-        "pixels",
-        "--grid",
-        "2x2",
-        "--val-every",
-        "2",
-    ];
+    let common = [&tiny_pixels(d)[..], &["--val-every", "2"]].concat();
     let run = |extra: &[&str]| train(&common, extra);
     let o = run(&[
         "--recipe",
@@ -339,16 +342,7 @@ fn act_mcr_from_an_act_run_keeps_its_act_settings() {
     let data = dataset("act-from");
     let (act, mcr, refused) = (temp("act-src"), temp("act-mcr"), temp("act-mcr-refused"));
     let d = data.to_str().unwrap();
-    let common = [
-        "--preset",
-        "cpu",
-        "--data",
-        d,
-        "--encoder",
-        "pixels",
-        "--grid",
-        "2x2",
-    ];
+    let common = tiny_pixels(d);
     let run = |extra: &[&str]| train(&common, extra);
     let a = act.to_str().unwrap();
     let o = run(&[

@@ -259,6 +259,22 @@ pub struct LogLine {
 /// Flags left at their defaults take the source's values; flags that name
 /// other values than the source's are refused rather than written into a
 /// record they do not describe.
+/// ACT's negatives as `--act-negatives` names them, with the flags
+/// `(act_permutation, act_prior)` each name sets.
+pub const ACT_NEGATIVES: [(&str, (bool, bool)); 3] = [
+    ("cyclic", (false, false)),
+    ("permutation", (true, false)),
+    ("prior", (false, true)),
+];
+
+/// The `--act-negatives` name of `(act_permutation, act_prior)`.
+pub fn act_negatives_name(permutation: bool, prior: bool) -> &'static str {
+    ACT_NEGATIVES
+        .iter()
+        .find(|(_, flags)| *flags == (permutation, prior))
+        .map_or("cyclic", |(name, _)| name)
+}
+
 fn carry_act_settings(
     state: &mut TrainerState,
     src: &TrainerState,
@@ -269,11 +285,6 @@ fn carry_act_settings(
     if !(has_act(state.recipe) && has_act(src.recipe)) {
         return Ok(());
     }
-    let negatives = |permutation: bool, prior: bool| match (permutation, prior) {
-        (true, _) => "permutation",
-        (_, true) => "prior",
-        _ => "cyclic",
-    };
     let given = (opts.act_permutation, opts.act_prior, opts.act_weight);
     let source = (src.act_permutation, src.act_prior, src.act_weight);
     let default = (false, false, wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT);
@@ -282,7 +293,7 @@ fn carry_act_settings(
             "--from {}: its weights were trained with --act-negatives {} --act-weight {}, and this run continues at the MCR phase, \
              which trains no InfoNCE term; drop --act-negatives and --act-weight (the source's are kept) or pass the source's",
             from.display(),
-            negatives(src.act_permutation, src.act_prior),
+            act_negatives_name(src.act_permutation, src.act_prior),
             src.act_weight
         )));
     }

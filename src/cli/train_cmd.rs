@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 use wmnav::interrupt;
-use wmnav::train::{train, TrainOptions};
+use wmnav::train::{train, TrainOptions, ACT_NEGATIVES};
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 
 use super::InputError;
@@ -131,16 +131,15 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    let (act_permutation, act_prior) = match a.act_negatives.as_str() {
-        "cyclic" => (false, false),
-        "permutation" => (true, false),
-        "prior" => (false, true),
-        o => {
-            return Err(InputError(format!(
-                "unknown --act-negatives {o:?}: use cyclic, permutation or prior"
-            ))
-            .into())
-        }
+    let Some(&(_, (act_permutation, act_prior))) = ACT_NEGATIVES
+        .iter()
+        .find(|(name, _)| *name == a.act_negatives)
+    else {
+        return Err(InputError(format!(
+            "unknown --act-negatives {:?}: use cyclic, permutation or prior",
+            a.act_negatives
+        ))
+        .into());
     };
     // A flag of a term the recipe does not train would be ignored without a word.
     let has_act = matches!(recipe, Recipe::Act | Recipe::ActMcr);
