@@ -64,8 +64,7 @@ fn tiny_model_of(name: &str, encoder: &str, feat_dim: usize) -> PathBuf {
         seed: 7,
         encoder: encoder.into(),
         act_negatives: None,
-        act_permutation: false,
-        act_prior: false,
+        act_negative_kind: wmnav_planner::wm::ActNegatives::Cyclic,
         act_weight: wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,
@@ -247,6 +246,28 @@ fn plans_on_a_rendered_frame(config: WmConfig) {
             "{a:?}"
         );
     }
+}
+
+#[test]
+fn every_shipped_trainer_json_reads_back_as_it_was_written() {
+    // A change to TrainerState's layout must keep the committed runs'
+    // records readable and write them back unchanged (make.sh checks the
+    // file it writes byte for byte against the committed one).
+    let mut read = 0;
+    for entry in std::fs::read_dir(repo("models")).unwrap() {
+        let file = entry.unwrap().path().join("trainer.json");
+        if !file.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file).unwrap();
+        let state: TrainerState =
+            serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        // Written as the trainer writes it: the same text.
+        let pretty = serde_json::to_string_pretty(&state).unwrap();
+        assert_eq!(pretty.trim_end(), text.trim_end(), "{}", file.display());
+        read += 1;
+    }
+    assert!(read >= 5, "only {read} shipped trainer.json files found");
 }
 
 #[test]

@@ -15,7 +15,7 @@ use wmnav_planner::wm::config::ActionNorm;
 use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
 use wmnav_planner::wm::recipe::{schedule_scaled, Objective, Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, WindowBatch, WindowSource};
-use wmnav_planner::wm::PredictorKind;
+use wmnav_planner::wm::{ActNegatives, PredictorKind};
 
 use crate::dataset::{Dataset, Split};
 use crate::input_error::InputError;
@@ -196,10 +196,8 @@ pub struct TrainOptions {
     pub checkpoint_every: usize,
     /// Stop after this many steps of this invocation (None: the whole schedule).
     pub max_steps: Option<usize>,
-    /// ACT negatives by temporal permutation instead of cyclic shift.
-    pub act_permutation: bool,
-    /// ACT negatives drawn from CEM's prior (`TrainerState::act_prior`).
-    pub act_prior: bool,
+    /// Where ACT's negatives come from (`TrainerState::act_negative_kind`).
+    pub act_negative_kind: ActNegatives,
     /// The MCR phase ranks by end pose (`TrainerState::mcr_end_pose`).
     pub mcr_end_pose: bool,
     /// The MCR phase ranks and anchors the idle plan (`TrainerState::mcr_idle`).
@@ -259,22 +257,6 @@ pub struct LogLine {
 /// Flags left at their defaults take the source's values; flags that name
 /// other values than the source's are refused rather than written into a
 /// record they do not describe.
-/// ACT's negatives as `--act-negatives` names them, with the flags
-/// `(act_permutation, act_prior)` each name sets.
-pub const ACT_NEGATIVES: [(&str, (bool, bool)); 3] = [
-    ("cyclic", (false, false)),
-    ("permutation", (true, false)),
-    ("prior", (false, true)),
-];
-
-/// The `--act-negatives` name of `(act_permutation, act_prior)`.
-pub fn act_negatives_name(permutation: bool, prior: bool) -> &'static str {
-    ACT_NEGATIVES
-        .iter()
-        .find(|(_, flags)| *flags == (permutation, prior))
-        .map_or("cyclic", |(name, _)| name)
-}
-
 fn carry_act_settings(
     state: &mut TrainerState,
     src: &TrainerState,
@@ -285,19 +267,22 @@ fn carry_act_settings(
     if !(has_act(state.recipe) && has_act(src.recipe)) {
         return Ok(());
     }
-    let given = (opts.act_permutation, opts.act_prior, opts.act_weight);
-    let source = (src.act_permutation, src.act_prior, src.act_weight);
-    let default = (false, false, wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT);
+    let given = (opts.act_negative_kind, opts.act_weight);
+    let source = (src.act_negative_kind, src.act_weight);
+    let default = (
+        ActNegatives::Cyclic,
+        wmnav_planner::wm::trainer::PAPER_ACT_WEIGHT,
+    );
     if given != default && given != source {
         return Err(InputError(format!(
             "--from {}: its weights were trained with --act-negatives {} --act-weight {}, and this run continues at the MCR phase, \
              which trains no InfoNCE term; drop --act-negatives and --act-weight (the source's are kept) or pass the source's",
             from.display(),
-            act_negatives_name(src.act_permutation, src.act_prior),
+            src.act_negative_kind,
             src.act_weight
         )));
     }
-    (state.act_permutation, state.act_prior, state.act_weight) = source;
+    (state.act_negative_kind, state.act_weight) = source;
     Ok(())
 }
 
@@ -419,8 +404,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             } else {
                 None
             },
-            act_permutation: opts.act_permutation,
-            act_prior: opts.act_prior,
+            act_negative_kind: opts.act_negative_kind,
             act_weight: opts.act_weight,
             mcr_end_pose: opts.mcr_end_pose,
             mcr_idle: opts.mcr_idle,

@@ -7,7 +7,7 @@ use wmnav_planner::wm::recipe::{Preset, Recipe, RECIPE_NAMES};
 use wmnav_planner::wm::trainer::{
     Trainer, TrainerState, WindowBatch, WindowSource, PAPER_ACT_WEIGHT,
 };
-use wmnav_planner::wm::{PredictorConfig, PredictorKind};
+use wmnav_planner::wm::{ActNegatives, PredictorConfig, PredictorKind};
 
 /// Windows of a point moving along random directions, seen through a fixed random feature map.
 struct Synthetic;
@@ -98,8 +98,7 @@ fn state(recipe: Recipe) -> TrainerState {
         seed: 5,
         encoder: "synthetic".into(),
         act_negatives: Some(3),
-        act_permutation: false,
-        act_prior: false,
+        act_negative_kind: ActNegatives::Cyclic,
         act_weight: PAPER_ACT_WEIGHT,
         mcr_end_pose: false,
         mcr_idle: false,
@@ -147,10 +146,9 @@ fn act_with_permutation_or_prior_negatives_trains_otherwise_than_cyclic() {
     // The first step of the cpu schedule's second phase (K = 4), past the 100-step warm-up.
     let second = wmnav_planner::wm::recipe::schedule(Recipe::Act, Preset::Cpu)[0].steps;
     assert!(second > 100);
-    let run = |permutation: bool, prior: bool| {
+    let run = |kind: ActNegatives| {
         let mut s = state(Recipe::Act);
-        s.act_permutation = permutation;
-        s.act_prior = prior;
+        s.act_negative_kind = kind;
         let mut t = Trainer::new(s, &Device::Cpu).unwrap();
         t.set_step(second);
         let mut losses = Vec::new();
@@ -161,9 +159,9 @@ fn act_with_permutation_or_prior_negatives_trains_otherwise_than_cyclic() {
         }
         (losses, outputs(&t))
     };
-    let (cyclic, cyclic_out) = run(false, false);
-    let (permuted, permuted_out) = run(true, false);
-    let (prior, prior_out) = run(false, true);
+    let (cyclic, cyclic_out) = run(ActNegatives::Cyclic);
+    let (permuted, permuted_out) = run(ActNegatives::Permutation);
+    let (prior, prior_out) = run(ActNegatives::Prior);
     // Each flag reaches the loss: the same model, data and steps train otherwise.
     assert_ne!(cyclic, permuted);
     assert_ne!(cyclic_out, permuted_out);
@@ -171,20 +169,21 @@ fn act_with_permutation_or_prior_negatives_trains_otherwise_than_cyclic() {
     assert_ne!(permuted, prior);
     assert_ne!(cyclic_out, prior_out);
     // And the permutations and prior draws come from the seed: a second run is the same.
-    assert_eq!(run(true, false), (permuted, permuted_out));
-    assert_eq!(run(false, true), (prior, prior_out));
-    // The two are exclusive, and prior negatives are kept with the run only when chosen.
-    let mut both = state(Recipe::Act);
-    (both.act_permutation, both.act_prior) = (true, true);
-    assert!(Trainer::new(both, &Device::Cpu).is_err());
-    assert!(serde_json::to_value(state(Recipe::Act))
-        .unwrap()
-        .get("act_prior")
-        .is_none());
+    assert_eq!(run(ActNegatives::Permutation), (permuted, permuted_out));
+    assert_eq!(run(ActNegatives::Prior), (prior, prior_out));
+    // trainer.json keeps the flags earlier runs wrote: prior negatives only
+    // when chosen, and a record with both set is refused when read.
+    let json = serde_json::to_value(state(Recipe::Act)).unwrap();
+    assert!(json.get("act_prior").is_none(), "{json}");
+    assert_eq!(json["act_permutation"], false, "{json}");
     let mut s = state(Recipe::Act);
-    s.act_prior = true;
+    s.act_negative_kind = ActNegatives::Prior;
     let back: TrainerState = serde_json::from_value(serde_json::to_value(&s).unwrap()).unwrap();
-    assert!(back.act_prior);
+    assert_eq!(back, s);
+    let mut both = serde_json::to_value(&s).unwrap();
+    both["act_permutation"] = true.into();
+    let err = serde_json::from_value::<TrainerState>(both).unwrap_err();
+    assert!(err.to_string().contains("not both"), "{err}");
 }
 
 /// An ACT trainer after a few steps, so that the zero-initialised action

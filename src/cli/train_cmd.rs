@@ -5,8 +5,9 @@ use std::process::ExitCode;
 
 use clap::Args;
 use wmnav::interrupt;
-use wmnav::train::{train, TrainOptions, ACT_NEGATIVES};
+use wmnav::train::{train, TrainOptions};
 use wmnav_planner::wm::recipe::{Preset, Recipe};
+use wmnav_planner::wm::ActNegatives;
 
 use super::InputError;
 
@@ -131,20 +132,14 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         ))
         .into());
     }
-    let Some(&(_, (act_permutation, act_prior))) = ACT_NEGATIVES
-        .iter()
-        .find(|(name, _)| *name == a.act_negatives)
-    else {
-        return Err(InputError(format!(
-            "unknown --act-negatives {:?}: use cyclic, permutation or prior",
-            a.act_negatives
-        ))
-        .into());
-    };
+    let act_negative_kind: ActNegatives = a
+        .act_negatives
+        .parse()
+        .map_err(|e| InputError(format!("--act-negatives: {e}")))?;
     // A flag of a term the recipe does not train would be ignored without a word.
     let has_act = matches!(recipe, Recipe::Act | Recipe::ActMcr);
     let has_mcr = matches!(recipe, Recipe::Mcr | Recipe::TfMcr | Recipe::ActMcr);
-    if (act_permutation || act_prior) && !has_act {
+    if act_negative_kind != ActNegatives::Cyclic && !has_act {
         return Err(InputError(format!(
             "--act-negatives {}: recipe {recipe} has no InfoNCE term; use --recipe act or act+mcr",
             a.act_negatives
@@ -199,8 +194,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         val_every: a.val_every,
         checkpoint_every: a.checkpoint_every,
         max_steps: a.max_steps,
-        act_permutation,
-        act_prior,
+        act_negative_kind,
         act_weight: a.act_weight,
         pool_weight: if a.pool_weight.is_finite() && a.pool_weight >= 0.0 {
             a.pool_weight

@@ -190,7 +190,7 @@ pub fn permuted_negatives(
 
 /// `count` plans of `k` steps drawn from `prior`, as a `[count, K, 4]`
 /// action tensor (the negatives of ACT with CEM-prior negatives,
-/// `TrainerState::act_prior`, laid out for [`plan_negatives`]).
+/// `ActNegatives::Prior`, laid out for [`plan_negatives`]).
 pub fn prior_plans(
     prior: &crate::unicycle_prior::UnicyclePrior,
     rng: &mut rand_chacha::ChaCha8Rng,
@@ -209,7 +209,7 @@ pub fn prior_plans(
 /// plans, `plans [n x B, K, A]` (plan `j` of element `e` at row `j B + e`),
 /// through one rollout of `n x B` elements: the negatives of
 /// [`permuted_negatives`] and of ACT with CEM-prior negatives
-/// (`TrainerState::act_prior`).
+/// (`ActNegatives::Prior`).
 pub fn plan_negatives(
     model: &dyn Predictor,
     (context, past): (&Tensor, &Tensor),

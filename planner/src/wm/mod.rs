@@ -1,6 +1,7 @@
 //! The latent world model (paper sections 3.2-3.3): predictors over frozen
 //! patch features, the training losses, recipes and the trainer.
 
+pub mod act_negatives;
 pub mod adaln_vit;
 pub mod build;
 pub mod config;
@@ -15,6 +16,7 @@ pub mod trainer;
 
 use candle_core::{Result, Tensor};
 
+pub use act_negatives::ActNegatives;
 pub use adaln_vit::{AdaLnPredictor, KvCache};
 pub use config::{PredictorConfig, PredictorKind};
 pub use dinowm::DinoWmPredictor;

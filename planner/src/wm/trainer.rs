@@ -11,6 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::act_negatives::ActNegatives;
 use super::config::{PredictorConfig, PredictorKind};
 use super::losses::{
     info_nce, mcr_loss, permuted_negatives, plan_negatives, planning_cost, pool,
@@ -60,19 +61,12 @@ pub struct TrainerState {
     pub encoder: String,
     /// InfoNCE negatives per element (None: B - 1, as the paper).
     pub act_negatives: Option<usize>,
-    /// ACT negatives from temporal permutations of each element's own plan
-    /// (appendix B.6's order-sensitive variant) instead of cyclic shifts across the batch.
-    #[serde(default)]
-    pub act_permutation: bool,
-    /// ACT negatives drawn from CEM's own prior instead (the unicycle prior
-    /// the planner samples its first candidates from, section 3.4 and
-    /// appendix "CEM Planning Hyperparameters"): the InfoNCE term then asks
-    /// the recorded plan's prediction to be nearer the goal than the
-    /// predictions of the plans CEM compares. A choice the paper leaves open
-    /// (its ACT uses batch shifts or permutations, appendix B.6); exclusive
-    /// with `act_permutation`. Kept out of trainer.json when false.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub act_prior: bool,
+    /// Where ACT's negatives come from (cyclic shifts across the batch, the
+    /// paper's; permutations of each element's own plan; or draws from
+    /// CEM's prior). Written as the flags `act_permutation` and
+    /// `act_prior` (see [`ActNegatives`]).
+    #[serde(flatten)]
+    pub act_negative_kind: ActNegatives,
     /// Weight of the InfoNCE term in the ACT objective (the paper's
     /// lambda_act = 0.25, appendix "ACT Hyperparameters"; kept out of
     /// trainer.json at that value, so runs made before it was a setting
@@ -260,9 +254,6 @@ fn named_vars(varmap: &VarMap) -> Vec<(String, candle_core::Var)> {
 impl Trainer {
     /// A fresh run; the initial weights follow `state.seed`.
     pub fn new(state: TrainerState, device: &Device) -> Result<Self> {
-        if state.act_prior && state.act_permutation {
-            candle_core::bail!("ACT negatives are either permutations or prior draws, not both");
-        }
         let varmap = VarMap::new();
         let model = build(state.config, &varmap, device)?;
         let zero_out = state.config.delta && state.config.kind == PredictorKind::AdaLn;
@@ -331,22 +322,25 @@ impl Trainer {
                 let positive = pool(&last(&pred)?)?;
                 let goal = pool(&last(&b.targets)?)?;
                 let windows = (&b.context, &b.past, &b.plan);
-                let negs = if self.state.act_prior {
-                    // Each window under plans drawn from CEM's prior, from the step's seed.
-                    let mut rng = ChaCha8Rng::seed_from_u64(
-                        self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0x9a1,
-                    );
-                    let prior = crate::unicycle_prior::UnicyclePrior::default();
-                    let plans = prior_plans(&prior, &mut rng, n_neg * bsz, k, b.plan.device())?;
-                    plan_negatives(m, (&b.context, &b.past), &plans)?
-                } else if self.state.act_permutation {
-                    // Each window under reorderings of its own plan, drawn from the step's seed.
-                    let mut rng = ChaCha8Rng::seed_from_u64(
-                        self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0xac7,
-                    );
-                    permuted_negatives(m, windows, &temporal_orders(bsz, k, n_neg, &mut rng))?
-                } else {
-                    shifted_negatives(m, windows, n_neg)?
+                let negs = match self.state.act_negative_kind {
+                    ActNegatives::Prior => {
+                        // Each window under plans drawn from CEM's prior, from the step's seed.
+                        let mut rng = ChaCha8Rng::seed_from_u64(
+                            self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0x9a1,
+                        );
+                        let prior = crate::unicycle_prior::UnicyclePrior::default();
+                        let plans = prior_plans(&prior, &mut rng, n_neg * bsz, k, b.plan.device())?;
+                        plan_negatives(m, (&b.context, &b.past), &plans)?
+                    }
+                    ActNegatives::Permutation => {
+                        // Each window under reorderings of its own plan, drawn from the step's seed.
+                        let mut rng = ChaCha8Rng::seed_from_u64(
+                            self.state.seed ^ (step as u64).wrapping_mul(0x85eb_ca6b) ^ 0xac7,
+                        );
+                        let orders = temporal_orders(bsz, k, n_neg, &mut rng);
+                        permuted_negatives(m, windows, &orders)?
+                    }
+                    ActNegatives::Cyclic => shifted_negatives(m, windows, n_neg)?,
                 };
                 loss + (info_nce(&goal, &positive, &negs, 0.1)? * self.state.act_weight)?
             }
