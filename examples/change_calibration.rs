@@ -51,12 +51,11 @@ fn main() -> anyhow::Result<()> {
     if args.len() < 2 {
         anyhow::bail!("usage: change_calibration DATA MODEL [SPLIT [WINDOWS]]");
     }
-    let split = match args.get(2).map(String::as_str).unwrap_or("val") {
-        "train" => Split::Train,
-        "val" => Split::Val,
-        "test" => Split::Test,
-        s => anyhow::bail!("unknown split {s:?}: train, val or test"),
-    };
+    let split: Split = args
+        .get(2)
+        .map_or("val", String::as_str)
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!(e))?;
     let count: usize = args.get(3).map_or(Ok(256), |s| s.parse())?;
     let ds = Dataset::open(Path::new(&args[0]))?;
     let model = WorldModel::load(Path::new(&args[1]), &Device::Cpu)?;

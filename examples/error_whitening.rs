@@ -21,10 +21,11 @@
 //! (defaults: shrink 0, power 0.5 (`W = S'^(-power)`: 0.5 whitens), 1024
 //! windows, the train split, the residual's basis).
 
+use std::path::Path;
+
 use candle_core::{Device, Tensor};
-use wmnav::record::{Dataset, Split};
-use wmnav_learn::model_inputs::load_pooled_split;
-use wmnav_learn::train::FeatureWindows;
+use wmnav::record::Split;
+use wmnav_learn::error_calibration::model_split_windows;
 
 /// Eigenvalues and eigenvectors (columns of `v`, row-major) of a symmetric
 /// `n x n` matrix by cyclic Jacobi rotations.
@@ -49,8 +50,8 @@ fn symmetric_eigen(mut a: Vec<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
                     continue;
                 }
                 let theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
+                // signum(0) is 1: a zero angle rotates by 45 deg.
                 let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
                 for k in 0..n {
@@ -117,26 +118,21 @@ fn main() -> anyhow::Result<()> {
         "POWER {power}: use a value in [0, 2]"
     );
     let windows: usize = rest.get(2).map_or(Ok(1024), |s| s.parse())?;
-    let split = match rest.get(3).map_or("train", String::as_str) {
-        "train" => Split::Train,
-        "val" => Split::Val,
-        "test" => Split::Test,
-        s => anyhow::bail!("SPLIT {s:?}: use train, val or test"),
-    };
+    let split: Split = rest
+        .get(3)
+        .map_or("train", String::as_str)
+        .parse()
+        .map_err(|e| anyhow::anyhow!("SPLIT: {e}"))?;
     let random_basis = match rest.get(4).map_or("residual", String::as_str) {
         "residual" => false,
         "random" => true,
         s => anyhow::bail!("BASIS {s:?}: use residual or random"),
     };
-    let wm = wmnav_planner::WorldModel::load(std::path::Path::new(model), &Device::Cpu)?;
+    let (model_dir, data_dir) = (Path::new(model), Path::new(data));
+    let wm = wmnav_planner::WorldModel::load(model_dir, &Device::Cpu)?;
     let cfg = *wm.config();
     let horizon = wmnav_planner::CemConfig::default().horizon;
-    let ds = Dataset::open(std::path::Path::new(data))?;
-    let pooled = load_pooled_split(&ds, &wm.state.encoder, split, cfg.grid)?;
-    let source = FeatureWindows::from_split(pooled, cfg.context);
-    let batch = source
-        .fixed_windows(windows, horizon)?
-        .ok_or_else(|| anyhow::anyhow!("{data}: no window of {horizon} steps"))?;
+    let batch = model_split_windows(&wm, model_dir, data_dir, split, windows, horizon)?;
     let pred = wm
         .predictor
         .rollout(&batch.context, &batch.past, &batch.plan)?;

@@ -15,6 +15,7 @@ use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use wmnav_planner::error_cost::{summed_progress, ErrorCost};
 use wmnav_planner::wm::losses::planning_cost;
+use wmnav_planner::wm::trainer::WindowBatch;
 use wmnav_planner::Action;
 
 use crate::dataset::{Dataset, Split};
@@ -127,6 +128,39 @@ pub fn least_squares(x: &[[f64; 2]], y: &[f64]) -> Option<([f64; 3], f64)> {
     Some((beta, if tot > 0.0 { 1.0 - res / tot } else { 0.0 }))
 }
 
+/// `windows` fixed windows of `horizon` steps of `data`'s `split` as the
+/// model `wm` (loaded from `model`) reads them: its encoder's cache pooled
+/// to its grid, checked to be the features it was trained on, its context.
+/// What `calibrate-error` fits on (and `examples/error_whitening.rs`).
+pub fn model_split_windows(
+    wm: &wmnav_planner::WorldModel,
+    model: &Path,
+    data: &Path,
+    split: Split,
+    windows: usize,
+    horizon: usize,
+) -> anyhow::Result<WindowBatch> {
+    let ds = Dataset::open(data)?;
+    let cfg = *wm.config();
+    let pooled = crate::model_inputs::load_pooled_split(&ds, &wm.state.encoder, split, cfg.grid)?;
+    pooled.check_trained_on(
+        data,
+        &wm.state.encoder,
+        (model, wm.state.encoder_fingerprint.as_deref()),
+    )?;
+    let source = FeatureWindows::from_split(pooled, cfg.context);
+    source.fixed_windows(windows, horizon)?.ok_or_else(|| {
+        crate::input_error::InputError(format!(
+            "{}: the {} split has no window of {horizon} steps after a {}-frame context; \
+             record longer trajectories or fit on another --split",
+            data.display(),
+            split.as_str(),
+            cfg.context
+        ))
+        .into()
+    })
+}
+
 /// Fits the model in `model` on `data`'s `split` over `windows` fixed
 /// windows of `horizon` steps and writes `error.json` beside its weights.
 pub fn calibrate_model(
@@ -137,25 +171,7 @@ pub fn calibrate_model(
     horizon: usize,
 ) -> anyhow::Result<ErrorFit> {
     let wm = wmnav_planner::WorldModel::load(model, &candle_core::Device::Cpu)?;
-    let ds = Dataset::open(data)?;
-    let cfg = *wm.config();
-    let pooled = crate::model_inputs::load_pooled_split(&ds, &wm.state.encoder, split, cfg.grid)?;
-    pooled.check_trained_on(
-        data,
-        &wm.state.encoder,
-        (model, wm.state.encoder_fingerprint.as_deref()),
-    )?;
-    let source = FeatureWindows::from_split(pooled, cfg.context);
-    let Some(batch) = source.fixed_windows(windows, horizon)? else {
-        return Err(crate::input_error::InputError(format!(
-            "{}: the {} split has no window of {horizon} steps after a {}-frame context; \
-             record longer trajectories or fit on another --split",
-            data.display(),
-            split.as_str(),
-            cfg.context
-        ))
-        .into());
-    };
+    let batch = model_split_windows(&wm, model, data, split, windows, horizon)?;
     let b = batch.plan.dim(0)?;
     let pred = wm
         .predictor
