@@ -17,9 +17,14 @@
 //! seeded random orthonormal basis instead of the residual's directions, so
 //! it tells the residual's directions from any metric as anisotropic.
 //!
-//! `cargo run --release --example error_whitening -- MODEL DATA OUT [SHRINK] [POWER] [WINDOWS] [SPLIT] [BASIS]`
+//! A blend: `MIX m` > 0 stacks the paper's metric under the whitened one,
+//! `[c I; W]` (`2D x D`), with `c = m` times the ratio of the whitened to
+//! the plain residual's RMS, so that at `m = 1` the two blocks weigh the
+//! model's residual alike and the cosine reads both geometries.
+//!
+//! `cargo run --release --example error_whitening -- MODEL DATA OUT [SHRINK] [POWER] [WINDOWS] [SPLIT] [BASIS] [MIX]`
 //! (defaults: shrink 0, power 0.5 (`W = S'^(-power)`: 0.5 whitens), 1024
-//! windows, the train split, the residual's basis).
+//! windows, the train split, the residual's basis, no blend).
 
 use std::path::Path;
 
@@ -104,7 +109,7 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [model, data, out, rest @ ..] = args.as_slice() else {
         anyhow::bail!(
-            "usage: error_whitening MODEL DATA OUT [SHRINK] [POWER] [WINDOWS] [SPLIT] [BASIS]"
+            "usage: error_whitening MODEL DATA OUT [SHRINK] [POWER] [WINDOWS] [SPLIT] [BASIS] [MIX]"
         );
     };
     let shrink: f64 = rest.first().map_or(Ok(0.0), |s| s.parse())?;
@@ -128,6 +133,11 @@ fn main() -> anyhow::Result<()> {
         "random" => true,
         s => anyhow::bail!("BASIS {s:?}: use residual or random"),
     };
+    let mix: f64 = rest.get(5).map_or(Ok(0.0), |s| s.parse())?;
+    anyhow::ensure!(
+        mix.is_finite() && mix >= 0.0,
+        "MIX {mix}: use a value >= 0 (0: the whitened head alone)"
+    );
     let (model_dir, data_dir) = (Path::new(model), Path::new(data));
     let wm = wmnav_planner::WorldModel::load(model_dir, &Device::Cpu)?;
     let cfg = *wm.config();
@@ -179,7 +189,8 @@ fn main() -> anyhow::Result<()> {
         })
         .collect();
     let g_mean = gain.iter().sum::<f64>() / d as f64;
-    let mut w = vec![0.0f32; d * d];
+    let rows_out = if mix > 0.0 { 2 * d } else { d };
+    let mut w = vec![0.0f32; rows_out * d];
     for i in 0..d {
         for j in 0..d {
             let x: f64 = (0..d)
@@ -188,8 +199,24 @@ fn main() -> anyhow::Result<()> {
             w[i * d + j] = x as f32;
         }
     }
-    Tensor::from_vec(w, (d, d), &Device::Cpu)?.save_safetensors("w", out)?;
-    println!("wrote {out} (w [{d}, {d}], shrink {shrink}, power {power})");
+    if mix > 0.0 {
+        // The whitened residual's RMS over the plain one's, each gain on the
+        // eigenvalue it was computed from (for BASIS random: as if it were
+        // applied on the residual's own basis, so both heads get one c).
+        let plain: f64 = vals.iter().map(|l| l.max(0.0)).sum();
+        let white: f64 = vals
+            .iter()
+            .zip(&gain)
+            .map(|(l, g)| l.max(0.0) * (g / g_mean).powi(2))
+            .sum();
+        let c = mix * (white / plain.max(1e-300)).sqrt();
+        for i in 0..d {
+            w[(d + i) * d + i] = c as f32;
+        }
+        println!("blend: the identity block at {c:.4} (mix {mix})");
+    }
+    Tensor::from_vec(w, (rows_out, d), &Device::Cpu)?.save_safetensors("w", out)?;
+    println!("wrote {out} (w [{rows_out}, {d}], shrink {shrink}, power {power}, mix {mix})");
     Ok(())
 }
 

@@ -6,7 +6,7 @@
 # models/tiny-dino, under the cost head of models/tiny-dino-head), train the
 # cpu-preset Base recipe at three times the cpu schedule (9,006 steps), seed
 # 0, one token per frame; write the planner settings it was measured with and
-# calibrate its STOP. About 45 minutes on 2 CPU cores (28 of them training).
+# calibrate its STOP and fit its cost head. About 45 minutes on 2 CPU cores (28 of them training).
 # Run from the repository root. Figures: models/default/README.md,
 # docs/table1.md "Closing the offline line".
 set -euo pipefail
@@ -17,20 +17,29 @@ $WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-da
   --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 3 --out runs/tdh-lx2-s3
 mkdir -p models/default
 cp runs/tdh-lx2-s3/checkpoint/weights.safetensors runs/tdh-lx2-s3/checkpoint/trainer.json models/default/
+# The planning cost's head: the paper's metric stacked with the one whitened
+# by the model's own K-step residuals on data/default's train split.
+cargo run --release --example error_whitening -- models/default data/default models/default/whitening.safetensors 0 0.5 1024 train residual 1
 cat > models/default/planner.toml <<'TOML'
 # The planner settings models/default was measured with (docs/evaluation.md
 # "A model's planner settings"; models/default/README.md says why): no STOP
 # (its calibrated STOP ends library episodes early), the goal cost averaged
-# over the horizon's six predictions instead of the last one's alone, and
-# every CEM search started from the prior instead of the last plan. The rest
-# is the paper's CEM (128 samples x 6 iterations, 4 elites, horizon 6;
-# docs/planning.md). `--set` or a suite's [agent.settings] override these.
+# over the horizon's six predictions instead of the last one's alone, every
+# CEM search started from the prior instead of the last plan, and since
+# 2026-12-24 the cost read through whitening.safetensors (beside this file):
+# the paper's metric stacked with the one whitened by the model's own
+# residuals on its training split (examples/error_whitening.rs, MIX 1;
+# docs/table1.md "Half the paper's metric, half the whitened one").
+# `cost_head = false` restores the paper's cost. The rest is the paper's CEM
+# (128 samples x 6 iterations, 4 elites, horizon 6; docs/planning.md).
+# `--set` or a suite's [agent.settings] override these.
 format = "wmnav-planner/1"
 
 [settings]
 stop = false
 goal_cost = "mean"
 cem = { warm_start = false }
+cost_head = "whitening.safetensors"
 TOML
 $WMNAV calibrate-stop --model models/default --data data/default
-sha256sum models/default/weights.safetensors
+sha256sum models/default/weights.safetensors models/default/whitening.safetensors

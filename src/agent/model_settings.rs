@@ -94,8 +94,24 @@ pub fn model_planner_settings(model: &Path) -> Result<Option<toml::Table>, Plann
             "remove it: the file belongs to the model whose folder holds it",
         ));
     }
+    let mut settings = settings;
+    if let Some(dir) = path.parent() {
+        for key in MODEL_RELATIVE_PATHS {
+            if let Some(toml::Value::String(file)) = settings.get_mut(*key) {
+                if Path::new(file.as_str()).is_relative() {
+                    *file = dir.join(file.as_str()).to_string_lossy().into_owned();
+                }
+            }
+        }
+    }
     Ok(Some(settings))
 }
+
+/// Settings naming a file that a planner.toml may give relative to its own
+/// folder (a file shipped beside the weights, such as `cost_head =
+/// "whitening.safetensors"`); the same settings from a suite or `--set`
+/// stay relative to the working directory.
+pub const MODEL_RELATIVE_PATHS: &[&str] = &["cost_head"];
 
 /// `overlay` over `base`, key by key; tables present in both are merged
 /// the same way, anything else in `overlay` wins.
@@ -195,6 +211,28 @@ mod tests {
         ));
         let r = AgentSpec::named("random").with_model(&e);
         assert_eq!(with_model_settings(&r).unwrap(), r);
+    }
+
+    #[test]
+    fn a_files_cost_head_is_read_from_the_model_folder_and_false_turns_it_off() {
+        let d = folder(Some(
+            "format = \"wmnav-planner/1\"\n[settings]\ncost_head = \"head.safetensors\"\n",
+        ));
+        let own = with_model_settings(&spec_with(&d, &[])).unwrap();
+        let want = d.join("head.safetensors");
+        assert_eq!(own.settings["cost_head"].as_str(), want.to_str());
+        let cfg = crate::agent::resolved_wm_config(&spec_with(&d, &[])).unwrap();
+        assert_eq!(cfg.cost_head.as_deref(), Some(want.as_path()));
+        // The spec's own path stays relative to the working directory.
+        let set = with_model_settings(&spec_with(&d, &["cost_head=\"x.safetensors\""])).unwrap();
+        assert_eq!(set.settings["cost_head"].as_str(), Some("x.safetensors"));
+        // false restores the paper's cost; true names no file.
+        let off = crate::agent::resolved_wm_config(&spec_with(&d, &["cost_head=false"])).unwrap();
+        assert_eq!(off.cost_head, None);
+        let e = crate::agent::resolved_wm_config(&spec_with(&d, &["cost_head=true"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("names no file"), "{e}");
     }
 
     #[test]

@@ -73,9 +73,11 @@ pub struct WmConfig {
     pub execute_steps: usize,
     /// A learned linear metric the planning cost reads instead of the
     /// paper's pooled cosine (`wmnav_planner::cost_head`, made by
-    /// `examples/cost_head.rs`); STOP keeps the pooled cost its threshold
-    /// was calibrated on. None: the paper's cost.
-    #[serde(default)]
+    /// `examples/cost_head.rs` or `examples/error_whitening.rs`); STOP
+    /// keeps the pooled cost its threshold was calibrated on. None (or
+    /// `false` in a settings table, to turn off a model's planner.toml
+    /// head): the paper's cost.
+    #[serde(default, deserialize_with = "path_or_false")]
     pub cost_head: Option<PathBuf>,
     /// The planning cost scores each prediction's change from the last
     /// context frame stretched by this factor (`z + s (x - z)`;
@@ -112,6 +114,37 @@ impl WmConfig {
             error_cost: ErrorCost::default(),
         }
     }
+}
+
+/// A file path, or `false` for none (TOML has no null, and a suite or
+/// `--set cost_head=false` must be able to turn off a planner.toml's file).
+fn path_or_false<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<PathBuf>, D::Error> {
+    struct PathOrFalse;
+    impl serde::de::Visitor<'_> for PathOrFalse {
+        type Value = Option<PathBuf>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a cost head file's path, or false for the paper's cost")
+        }
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+            Ok(Some(PathBuf::from(v)))
+        }
+        fn visit_unit<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+            Ok(None)
+        }
+        fn visit_none<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+            Ok(None)
+        }
+        fn visit_bool<E: serde::de::Error>(self, v: bool) -> Result<Self::Value, E> {
+            if v {
+                Err(E::custom(
+                    "cost_head = true names no file: give the head's path, or false for the paper's cost",
+                ))
+            } else {
+                Ok(None)
+            }
+        }
+    }
+    d.deserialize_any(PathOrFalse)
 }
 
 fn default_change_scale() -> f64 {
