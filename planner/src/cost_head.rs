@@ -44,6 +44,9 @@ pub enum CostHeadError {
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostHead {
     w: Vec<f32>,
+    /// `w` transposed (`inp x out`): [`CostHead::project`] walks it column
+    /// by column, adding into every output at once.
+    wt: Vec<f32>,
     out: usize,
     inp: usize,
 }
@@ -52,7 +55,13 @@ impl CostHead {
     /// A head from its weights `w` (`out x inp`, row-major).
     pub fn new(w: Vec<f32>, out: usize, inp: usize) -> Self {
         assert_eq!(w.len(), out * inp, "W is out x in");
-        CostHead { w, out, inp }
+        let mut wt = vec![0f32; w.len()];
+        for r in 0..out {
+            for j in 0..inp {
+                wt[j * out + r] = w[r * inp + j];
+            }
+        }
+        CostHead { w, wt, out, inp }
     }
 
     /// The head whose cost is the paper's pooled cosine: the mean over `tokens` tokens of width `dim`.
@@ -116,12 +125,21 @@ impl CostHead {
 
     /// `W x` of one frame's tokens `[N * D]` (the `tiny-dino-head`
     /// encoder's features, `encoder::HeadEncoder`).
+    ///
+    /// Each output is the sum of its row's products in input order, as a
+    /// plain dot product adds them (the same bits), but all outputs are
+    /// accumulated together, one column of `W` at a time, so the adds are
+    /// independent and vectorise: this is on the planner's hot path (every
+    /// prediction of every candidate).
     pub fn project(&self, x: &[f32]) -> Vec<f32> {
         assert_eq!(x.len(), self.inp, "a frame of the head's width");
-        self.w
-            .chunks(self.inp)
-            .map(|r| r.iter().zip(x).map(|(a, b)| a * b).sum())
-            .collect()
+        let mut y = vec![0f32; self.out];
+        for (col, &xj) in self.wt.chunks_exact(self.out).zip(x) {
+            for (yr, &w) in y.iter_mut().zip(col) {
+                *yr += w * xj;
+            }
+        }
+        y
     }
 
     /// `W x / |W x|` of one frame's tokens `[N * D]`.
@@ -143,6 +161,21 @@ impl CostHead {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_projection_adds_each_row_in_input_order() {
+        let (out, inp) = (7, 37);
+        let w: Vec<f32> = (0..out * inp).map(|i| (i as f32 * 0.37).sin()).collect();
+        let x: Vec<f32> = (0..inp).map(|i| (i as f32 * 1.7).cos() * 3.0).collect();
+        let head = CostHead::new(w.clone(), out, inp);
+        let want: Vec<f32> = w
+            .chunks(inp)
+            .map(|r| r.iter().zip(&x).fold(0f32, |s, (a, b)| s + a * b))
+            .collect();
+        let got = head.project(&x);
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want), "the same sums, bit for bit");
+    }
 
     #[test]
     fn the_mean_pool_head_is_the_pooled_cosine() {

@@ -17,7 +17,8 @@ use wmnav_planner::wm::packed_linear::kernel_isa;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, PAPER_ACT_WEIGHT};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
-use wmnav_planner::{Action, CemConfig, UnicyclePrior};
+use wmnav_planner::cost_head::CostHead;
+use wmnav_planner::{Action, CemConfig, GoalCost, UnicyclePrior};
 
 use super::noise::normal;
 use crate::machine::MachineInfo;
@@ -34,6 +35,12 @@ pub struct PlanRow {
     pub shape: String,
     /// Inference path: `packed` (the planner's default) or `candle`.
     pub path: String,
+    /// Feature width of a frame's token.
+    pub feat_dim: usize,
+    /// What the cost reads: `pooled` (the paper's, final prediction) or
+    /// `head` (models/default's: a `2D x D` cost head on every prediction
+    /// of the horizon, `goal_cost = "mean"`).
+    pub cost: String,
     /// Episodes planned in lockstep per call (their candidates in one rollout).
     pub batch: usize,
     /// Median seconds per plan of one episode (a lockstep call's time / batch).
@@ -142,26 +149,29 @@ fn seeded_model(
 }
 
 /// Times `plans` plans (after one warm-up) per configuration: every grid
-/// on the packed rollout, the shipped 2x2 grid also on candle and in
-/// lockstep batches of 4 and 8 episodes.
+/// on the packed rollout with random-vit's width, the 2x2 grid also on
+/// candle and in lockstep batches of 4 and 8 episodes, and models/default's
+/// shape (one token of 128) with the paper's cost and with its cost head.
 pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
     let cem = CemConfig::default();
-    let d = 384;
     let packed = InferencePath::Packed;
+    let (vit, head) = (384, 128);
     let mut configs = vec![
-        (Preset::Cpu, (4, 4), packed, 1),
-        (Preset::Cpu, (2, 2), packed, 1),
-        (Preset::Cpu, (2, 2), InferencePath::Candle, 1),
-        (Preset::Cpu, (2, 2), packed, 4),
-        (Preset::Cpu, (2, 2), packed, 8),
-        (Preset::Cpu, (1, 2), packed, 1),
-        (Preset::Cpu, (1, 1), packed, 1),
+        (Preset::Cpu, (4, 4), packed, 1, vit, false),
+        (Preset::Cpu, (2, 2), packed, 1, vit, false),
+        (Preset::Cpu, (2, 2), InferencePath::Candle, 1, vit, false),
+        (Preset::Cpu, (2, 2), packed, 4, vit, false),
+        (Preset::Cpu, (2, 2), packed, 8, vit, false),
+        (Preset::Cpu, (1, 2), packed, 1, vit, false),
+        (Preset::Cpu, (1, 1), packed, 1, vit, false),
+        (Preset::Cpu, (1, 1), packed, 1, head, false),
+        (Preset::Cpu, (1, 1), packed, 1, head, true),
     ];
     if paper {
-        configs.push((Preset::Paper, (4, 4), packed, 1));
+        configs.push((Preset::Paper, (4, 4), packed, 1, vit, false));
     }
     let mut rows = Vec::new();
-    for (preset, grid, path, batch) in configs {
+    for (preset, grid, path, batch, d, with_head) in configs {
         let cfg = preset.predictor(PredictorKind::AdaLn, d, grid);
         let model = seeded_model(cfg, preset, path)?;
         let n = cfg.tokens();
@@ -177,8 +187,21 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
                 Ok((context, past, goal))
             })
             .collect::<anyhow::Result<_>>()?;
+        // models/default's head: the shape `examples/error_whitening` MIX
+        // writes (`2D x D`), seeded values (latency does not depend on them).
+        let cost_head = with_head.then(|| {
+            let w: Vec<f32> = (0..2 * d * d).map(|i| ((i as f32) * 0.618).sin()).collect();
+            std::sync::Arc::new(CostHead::new(w, 2 * d, d))
+        });
         let mut planners: Vec<LatentPlanner> = (0..batch)
-            .map(|_| LatentPlanner::new(cem))
+            .map(|_| {
+                LatentPlanner::new(cem).map(|p| match &cost_head {
+                    Some(h) => p
+                        .with_cost_head(Some(h.clone()))
+                        .with_goal_cost(GoalCost::Mean),
+                    None => p,
+                })
+            })
             .collect::<Result<_, _>>()?;
         let mut rngs: Vec<_> = (0..batch as u64).map(UnicyclePrior::rng).collect();
         let mut times = Vec::with_capacity(plans);
@@ -211,6 +234,8 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
                 InferencePath::Packed => "packed".into(),
                 InferencePath::Candle => "candle".into(),
             },
+            feat_dim: d,
+            cost: if with_head { "head" } else { "pooled" }.into(),
             batch,
             seconds_per_plan: med,
             min_s: times.iter().copied().fold(f64::INFINITY, f64::min),
@@ -244,11 +269,13 @@ impl fmt::Display for PlanBenchReport {
         )?;
         writeln!(
             f,
-            "{:<7} {:<5} {:<11} {:<7} {:>5} {:>10} {:>10} {:>10} {:>10} {:>8}",
+            "{:<7} {:<5} {:<11} {:<7} {:>4} {:<6} {:>5} {:>10} {:>10} {:>10} {:>10} {:>8}",
             "preset",
             "grid",
             "d/depth/h",
             "path",
+            "D",
+            "cost",
             "batch",
             "ms/plan",
             "min ms",
@@ -259,11 +286,13 @@ impl fmt::Display for PlanBenchReport {
         for r in &self.rows {
             writeln!(
                 f,
-                "{:<7} {:<5} {:<11} {:<7} {:>5} {:>10.1} {:>10.1} {:>10.1} {:>10.2} {:>8.1}",
+                "{:<7} {:<5} {:<11} {:<7} {:>4} {:<6} {:>5} {:>10.1} {:>10.1} {:>10.1} {:>10.2} {:>8.1}",
                 r.preset,
                 r.grid,
                 r.shape,
                 r.path,
+                r.feat_dim,
+                r.cost,
                 r.batch,
                 r.seconds_per_plan * 1e3,
                 r.min_s * 1e3,
