@@ -279,8 +279,19 @@ fn the_shipped_default_model_plans_on_a_rendered_frame() {
     );
     plans_on_a_rendered_frame(WmConfig {
         stop: false,
-        ..WmConfig::new(dir)
+        ..WmConfig::new(&dir)
     });
+    // And as every command that names it plans: under its planner.toml,
+    // whose cost head must ship beside the weights and read its frames.
+    let spec = wmnav::agent::AgentSpec::named("wm").with_model(&dir);
+    let shipped = wmnav::agent::resolved_wm_config(&spec).unwrap();
+    let head = shipped
+        .cost_head
+        .clone()
+        .expect("models/default's planner.toml names its cost head");
+    assert_eq!(head, dir.join("whitening.safetensors"));
+    assert!(head.exists(), "{} is not committed", head.display());
+    plans_on_a_rendered_frame(shipped);
 }
 
 #[test]
