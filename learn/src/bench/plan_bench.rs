@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use serde::Serialize;
+use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::latent_planner::{
     plan_lockstep, InferencePath, LatentPlanner, PlanJob, WorldModel,
 };
@@ -17,7 +18,6 @@ use wmnav_planner::wm::packed_linear::kernel_isa;
 use wmnav_planner::wm::recipe::{Preset, Recipe};
 use wmnav_planner::wm::trainer::{Trainer, TrainerState, PAPER_ACT_WEIGHT};
 use wmnav_planner::wm::{PredictorConfig, PredictorKind};
-use wmnav_planner::cost_head::CostHead;
 use wmnav_planner::{Action, CemConfig, GoalCost, UnicyclePrior};
 
 use super::noise::normal;
