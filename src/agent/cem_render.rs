@@ -42,7 +42,9 @@ pub struct CemRenderConfig {
     pub encoder_weights: Option<PathBuf>,
     /// A learned metric on the 2 x 2 cells of the encoder's tokens
     /// (`wmnav_planner::cost_head`) the cost reads instead of the pooled
-    /// cosine, as the `wm` agent's `cost_head` setting does for predictions.
+    /// cosine, as the `wm` agent's `cost_head` setting does for predictions
+    /// (`false`: none, as there).
+    #[serde(deserialize_with = "super::wm::path_or_false")]
     pub cost_head: Option<PathBuf>,
 }
 

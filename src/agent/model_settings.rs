@@ -72,7 +72,7 @@ pub fn model_planner_settings(model: &Path) -> Result<Option<toml::Table>, Plann
             ));
         }
     }
-    let settings = match file.remove("settings") {
+    let mut settings = match file.remove("settings") {
         Some(toml::Value::Table(t)) => t,
         None => toml::Table::new(),
         Some(_) => {
@@ -94,7 +94,6 @@ pub fn model_planner_settings(model: &Path) -> Result<Option<toml::Table>, Plann
             "remove it: the file belongs to the model whose folder holds it",
         ));
     }
-    let mut settings = settings;
     if let Some(dir) = path.parent() {
         for key in MODEL_RELATIVE_PATHS {
             if let Some(toml::Value::String(file)) = settings.get_mut(*key) {

@@ -118,7 +118,9 @@ impl WmConfig {
 
 /// A file path, or `false` for none (TOML has no null, and a suite or
 /// `--set cost_head=false` must be able to turn off a planner.toml's file).
-fn path_or_false<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<PathBuf>, D::Error> {
+pub(crate) fn path_or_false<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<PathBuf>, D::Error> {
     struct PathOrFalse;
     impl serde::de::Visitor<'_> for PathOrFalse {
         type Value = Option<PathBuf>;

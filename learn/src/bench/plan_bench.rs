@@ -155,7 +155,7 @@ fn seeded_model(
 pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
     let cem = CemConfig::default();
     let packed = InferencePath::Packed;
-    let (vit, head) = (384, 128);
+    let (vit, shipped) = (384, 128);
     let mut configs = vec![
         (Preset::Cpu, (4, 4), packed, 1, vit, false),
         (Preset::Cpu, (2, 2), packed, 1, vit, false),
@@ -164,8 +164,8 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
         (Preset::Cpu, (2, 2), packed, 8, vit, false),
         (Preset::Cpu, (1, 2), packed, 1, vit, false),
         (Preset::Cpu, (1, 1), packed, 1, vit, false),
-        (Preset::Cpu, (1, 1), packed, 1, head, false),
-        (Preset::Cpu, (1, 1), packed, 1, head, true),
+        (Preset::Cpu, (1, 1), packed, 1, shipped, false),
+        (Preset::Cpu, (1, 1), packed, 1, shipped, true),
     ];
     if paper {
         configs.push((Preset::Paper, (4, 4), packed, 1, vit, false));
