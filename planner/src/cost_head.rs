@@ -40,12 +40,11 @@ pub enum CostHeadError {
     },
 }
 
-/// `W [out, in]`, row-major.
+/// `W [out, in]`, held transposed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostHead {
-    w: Vec<f32>,
-    /// `w` transposed (`inp x out`): [`CostHead::project`] walks it column
-    /// by column, adding into every output at once.
+    /// `W` transposed (`inp x out`, row-major): [`CostHead::project`] walks
+    /// it column by column, adding into every output at once.
     wt: Vec<f32>,
     out: usize,
     inp: usize,
@@ -61,7 +60,7 @@ impl CostHead {
                 wt[j * out + r] = w[r * inp + j];
             }
         }
-        CostHead { w, wt, out, inp }
+        CostHead { wt, out, inp }
     }
 
     /// The head whose cost is the paper's pooled cosine: the mean over `tokens` tokens of width `dim`.
@@ -109,8 +108,19 @@ impl CostHead {
 
     /// Writes `w` to a safetensors file (what [`CostHead::load`] reads).
     pub fn save(&self, file: &Path) -> candle_core::Result<()> {
-        candle_core::Tensor::from_vec(self.w.clone(), (self.out, self.inp), &Device::Cpu)?
+        candle_core::Tensor::from_vec(self.weights(), (self.out, self.inp), &Device::Cpu)?
             .save_safetensors("w", file)
+    }
+
+    /// `W` (`out x inp`, row-major), as it was given and is saved.
+    pub fn weights(&self) -> Vec<f32> {
+        let mut w = vec![0f32; self.wt.len()];
+        for j in 0..self.inp {
+            for r in 0..self.out {
+                w[r * self.inp + j] = self.wt[j * self.out + r];
+            }
+        }
+        w
     }
 
     /// Values per frame it reads.
@@ -175,6 +185,7 @@ mod tests {
         let got = head.project(&x);
         let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&got), bits(&want), "the same sums, bit for bit");
+        assert_eq!(head.weights(), w, "W as it was given (what save writes)");
     }
 
     #[test]
@@ -200,7 +211,7 @@ mod tests {
         let got = h.cost(&x, &h.embed(&g));
         assert!((got - f64::from(want)).abs() < 1e-6, "{got} vs {want}");
         // Another head gives another cost.
-        let mut w = h.w.clone();
+        let mut w = h.weights();
         w[1] = 2.0;
         let other = CostHead::new(w, d, n * d);
         assert!((other.cost(&x, &other.embed(&g)) - got).abs() > 1e-3);

@@ -110,7 +110,7 @@ pub fn model_planner_settings(model: &Path) -> Result<Option<toml::Table>, Plann
 /// folder (a file shipped beside the weights, such as `cost_head =
 /// "whitening.safetensors"`); the same settings from a suite or `--set`
 /// stay relative to the working directory.
-pub const MODEL_RELATIVE_PATHS: &[&str] = &["cost_head"];
+const MODEL_RELATIVE_PATHS: &[&str] = &["cost_head"];
 
 /// `overlay` over `base`, key by key; tables present in both are merged
 /// the same way, anything else in `overlay` wins.

@@ -156,19 +156,20 @@ pub fn run(plans: usize, paper: bool) -> anyhow::Result<PlanBenchReport> {
     let cem = CemConfig::default();
     let packed = InferencePath::Packed;
     let (vit, shipped) = (384, 128);
+    let (pooled, head) = (false, true);
     let mut configs = vec![
-        (Preset::Cpu, (4, 4), packed, 1, vit, false),
-        (Preset::Cpu, (2, 2), packed, 1, vit, false),
-        (Preset::Cpu, (2, 2), InferencePath::Candle, 1, vit, false),
-        (Preset::Cpu, (2, 2), packed, 4, vit, false),
-        (Preset::Cpu, (2, 2), packed, 8, vit, false),
-        (Preset::Cpu, (1, 2), packed, 1, vit, false),
-        (Preset::Cpu, (1, 1), packed, 1, vit, false),
-        (Preset::Cpu, (1, 1), packed, 1, shipped, false),
-        (Preset::Cpu, (1, 1), packed, 1, shipped, true),
+        (Preset::Cpu, (4, 4), packed, 1, vit, pooled),
+        (Preset::Cpu, (2, 2), packed, 1, vit, pooled),
+        (Preset::Cpu, (2, 2), InferencePath::Candle, 1, vit, pooled),
+        (Preset::Cpu, (2, 2), packed, 4, vit, pooled),
+        (Preset::Cpu, (2, 2), packed, 8, vit, pooled),
+        (Preset::Cpu, (1, 2), packed, 1, vit, pooled),
+        (Preset::Cpu, (1, 1), packed, 1, vit, pooled),
+        (Preset::Cpu, (1, 1), packed, 1, shipped, pooled),
+        (Preset::Cpu, (1, 1), packed, 1, shipped, head),
     ];
     if paper {
-        configs.push((Preset::Paper, (4, 4), packed, 1, vit, false));
+        configs.push((Preset::Paper, (4, 4), packed, 1, vit, pooled));
     }
     let mut rows = Vec::new();
     for (preset, grid, path, batch, d, with_head) in configs {
