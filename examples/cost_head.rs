@@ -20,7 +20,15 @@
 //! bootstrap 95 % intervals, and writes the head to OUT (safetensors, `w`
 //! `[128, 512]`).
 //!
-//! `cargo run --release --example cost_head -- OUT [STEPS] [LR]`
+//! `cargo run --release --example cost_head -- OUT [STEPS] [LR] [DATA[:SPLIT,...]...]`
+//!
+//! The training data are the tiny-dino caches named after LR (a dataset
+//! folder, optionally `:` and its splits, e.g. `data/library:train`); with
+//! none, the shipped head's: `data/default:train data/extra`. A second
+//! held-out dataset, `data/fresh`'s test split, is scored too where its
+//! tiny-dino cache exists. `COST_HEAD_INIT=FILE` starts from a saved head
+//! (with STEPS 0 it only scores that head); `COST_HEAD_RMS=R` rescales the
+//! written head so its features have RMS R on the training frames.
 
 use std::collections::HashMap;
 
@@ -34,7 +42,7 @@ use wmnav_learn::offline::RANKING_METRES_PER_RADIAN;
 use wmnav_planner::metrics::{bootstrap_mean_ci, spearman};
 use wmnav_planner::nn::{AdamW, AdamWConfig};
 
-/// Frames of one scene: features `[4 * 128]` and poses.
+/// Frames of one scene: features `[cells * 128]` and poses.
 struct SceneFrames {
     feats: Vec<Vec<f32>>,
     poses: Vec<[f64; 3]>,
@@ -53,13 +61,22 @@ fn pose_distance(a: &[f64; 3], b: &[f64; 3]) -> (f64, f64) {
     )
 }
 
+/// The cells the head reads: 2 x 2 (the shipped head), or `COST_HEAD_GRID=N` for N x N.
+fn head_grid() -> (usize, usize) {
+    let n = std::env::var("COST_HEAD_GRID")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
+    (n, n)
+}
+
 fn load(datasets: &[(&str, &[Split])]) -> anyhow::Result<Vec<SceneFrames>> {
     let mut scenes: HashMap<(usize, String), SceneFrames> = HashMap::new();
     for (di, (path, splits)) in datasets.iter().enumerate() {
         let ds = Dataset::open(std::path::Path::new(path))?;
         for &split in splits.iter() {
             let manifest = ds.manifest(split)?;
-            let pooled = load_pooled_split(&ds, "tiny-dino", split, (2, 2))?;
+            let pooled = load_pooled_split(&ds, "tiny-dino", split, head_grid())?;
             let per = pooled.n * pooled.d;
             for (meta, t) in manifest.trajectories.iter().zip(&pooled.trajectories) {
                 let s = scenes
@@ -154,37 +171,69 @@ fn main() -> anyhow::Result<()> {
     let steps: usize = args.get(2).map_or(Ok(2000), |s| s.parse())?;
     let lr: f64 = args.get(3).map_or(Ok(1e-3), |s| s.parse())?;
     let dev = Device::Cpu;
-    // data/extra2 (docs/training.md "More data") is used where it was recorded.
-    let sources: Vec<(&str, &[Split])> = [
-        ("data/default", &[Split::Train][..]),
-        ("data/extra", &Split::ALL[..]),
-        ("data/extra2", &Split::ALL[..]),
-    ]
-    .into_iter()
-    .filter(|(p, _)| std::path::Path::new(p).join("features/tiny-dino").is_dir())
-    .collect();
+    let specs: Vec<String> = if args.len() > 4 {
+        args[4..].to_vec()
+    } else {
+        vec!["data/default:train".into(), "data/extra".into()]
+    };
+    let mut parsed: Vec<(String, Vec<Split>)> = Vec::new();
+    for spec in &specs {
+        let (path, splits) = match spec.split_once(':') {
+            Some((p, s)) => (
+                p.to_string(),
+                s.split(',')
+                    .map(|x| x.parse::<Split>().map_err(anyhow::Error::msg))
+                    .collect::<anyhow::Result<Vec<_>>>()?,
+            ),
+            None => (spec.clone(), Split::ALL.to_vec()),
+        };
+        anyhow::ensure!(
+            std::path::Path::new(&path).join("features/tiny-dino").is_dir(),
+            "{path}: no tiny-dino cache; run `wmnav encode --encoder tiny-dino --data {path}` first"
+        );
+        parsed.push((path, splits));
+    }
+    let sources: Vec<(&str, &[Split])> = parsed
+        .iter()
+        .map(|(p, s)| (p.as_str(), s.as_slice()))
+        .collect();
     println!(
         "training data: {}",
-        sources.iter().map(|s| s.0).collect::<Vec<_>>().join(", ")
+        specs.join(", ")
     );
     let train = load(&sources)?;
     let test = load(&[("data/default", &[Split::Test])])?;
     let val = load(&[("data/default", &[Split::Val])])?;
+    let fresh = if std::path::Path::new("data/fresh/features/tiny-dino").is_dir() {
+        Some(load(&[("data/fresh", &[Split::Test])])?)
+    } else {
+        None
+    };
     let frames: usize = train.iter().map(|s| s.poses.len()).sum();
     println!(
         "training scenes {}, frames {frames}; test scenes {}",
         train.len(),
         test.len()
     );
-    // Start at the pooled mean: W0 = [I I I I] / 4.
-    let (cells, d) = (4, 128);
+    // Start at the pooled mean: W0 = [I ... I] / cells.
+    let (cells, d) = (head_grid().0 * head_grid().1, 128);
     let mut w0 = vec![0f32; d * cells * d];
     for r in 0..d {
         for c in 0..cells {
-            w0[r * cells * d + c * d + r] = 0.25;
+            w0[r * cells * d + c * d + r] = 1.0 / cells as f32;
         }
     }
-    let w = Var::from_vec(w0, (d, cells * d), &dev)?;
+    // `COST_HEAD_INIT=FILE` starts from a saved head instead (with STEPS 0:
+    // scores that head on the held-out splits).
+    let w = match std::env::var_os("COST_HEAD_INIT") {
+        Some(f) => {
+            let t = candle_core::safetensors::load(&f, &dev)?
+                .remove("w")
+                .ok_or_else(|| anyhow::anyhow!("{}: no tensor `w`", f.to_string_lossy()))?;
+            Var::from_tensor(&t)?
+        }
+        None => Var::from_vec(w0, (d, cells * d), &dev)?,
+    };
     let show = |name: &str, v: &[f64]| {
         let m = v.iter().sum::<f64>() / v.len() as f64;
         let (lo, hi) = bootstrap_mean_ci(v, 1000, 0);
@@ -198,9 +247,12 @@ fn main() -> anyhow::Result<()> {
     let random = Tensor::from_vec(random, (d, cells * d), &dev)?;
     println!("control, a random head:");
     show("test", &evaluate(&random, &test, &dev)?);
-    println!("before training (the paper's pooled cosine):");
+    println!("before training (the paper's pooled cosine, or COST_HEAD_INIT):");
     show("test", &evaluate(w.as_tensor(), &test, &dev)?);
     show("val", &evaluate(w.as_tensor(), &val, &dev)?);
+    if let Some(f) = &fresh {
+        show("data/fresh test", &evaluate(w.as_tensor(), f, &dev)?);
+    }
     let mut opt = AdamW::new(
         vec![("w".into(), w.clone())],
         AdamWConfig {
@@ -258,7 +310,30 @@ fn main() -> anyhow::Result<()> {
     println!("after {steps} steps (lr {lr}):");
     show("test", &evaluate(w.as_tensor(), &test, &dev)?);
     show("val", &evaluate(w.as_tensor(), &val, &dev)?);
-    w.as_tensor().save_safetensors("w", out)?;
+    if let Some(f) = &fresh {
+        show("data/fresh test", &evaluate(w.as_tensor(), f, &dev)?);
+    }
+    // The cost is blind to W's scale; the predictor's squared-error loss
+    // is not. `COST_HEAD_RMS=R` rescales W so that its features on the
+    // training frames have RMS R (the shipped head's are at 1.26 on
+    // data/default), so that predictors trained on two heads see targets
+    // of one size.
+    let mut w = w.as_tensor().clone();
+    if let Some(r) = std::env::var("COST_HEAD_RMS").ok().and_then(|v| v.parse::<f64>().ok()) {
+        let (mut sum, mut n) = (0f64, 0usize);
+        for s in &train {
+            for f in s.feats.iter().step_by(10) {
+                let x = Tensor::from_slice(f, (1, f.len()), &dev)?;
+                let y: Vec<f32> = x.matmul(&w.t()?)?.flatten_all()?.to_vec1()?;
+                sum += y.iter().map(|&v| f64::from(v) * f64::from(v)).sum::<f64>();
+                n += y.len();
+            }
+        }
+        let now = (sum / n as f64).sqrt();
+        println!("features' RMS on the training frames {now:.4}; rescaled to {r}");
+        w = w.affine(r / now, 0.0)?;
+    }
+    w.save_safetensors("w", out)?;
     println!("wrote {out}");
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! Writes a feature cache in the space of a learned cost head: every frame
-//! of a dataset's tiny-dino cache pooled to the 2 x 2 cells the predictor
-//! reads, concatenated (512) and projected by the head `W` `[128, 512]`
-//! that `examples/cost_head.rs` trains, stored as one token of 128 under
+//! of a dataset's tiny-dino cache pooled to the cells the head reads (2 x 2
+//! for `W` `[128, 512]`, 4 x 4 for `[128, 2048]`), concatenated and
+//! projected by the head `W` that `examples/cost_head.rs` trains, stored as one token of 128 under
 //! the encoder name `tiny-dino-head` (grid 1 x 1). A predictor trained on
 //! this cache predicts only what the head's goal cost reads
 //! (docs/table1.md "A predictor in the cost head's space").
@@ -10,7 +10,7 @@
 
 use wmnav_learn::features::{cache_dir, read_features, write_features, FeatureMeta};
 use wmnav_planner::cost_head::CostHead;
-use wmnav_planner::encoder::{head_fingerprint, HeadEncoder, HEAD_CELLS};
+use wmnav_planner::encoder::{head_cells, head_fingerprint, HeadEncoder};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -32,12 +32,13 @@ fn main() -> anyhow::Result<()> {
         for shard in &shards {
             let (meta, values) = read_features(shard)?;
             let per = meta.grid.0 * meta.grid.1 * meta.dim;
-            let head = CostHead::load(file, HEAD_CELLS.0 * HEAD_CELLS.1, meta.dim)?;
+            let head = CostHead::load_any(file)?;
+            let cells = head_cells(head.input_width(), meta.dim).map_err(anyhow::Error::msg)?;
             let mut out = Vec::with_capacity(meta.frames * head.output_width());
             for f in 0..meta.frames {
                 let frame = &values[f * per..(f + 1) * per];
                 out.extend(HeadEncoder::project_frame(
-                    &head, frame, meta.grid, meta.dim,
+                    &head, frame, meta.grid, meta.dim, cells,
                 ));
             }
             let m = FeatureMeta {

@@ -78,6 +78,21 @@ impl CostHead {
     /// Loads `w` from a safetensors file and checks that it reads frames
     /// of `tokens x dim`.
     pub fn load(file: &Path, tokens: usize, dim: usize) -> Result<Self, CostHeadError> {
+        let head = Self::load_any(file)?;
+        if head.inp != tokens * dim {
+            return Err(CostHeadError::Shape {
+                file: file.to_path_buf(),
+                inp: head.inp,
+                want: tokens * dim,
+                tokens,
+                dim,
+            });
+        }
+        Ok(head)
+    }
+
+    /// Loads `w` from a safetensors file, whatever it reads.
+    pub fn load_any(file: &Path) -> Result<Self, CostHeadError> {
         let read = |message: String| CostHeadError::Read {
             file: file.to_path_buf(),
             message,
@@ -90,15 +105,6 @@ impl CostHead {
         let (out, inp) = w
             .dims2()
             .map_err(|_| read(format!("`w` is {:?}, not out x in", w.dims())))?;
-        if inp != tokens * dim {
-            return Err(CostHeadError::Shape {
-                file: file.to_path_buf(),
-                inp,
-                want: tokens * dim,
-                tokens,
-                dim,
-            });
-        }
         let w = w
             .to_dtype(candle_core::DType::F32)
             .and_then(|w| w.flatten_all()?.to_vec1())

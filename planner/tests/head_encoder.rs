@@ -54,7 +54,7 @@ fn the_head_encoder_is_the_projection_of_tiny_dinos_tokens() {
     let tokens: Vec<f32> = b.tokens.flatten_all().unwrap().to_vec1().unwrap();
     let got: Vec<f32> = f.tokens.flatten_all().unwrap().to_vec1().unwrap();
     for (i, frame) in tokens.chunks(n * d).enumerate() {
-        let want = HeadEncoder::project_frame(&head, frame, b.grid, d);
+        let want = HeadEncoder::project_frame(&head, frame, b.grid, d, HEAD_CELLS);
         assert_eq!(
             &got[i * want.len()..(i + 1) * want.len()],
             &want[..],
@@ -129,5 +129,52 @@ fn a_missing_head_names_the_file_and_the_fix() {
         msg.contains("narrow.safetensors") && msg.contains("64 values"),
         "{msg}"
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_wider_head_reads_a_finer_grid_of_cells() {
+    // W [128, 2048] reads 4 x 4 cells of tiny-dino's 8 x 8 tokens: a head
+    // that keeps only the first cell gives the mean of the top-left 2 x 2
+    // tokens, not of the top-left quarter a 2 x 2 head would read.
+    let dev = Device::Cpu;
+    let dir = std::env::temp_dir().join(format!("wmnav-head-4x4-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("first-cell.safetensors");
+    let (d, cells) = (128, 16);
+    let mut w = vec![0f32; d * cells * d];
+    for r in 0..d {
+        w[r * cells * d + r] = 1.0;
+    }
+    CostHead::new(w, d, cells * d).save(&file).unwrap();
+    let enc = load_encoder("tiny-dino-head", Some(&file), &dev).unwrap();
+    let data = images(1, (64, 48));
+    let batch = ImageBatch {
+        width: 64,
+        height: 48,
+        data: &data,
+    };
+    let got = features(&*enc, &batch);
+    let base = load_encoder("tiny-dino", None, &dev).unwrap();
+    let t = features(&*base, &batch);
+    assert_eq!(t.len(), 64 * d, "tiny-dino gives 8 x 8 tokens");
+    let mean_of = |tokens: &[usize]| -> Vec<f32> {
+        (0..d)
+            .map(|k| tokens.iter().map(|&i| t[i * d + k]).sum::<f32>() / tokens.len() as f32)
+            .collect()
+    };
+    let fine = mean_of(&[0, 1, 8, 9]);
+    let coarse = mean_of(&[0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27]);
+    let err = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(err(&got, &fine) < 1e-2, "max error {} against the first 4 x 4 cell", err(&got, &fine));
+    assert!(err(&got, &coarse) > 1e-2, "it read the 2 x 2 cell instead");
+    // A width that is no square grid of 128-wide cells is refused by name.
+    let odd = dir.join("odd.safetensors");
+    CostHead::new(vec![0.0; 128 * 384], 128, 384).save(&odd).unwrap();
+    let msg = match load_encoder("tiny-dino-head", Some(&odd), &dev) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("loaded a head of 3 cells"),
+    };
+    assert!(msg.contains("odd.safetensors") && msg.contains("384 values"), "{msg}");
     std::fs::remove_dir_all(&dir).ok();
 }

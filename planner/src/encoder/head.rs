@@ -1,4 +1,5 @@
-//! `tiny-dino-head`: tiny-dino's tokens pooled to 2 x 2 cells, concatenated
+//! `tiny-dino-head`: tiny-dino's tokens pooled to 2 x 2 cells (or the
+//! square grid the head's width implies: 4 x 4 for `W` `[128, 2048]`), concatenated
 //! and projected by a learned cost head `W` (`crate::cost_head`, trained by
 //! `examples/cost_head.rs` so that `1 - cos(W x, W goal)` follows the
 //! distance between the poses two frames were taken at). One token of
@@ -15,7 +16,7 @@ use candle_core::{DType, Tensor};
 use super::{pool_grid, Encoder, EncoderError, Features, ImageBatch};
 use crate::cost_head::CostHead;
 
-/// The cells the head reads.
+/// The cells the shipped head (models/tiny-dino-head) reads.
 pub const HEAD_CELLS: (usize, usize) = (2, 2);
 
 /// Where the head is looked for when no file is given:
@@ -41,6 +42,7 @@ pub fn tiny_dino_head_path() -> PathBuf {
 pub struct HeadEncoder {
     base: Box<dyn Encoder>,
     head: CostHead,
+    cells: (usize, usize),
     fingerprint: String,
 }
 
@@ -48,41 +50,60 @@ impl HeadEncoder {
     /// The encoder name, as stored with caches and models.
     pub const NAME: &'static str = "tiny-dino-head";
 
-    /// `base` (tiny-dino) under the head in `file`.
+    /// `base` (tiny-dino) under the head in `file`; the cells it reads
+    /// follow from its width (`n x n` cells of the base's width).
     pub fn new(base: Box<dyn Encoder>, file: &Path) -> Result<Self, EncoderError> {
-        let cells = HEAD_CELLS.0 * HEAD_CELLS.1;
-        let head = CostHead::load(file, cells, base.dim()).map_err(|e| EncoderError::Head {
+        let fail = |message: String| EncoderError::Head {
             file: file.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let bytes = std::fs::read(file).map_err(|e| EncoderError::Head {
-            file: file.to_path_buf(),
-            message: e.to_string(),
-        })?;
+            message,
+        };
+        let head = CostHead::load_any(file).map_err(|e| fail(e.to_string()))?;
+        let cells = head_cells(head.input_width(), base.dim()).map_err(fail)?;
+        let bytes = std::fs::read(file).map_err(|e| fail(e.to_string()))?;
         let fingerprint = head_fingerprint(&base.fingerprint(), &bytes);
         Ok(HeadEncoder {
             base,
             head,
+            cells,
             fingerprint,
         })
     }
 
+    /// The cells this head reads.
+    pub fn cells(&self) -> (usize, usize) {
+        self.cells
+    }
+
     /// One frame's feature: `W` of its `[N * D]` tokens rounded to the
     /// cache's precision (f16, as a cached tiny-dino frame is) and pooled
-    /// to [`HEAD_CELLS`]. The same function makes a cache from a tiny-dino
-    /// cache (`examples/head_cache.rs`) and encodes a fresh view.
+    /// to `cells` (the head's, [`head_cells`]). The same function makes a
+    /// cache from a tiny-dino cache (`examples/head_cache.rs`) and encodes a
+    /// fresh view.
     pub fn project_frame(
         head: &CostHead,
         tokens: &[f32],
         grid: (usize, usize),
         d: usize,
+        cells: (usize, usize),
     ) -> Vec<f32> {
         let rounded: Vec<f32> = tokens
             .iter()
             .map(|&v| half::f16::from_f32(v).to_f32())
             .collect();
-        head.project(&pool_grid(&rounded, grid, d, HEAD_CELLS))
+        head.project(&pool_grid(&rounded, grid, d, cells))
     }
+}
+
+/// The square grid of cells a head of input width `inp` reads over
+/// features of width `dim`: 2 x 2 for 512 over 128, 4 x 4 for 2048.
+pub fn head_cells(inp: usize, dim: usize) -> Result<(usize, usize), String> {
+    let n = (1..=64).find(|n| n * n * dim == inp).ok_or_else(|| {
+        format!(
+            "the head reads {inp} values per frame, not a square grid of cells {dim} wide \
+             (512 for 2 x 2, 2048 for 4 x 4); train it with examples/cost_head.rs"
+        )
+    })?;
+    Ok((n, n))
 }
 
 /// The fingerprint of a head over a base encoder: the base's, `+head-`,
@@ -108,7 +129,7 @@ impl Encoder for HeadEncoder {
         let out = self.head.output_width();
         let mut y = Vec::with_capacity(b * out);
         for frame in v.chunks(n * d) {
-            y.extend(Self::project_frame(&self.head, frame, f.grid, d));
+            y.extend(Self::project_frame(&self.head, frame, f.grid, d, self.cells));
         }
         Ok(Features {
             tokens: Tensor::from_vec(y, (b, 1, out), f.tokens.device())?,

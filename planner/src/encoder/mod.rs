@@ -19,7 +19,7 @@ use candle_core::{Device, Tensor};
 
 pub use bicubic::bicubic_resize;
 pub use grid_pool::pool_grid;
-pub use head::{head_fingerprint, tiny_dino_head_path, HeadEncoder, HEAD_CELLS};
+pub use head::{head_cells, head_fingerprint, tiny_dino_head_path, HeadEncoder, HEAD_CELLS};
 pub use pixels::PixelsEncoder;
 pub use pose::{PoseEncoder, POSE_DIM, POSE_GRID, POSE_POINTS};
 pub use vit::{patchify, random_vit_weights, resize_positions, VitConfig, VitEncoder};
