@@ -197,10 +197,7 @@ fn main() -> anyhow::Result<()> {
         .iter()
         .map(|(p, s)| (p.as_str(), s.as_slice()))
         .collect();
-    println!(
-        "training data: {}",
-        specs.join(", ")
-    );
+    println!("training data: {}", specs.join(", "));
     let train = load(&sources)?;
     let test = load(&[("data/default", &[Split::Test])])?;
     let val = load(&[("data/default", &[Split::Val])])?;
@@ -319,7 +316,10 @@ fn main() -> anyhow::Result<()> {
     // data/default), so that predictors trained on two heads see targets
     // of one size.
     let mut w = w.as_tensor().clone();
-    if let Some(r) = std::env::var("COST_HEAD_RMS").ok().and_then(|v| v.parse::<f64>().ok()) {
+    if let Some(r) = std::env::var("COST_HEAD_RMS")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+    {
         let (mut sum, mut n) = (0f64, 0usize);
         for s in &train {
             for f in s.feats.iter().step_by(10) {

@@ -6,23 +6,37 @@
 //! this cache predicts only what the head's goal cost reads
 //! (docs/table1.md "A predictor in the cost head's space").
 //!
-//! `cargo run --release --example head_cache -- HEAD.safetensors DATA...`
+//! `cargo run --release --example head_cache -- [--encoder NAME] HEAD.safetensors DATA...`
+//!
+//! `--encoder` names the cache (default `tiny-dino-head`; the 4 x 4 head
+//! of models/tiny-dino-head-4x4 is cached as `tiny-dino-head-4x4`).
 
 use wmnav_learn::features::{cache_dir, read_features, write_features, FeatureMeta};
 use wmnav_planner::cost_head::CostHead;
-use wmnav_planner::encoder::{head_cells, head_fingerprint, HeadEncoder};
+use wmnav_planner::encoder::{head_cells, head_fingerprint, HeadEncoder, HEAD_ENCODERS};
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    let mut name = HeadEncoder::NAME.to_string();
+    if args.get(1).is_some_and(|a| a == "--encoder") {
+        anyhow::ensure!(args.len() > 2, "--encoder needs a name");
+        name = args.remove(2);
+        args.remove(1);
+        anyhow::ensure!(
+            HEAD_ENCODERS.iter().any(|h| h.0 == name),
+            "--encoder {name}: not a head encoder; use one of {}",
+            HEAD_ENCODERS.map(|h| h.0).join(", ")
+        );
+    }
     anyhow::ensure!(
         args.len() >= 3,
-        "usage: head_cache HEAD.safetensors DATA [DATA...]"
+        "usage: head_cache [--encoder NAME] HEAD.safetensors DATA [DATA...]"
     );
     let file = std::path::Path::new(&args[1]);
     let bytes = std::fs::read(file)?;
     for data in &args[2..] {
         let src = cache_dir(std::path::Path::new(data), "tiny-dino");
-        let dst = cache_dir(std::path::Path::new(data), HeadEncoder::NAME);
+        let dst = cache_dir(std::path::Path::new(data), &name);
         std::fs::create_dir_all(&dst)?;
         let mut shards: Vec<_> = std::fs::read_dir(&src)?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -42,7 +56,7 @@ fn main() -> anyhow::Result<()> {
                 ));
             }
             let m = FeatureMeta {
-                encoder: HeadEncoder::NAME.into(),
+                encoder: name.clone(),
                 grid: (1, 1),
                 dim: head.output_width(),
                 fingerprint: head_fingerprint(&meta.fingerprint, &bytes),

@@ -108,7 +108,7 @@ fn a_missing_head_names_the_file_and_the_fix() {
         Err(e) => e,
         Ok(_) => panic!("loaded a missing head"),
     };
-    assert!(matches!(err, EncoderError::MissingHead(_)), "{err}");
+    assert!(matches!(err, EncoderError::MissingHead { .. }), "{err}");
     let msg = err.to_string();
     assert!(
         msg.contains("/nonexistent/head.safetensors") && msg.contains("cost_head"),
@@ -165,16 +165,53 @@ fn a_wider_head_reads_a_finer_grid_of_cells() {
     };
     let fine = mean_of(&[0, 1, 8, 9]);
     let coarse = mean_of(&[0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27]);
-    let err = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
-    assert!(err(&got, &fine) < 1e-2, "max error {} against the first 4 x 4 cell", err(&got, &fine));
+    let err = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    };
+    assert!(
+        err(&got, &fine) < 1e-2,
+        "max error {} against the first 4 x 4 cell",
+        err(&got, &fine)
+    );
     assert!(err(&got, &coarse) > 1e-2, "it read the 2 x 2 cell instead");
     // A width that is no square grid of 128-wide cells is refused by name.
     let odd = dir.join("odd.safetensors");
-    CostHead::new(vec![0.0; 128 * 384], 128, 384).save(&odd).unwrap();
+    CostHead::new(vec![0.0; 128 * 384], 128, 384)
+        .save(&odd)
+        .unwrap();
     let msg = match load_encoder("tiny-dino-head", Some(&odd), &dev) {
         Err(e) => e.to_string(),
         Ok(_) => panic!("loaded a head of 3 cells"),
     };
-    assert!(msg.contains("odd.safetensors") && msg.contains("384 values"), "{msg}");
+    assert!(
+        msg.contains("odd.safetensors") && msg.contains("384 values"),
+        "{msg}"
+    );
+    // The 4 x 4 encoder takes this head, and refuses a 2 x 2 one by name.
+    let fine_enc = load_encoder("tiny-dino-head-4x4", Some(&file), &dev).unwrap();
+    assert_eq!(fine_enc.name(), "tiny-dino-head-4x4");
+    assert_eq!(features(&*fine_enc, &batch), got);
+    let coarse_head = dir.join("coarse.safetensors");
+    CostHead::mean_pool(4, 128).save(&coarse_head).unwrap();
+    let msg = match load_encoder("tiny-dino-head-4x4", Some(&coarse_head), &dev) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("the 4 x 4 encoder took a 2 x 2 head"),
+    };
+    assert!(
+        msg.contains("reads 4 x 4 cells") && msg.contains("2 x 2"),
+        "{msg}"
+    );
+    let missing = std::path::Path::new("/nonexistent/h4.safetensors");
+    let msg = match load_encoder("tiny-dino-head-4x4", Some(missing), &dev) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("loaded a missing head"),
+    };
+    assert!(
+        msg.contains("WMNAV_TINY_DINO_HEAD_4X4") && msg.contains("models/tiny-dino-head-4x4"),
+        "{msg}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -14,7 +14,8 @@ use super::InputError;
 #[derive(Args, Debug)]
 pub struct EncodeArgs {
     /// Encoder: pixels, random-vit, tiny-dino, tiny-dino-head (tiny-dino under
-    /// the learned cost head of models/tiny-dino-head), reach-vit or
+    /// the learned cost head of models/tiny-dino-head), tiny-dino-head-4x4
+    /// (under models/tiny-dino-head-4x4's, on 4 x 4 cells), reach-vit or
     /// dinov2-vits14; or the privileged `pose` (features of the recorded true
     /// poses, for diagnosis).
     #[arg(long)]
@@ -23,7 +24,7 @@ pub struct EncodeArgs {
     #[arg(long)]
     data: PathBuf,
     /// Weights of tiny-dino, reach-vit or dinov2-vits14 (safetensors, Meta's
-    /// layout); for tiny-dino-head, the head file.
+    /// layout); for tiny-dino-head and tiny-dino-head-4x4, the head file.
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Frames per forward pass.

@@ -19,14 +19,33 @@ use crate::cost_head::CostHead;
 /// The cells the shipped head (models/tiny-dino-head) reads.
 pub const HEAD_CELLS: (usize, usize) = (2, 2);
 
-/// Where the head is looked for when no file is given:
-/// `$WMNAV_TINY_DINO_HEAD`, then `models/tiny-dino-head/head.safetensors`
-/// under the working directory, then under the repository this was built from.
+/// The shipped heads over tiny-dino: encoder name, the environment
+/// variable that overrides its file, and the cells it reads. Each one's
+/// file is `models/<name>/head.safetensors`.
+pub const HEAD_ENCODERS: [(&str, &str, (usize, usize)); 2] = [
+    ("tiny-dino-head", "WMNAV_TINY_DINO_HEAD", (2, 2)),
+    ("tiny-dino-head-4x4", "WMNAV_TINY_DINO_HEAD_4X4", (4, 4)),
+];
+
+/// Where the `tiny-dino-head` head is looked for when no file is given
+/// ([`head_path`]).
 pub fn tiny_dino_head_path() -> PathBuf {
-    if let Some(p) = std::env::var_os("WMNAV_TINY_DINO_HEAD") {
+    head_path(HEAD_ENCODERS[0].0)
+}
+
+/// Where the head of the encoder `name` (one of [`HEAD_ENCODERS`]) is
+/// looked for when no file is given: its environment variable, then
+/// `models/<name>/head.safetensors` under the working directory, then
+/// under the repository this was built from.
+pub fn head_path(name: &str) -> PathBuf {
+    let var = HEAD_ENCODERS
+        .iter()
+        .find(|h| h.0 == name)
+        .map_or("WMNAV_TINY_DINO_HEAD", |h| h.1);
+    if let Some(p) = std::env::var_os(var) {
         return PathBuf::from(p);
     }
-    let rel = PathBuf::from("models/tiny-dino-head/head.safetensors");
+    let rel = PathBuf::from(format!("models/{name}/head.safetensors"));
     if rel.exists() {
         return rel;
     }
@@ -40,6 +59,7 @@ pub fn tiny_dino_head_path() -> PathBuf {
 
 /// A frozen encoder followed by a cost head.
 pub struct HeadEncoder {
+    name: &'static str,
     base: Box<dyn Encoder>,
     head: CostHead,
     cells: (usize, usize),
@@ -47,21 +67,37 @@ pub struct HeadEncoder {
 }
 
 impl HeadEncoder {
-    /// The encoder name, as stored with caches and models.
-    pub const NAME: &'static str = "tiny-dino-head";
+    /// The first head encoder's name, as stored with caches and models.
+    pub const NAME: &'static str = HEAD_ENCODERS[0].0;
 
-    /// `base` (tiny-dino) under the head in `file`; the cells it reads
-    /// follow from its width (`n x n` cells of the base's width).
-    pub fn new(base: Box<dyn Encoder>, file: &Path) -> Result<Self, EncoderError> {
+    /// `base` (tiny-dino) under the head in `file`, named `name` (one of
+    /// [`HEAD_ENCODERS`]); the cells it reads follow from its width (`n x
+    /// n` cells of the base's width). `tiny-dino-head` takes a head of
+    /// any such width; the others only their own cells.
+    pub fn new(
+        name: &'static str,
+        base: Box<dyn Encoder>,
+        file: &Path,
+    ) -> Result<Self, EncoderError> {
         let fail = |message: String| EncoderError::Head {
             file: file.to_path_buf(),
             message,
         };
         let head = CostHead::load_any(file).map_err(|e| fail(e.to_string()))?;
         let cells = head_cells(head.input_width(), base.dim()).map_err(fail)?;
+        if let Some(&(_, _, want)) = HEAD_ENCODERS.iter().skip(1).find(|h| h.0 == name) {
+            if cells != want {
+                return Err(fail(format!(
+                    "{name} reads {} x {} cells but this head reads {} x {}; pass a head trained \
+                     with COST_HEAD_GRID={} (examples/cost_head.rs) or use the encoder tiny-dino-head",
+                    want.0, want.1, cells.0, cells.1, want.0
+                )));
+            }
+        }
         let bytes = std::fs::read(file).map_err(|e| fail(e.to_string()))?;
         let fingerprint = head_fingerprint(&base.fingerprint(), &bytes);
         Ok(HeadEncoder {
+            name,
             base,
             head,
             cells,
@@ -114,7 +150,7 @@ pub fn head_fingerprint(base: &str, head_file_bytes: &[u8]) -> String {
 
 impl Encoder for HeadEncoder {
     fn name(&self) -> String {
-        Self::NAME.into()
+        self.name.into()
     }
     fn dim(&self) -> usize {
         self.head.output_width()
@@ -129,7 +165,9 @@ impl Encoder for HeadEncoder {
         let out = self.head.output_width();
         let mut y = Vec::with_capacity(b * out);
         for frame in v.chunks(n * d) {
-            y.extend(Self::project_frame(&self.head, frame, f.grid, d, self.cells));
+            y.extend(Self::project_frame(
+                &self.head, frame, f.grid, d, self.cells,
+            ));
         }
         Ok(Features {
             tokens: Tensor::from_vec(y, (b, 1, out), f.tokens.device())?,

@@ -19,7 +19,10 @@ use candle_core::{Device, Tensor};
 
 pub use bicubic::bicubic_resize;
 pub use grid_pool::pool_grid;
-pub use head::{head_cells, head_fingerprint, tiny_dino_head_path, HeadEncoder, HEAD_CELLS};
+pub use head::{
+    head_cells, head_fingerprint, head_path, tiny_dino_head_path, HeadEncoder, HEAD_CELLS,
+    HEAD_ENCODERS,
+};
 pub use pixels::PixelsEncoder;
 pub use pose::{PoseEncoder, POSE_DIM, POSE_GRID, POSE_POINTS};
 pub use vit::{patchify, random_vit_weights, resize_positions, VitConfig, VitEncoder};
@@ -59,7 +62,7 @@ pub struct Features {
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
     /// Unknown encoder name.
-    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, tiny-dino-head, reach-vit, dinov2-vits14 (or the privileged pose)")]
+    #[error("unknown encoder {0:?}: use one of pixels, random-vit, tiny-dino, tiny-dino-head, tiny-dino-head-4x4, reach-vit, dinov2-vits14 (or the privileged pose)")]
     Unknown(String),
     /// The privileged `pose` encoder reads poses, not images.
     #[error("the pose encoder is privileged: it computes features from the true pose, not from images (`wmnav encode --encoder pose` reads the recorded poses; the wm agent reads the true state)")]
@@ -80,16 +83,23 @@ pub enum EncoderError {
         .0.display()
     )]
     MissingTinyDino(PathBuf),
-    /// The tiny-dino-head head file is missing.
+    /// A head encoder's head file is missing.
     #[error(
-        "tiny-dino-head's cost head not found at {}: the repository ships it as models/tiny-dino-head/head.safetensors \
+        "{name}'s cost head not found at {}: the repository ships it as models/{name}/head.safetensors \
          (run from the repository root), or make one with `cargo run --release --example cost_head -- OUT.safetensors` \
-         and pass --weights OUT.safetensors or set WMNAV_TINY_DINO_HEAD",
-        .0.display()
+         and pass --weights OUT.safetensors or set {var}",
+        file.display()
     )]
-    MissingHead(PathBuf),
+    MissingHead {
+        /// The encoder.
+        name: &'static str,
+        /// Its environment variable.
+        var: &'static str,
+        /// Where it was looked for.
+        file: PathBuf,
+    },
     /// The tiny-dino-head head file does not load or does not fit tiny-dino.
-    #[error("{}: cannot use it as tiny-dino-head's cost head: {message}", file.display())]
+    #[error("{}: cannot use it as a cost head over tiny-dino: {message}", file.display())]
     Head {
         /// The file.
         file: PathBuf,
@@ -188,11 +198,12 @@ pub fn normalise_features(x: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 /// The names `load_encoder` accepts.
-pub const ENCODER_NAMES: [&str; 6] = [
+pub const ENCODER_NAMES: [&str; 7] = [
     "pixels",
     "random-vit",
     "tiny-dino",
     "tiny-dino-head",
+    "tiny-dino-head-4x4",
     "reach-vit",
     "dinov2-vits14",
 ];
@@ -241,7 +252,7 @@ fn read_weights(
 
 /// Builds an encoder by name. `weights` is the weights file (for
 /// `dinov2-vits14` default `$WMNAV_DINOV2_WEIGHTS`, then
-/// `models/dinov2_vits14.safetensors`; for `tiny-dino-head` the head file).
+/// `models/dinov2_vits14.safetensors`; for `tiny-dino-head` and `tiny-dino-head-4x4` the head file).
 pub fn load_encoder(
     name: &str,
     weights: Option<&Path>,
@@ -292,14 +303,22 @@ pub fn load_encoder(
                 Some(&path),
             )?))
         }
-        "tiny-dino-head" => {
+        "tiny-dino-head" | "tiny-dino-head-4x4" => {
             // `weights` names the head; tiny-dino comes from its own place.
-            let path = weights.map_or_else(tiny_dino_head_path, Path::to_path_buf);
+            let &(name, var, _) = HEAD_ENCODERS
+                .iter()
+                .find(|h| h.0 == name)
+                .expect("a head encoder's name");
+            let path = weights.map_or_else(|| head_path(name), Path::to_path_buf);
             if !path.exists() {
-                return Err(EncoderError::MissingHead(path));
+                return Err(EncoderError::MissingHead {
+                    name,
+                    var,
+                    file: path,
+                });
             }
             let base = load_encoder("tiny-dino", None, device)?;
-            Ok(Box::new(HeadEncoder::new(base, &path)?))
+            Ok(Box::new(HeadEncoder::new(name, base, &path)?))
         }
         "reach-vit" => {
             let path = weights.map_or_else(reach_vit_weights_path, Path::to_path_buf);
