@@ -15,6 +15,7 @@ export WMNAV
 scripts/shipped-data.sh
 [ -f data/fresh/dataset.json ] || $WMNAV record --seed 7 --scenes 40 --out data/fresh
 $WMNAV encode --encoder tiny-dino-head --data data/fresh
+$WMNAV encode --encoder tiny-dino-head-4x4 --data data/fresh   # models/default's encoder since 2026-12-24
 for split in test val; do
   $WMNAV offline-eval --model models/default --model models/act --data data/default --split $split --windows 128 \
     --controls --goal-cost final --out out/act-$split-default

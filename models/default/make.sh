@@ -2,21 +2,24 @@
 # Rebuilds models/default from nothing: record the default dataset, two
 # extra datasets of other generated scenes (seed 1: 40 scenes; seed 2: 100
 # scenes) and one of the six library scenes (seed 5; its split holds office
-# and campus out), encode all four with tiny-dino-head (tiny-dino,
-# models/tiny-dino, under the cost head of models/tiny-dino-head), train the
-# cpu-preset Base recipe at three times the cpu schedule (9,006 steps), seed
-# 0, one token per frame; write the planner settings it was measured with and
-# calibrate its STOP and fit its cost head. About 45 minutes on 2 CPU cores (28 of them training).
+# and campus out), encode all four with tiny-dino-head-4x4 (tiny-dino,
+# models/tiny-dino, under the 4 x 4 cost head of models/tiny-dino-head-4x4,
+# since 2026-12-24; models/tiny-dino-head-4x4/make.sh remakes that head),
+# train the cpu-preset Base recipe at three times the cpu schedule (9,006
+# steps), seed 0, one token per frame; write the planner settings it was
+# measured with and calibrate its STOP and fit its cost head. About 50
+# minutes on 2 CPU cores (32 of them training).
 # Run from the repository root. Figures: models/default/README.md,
-# docs/table1.md "Closing the offline line".
+# docs/table1.md "A finer cost head under tiny-dino" (and, for the recipe,
+# "Closing the offline line").
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
 WMNAV=$WMNAV scripts/shipped-data.sh
 $WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library \
-  --encoder tiny-dino-head --grid 1x1 --seed 0 --recipe base --schedule-scale 3 --out runs/tdh-lx2-s3
+  --encoder tiny-dino-head-4x4 --grid 1x1 --seed 0 --recipe base --schedule-scale 3 --out runs/tdh4-s3
 mkdir -p models/default
-cp runs/tdh-lx2-s3/checkpoint/weights.safetensors runs/tdh-lx2-s3/checkpoint/trainer.json models/default/
+cp runs/tdh4-s3/checkpoint/weights.safetensors runs/tdh4-s3/checkpoint/trainer.json models/default/
 # The planning cost's head: the paper's metric stacked with the one whitened
 # by the model's own K-step residuals on data/default's train split.
 cargo run --release --example error_whitening -- models/default data/default models/default/whitening.safetensors 0 0.5 1024 train residual 1
