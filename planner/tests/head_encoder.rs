@@ -132,6 +132,14 @@ fn a_missing_head_names_the_file_and_the_fix() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The message `load_encoder(name, file)` refuses the head with.
+fn refusal(name: &str, file: &std::path::Path) -> String {
+    match load_encoder(name, Some(file), &Device::Cpu) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("{name} took {}", file.display()),
+    }
+}
+
 #[test]
 fn a_wider_head_reads_a_finer_grid_of_cells() {
     // W [128, 2048] reads 4 x 4 cells of tiny-dino's 8 x 8 tokens: a head
@@ -182,10 +190,7 @@ fn a_wider_head_reads_a_finer_grid_of_cells() {
     CostHead::new(vec![0.0; 128 * 384], 128, 384)
         .save(&odd)
         .unwrap();
-    let msg = match load_encoder("tiny-dino-head", Some(&odd), &dev) {
-        Err(e) => e.to_string(),
-        Ok(_) => panic!("loaded a head of 3 cells"),
-    };
+    let msg = refusal("tiny-dino-head", &odd);
     assert!(
         msg.contains("odd.safetensors") && msg.contains("384 values"),
         "{msg}"
@@ -196,19 +201,13 @@ fn a_wider_head_reads_a_finer_grid_of_cells() {
     assert_eq!(features(&*fine_enc, &batch), got);
     let coarse_head = dir.join("coarse.safetensors");
     CostHead::mean_pool(4, 128).save(&coarse_head).unwrap();
-    let msg = match load_encoder("tiny-dino-head-4x4", Some(&coarse_head), &dev) {
-        Err(e) => e.to_string(),
-        Ok(_) => panic!("the 4 x 4 encoder took a 2 x 2 head"),
-    };
+    let msg = refusal("tiny-dino-head-4x4", &coarse_head);
     assert!(
         msg.contains("reads 4 x 4 cells") && msg.contains("2 x 2"),
         "{msg}"
     );
     let missing = std::path::Path::new("/nonexistent/h4.safetensors");
-    let msg = match load_encoder("tiny-dino-head-4x4", Some(missing), &dev) {
-        Err(e) => e.to_string(),
-        Ok(_) => panic!("loaded a missing head"),
-    };
+    let msg = refusal("tiny-dino-head-4x4", missing);
     assert!(
         msg.contains("WMNAV_TINY_DINO_HEAD_4X4") && msg.contains("models/tiny-dino-head-4x4"),
         "{msg}"
