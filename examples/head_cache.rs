@@ -13,7 +13,7 @@
 
 use wmnav_learn::features::{cache_dir, read_features, write_features, FeatureMeta};
 use wmnav_planner::cost_head::CostHead;
-use wmnav_planner::encoder::{head_cells, head_fingerprint, HeadEncoder, HEAD_ENCODERS};
+use wmnav_planner::encoder::{head_cells, head_fingerprint, head_spec, HeadEncoder, HEAD_ENCODERS};
 
 fn main() -> anyhow::Result<()> {
     let mut args: Vec<String> = std::env::args().collect();
@@ -23,9 +23,9 @@ fn main() -> anyhow::Result<()> {
         name = args.remove(2);
         args.remove(1);
         anyhow::ensure!(
-            HEAD_ENCODERS.iter().any(|h| h.0 == name),
+            head_spec(&name).is_some(),
             "--encoder {name}: not a head encoder; use one of {}",
-            HEAD_ENCODERS.map(|h| h.0).join(", ")
+            HEAD_ENCODERS.map(|h| h.name).join(", ")
         );
     }
     anyhow::ensure!(

@@ -19,18 +19,45 @@ use crate::cost_head::CostHead;
 /// The cells the shipped head (models/tiny-dino-head) reads.
 pub const HEAD_CELLS: (usize, usize) = (2, 2);
 
-/// The shipped heads over tiny-dino: encoder name, the environment
-/// variable that overrides its file, and the cells it reads. Each one's
-/// file is `models/<name>/head.safetensors`.
-pub const HEAD_ENCODERS: [(&str, &str, (usize, usize)); 2] = [
-    ("tiny-dino-head", "WMNAV_TINY_DINO_HEAD", (2, 2)),
-    ("tiny-dino-head-4x4", "WMNAV_TINY_DINO_HEAD_4X4", (4, 4)),
+/// A head encoder over tiny-dino: its name, the environment variable that
+/// overrides its file (`models/<name>/head.safetensors` otherwise) and the
+/// cells its head must read (`None`: any square grid, read from the
+/// head's width).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HeadSpec {
+    /// The encoder name, as stored with caches and models.
+    pub name: &'static str,
+    /// The variable naming its head file.
+    pub env: &'static str,
+    /// The cells its head reads, where fixed.
+    pub cells: Option<(usize, usize)>,
+}
+
+/// The head encoders: `tiny-dino-head` (models/tiny-dino-head reads
+/// [`HEAD_CELLS`]; another head of any square grid through `--weights` or
+/// its variable) and `tiny-dino-head-4x4` (4 x 4 cells only).
+pub const HEAD_ENCODERS: [HeadSpec; 2] = [
+    HeadSpec {
+        name: "tiny-dino-head",
+        env: "WMNAV_TINY_DINO_HEAD",
+        cells: None,
+    },
+    HeadSpec {
+        name: "tiny-dino-head-4x4",
+        env: "WMNAV_TINY_DINO_HEAD_4X4",
+        cells: Some((4, 4)),
+    },
 ];
+
+/// The head encoder named `name`, if it is one.
+pub fn head_spec(name: &str) -> Option<HeadSpec> {
+    HEAD_ENCODERS.iter().copied().find(|h| h.name == name)
+}
 
 /// Where the `tiny-dino-head` head is looked for when no file is given
 /// ([`head_path`]).
 pub fn tiny_dino_head_path() -> PathBuf {
-    head_path(HEAD_ENCODERS[0].0)
+    head_path(HEAD_ENCODERS[0].name)
 }
 
 /// Where the head of the encoder `name` (one of [`HEAD_ENCODERS`]) is
@@ -38,10 +65,7 @@ pub fn tiny_dino_head_path() -> PathBuf {
 /// `models/<name>/head.safetensors` under the working directory, then
 /// under the repository this was built from.
 pub fn head_path(name: &str) -> PathBuf {
-    let var = HEAD_ENCODERS
-        .iter()
-        .find(|h| h.0 == name)
-        .map_or("WMNAV_TINY_DINO_HEAD", |h| h.1);
+    let var = head_spec(name).map_or(HEAD_ENCODERS[0].env, |h| h.env);
     if let Some(p) = std::env::var_os(var) {
         return PathBuf::from(p);
     }
@@ -68,7 +92,7 @@ pub struct HeadEncoder {
 
 impl HeadEncoder {
     /// The first head encoder's name, as stored with caches and models.
-    pub const NAME: &'static str = HEAD_ENCODERS[0].0;
+    pub const NAME: &'static str = HEAD_ENCODERS[0].name;
 
     /// `base` (tiny-dino) under the head in `file`, named `name` (one of
     /// [`HEAD_ENCODERS`]); the cells it reads follow from its width (`n x
@@ -85,7 +109,7 @@ impl HeadEncoder {
         };
         let head = CostHead::load_any(file).map_err(|e| fail(e.to_string()))?;
         let cells = head_cells(head.input_width(), base.dim()).map_err(fail)?;
-        if let Some(&(_, _, want)) = HEAD_ENCODERS.iter().skip(1).find(|h| h.0 == name) {
+        if let Some(want) = head_spec(name).and_then(|h| h.cells) {
             if cells != want {
                 return Err(fail(format!(
                     "{name} reads {} x {} cells but this head reads {} x {}; pass a head trained \
@@ -103,11 +127,6 @@ impl HeadEncoder {
             cells,
             fingerprint,
         })
-    }
-
-    /// The cells this head reads.
-    pub fn cells(&self) -> (usize, usize) {
-        self.cells
     }
 
     /// One frame's feature: `W` of its `[N * D]` tokens rounded to the

@@ -20,8 +20,8 @@ use candle_core::{Device, Tensor};
 pub use bicubic::bicubic_resize;
 pub use grid_pool::pool_grid;
 pub use head::{
-    head_cells, head_fingerprint, head_path, tiny_dino_head_path, HeadEncoder, HEAD_CELLS,
-    HEAD_ENCODERS,
+    head_cells, head_fingerprint, head_path, head_spec, tiny_dino_head_path, HeadEncoder, HeadSpec,
+    HEAD_CELLS, HEAD_ENCODERS,
 };
 pub use pixels::PixelsEncoder;
 pub use pose::{PoseEncoder, POSE_DIM, POSE_GRID, POSE_POINTS};
@@ -305,20 +305,17 @@ pub fn load_encoder(
         }
         "tiny-dino-head" | "tiny-dino-head-4x4" => {
             // `weights` names the head; tiny-dino comes from its own place.
-            let &(name, var, _) = HEAD_ENCODERS
-                .iter()
-                .find(|h| h.0 == name)
-                .expect("a head encoder's name");
-            let path = weights.map_or_else(|| head_path(name), Path::to_path_buf);
+            let spec = head_spec(name).expect("a head encoder's name");
+            let path = weights.map_or_else(|| head_path(spec.name), Path::to_path_buf);
             if !path.exists() {
                 return Err(EncoderError::MissingHead {
-                    name,
-                    var,
+                    name: spec.name,
+                    var: spec.env,
                     file: path,
                 });
             }
             let base = load_encoder("tiny-dino", None, device)?;
-            Ok(Box::new(HeadEncoder::new(name, base, &path)?))
+            Ok(Box::new(HeadEncoder::new(spec.name, base, &path)?))
         }
         "reach-vit" => {
             let path = weights.map_or_else(reach_vit_weights_path, Path::to_path_buf);
