@@ -18,7 +18,7 @@
 //! the pose distance, for a random head (a control), the paper's pooled
 //! cost and the trained head, with
 //! bootstrap 95 % intervals, and writes the head to OUT (safetensors, `w`
-//! `[128, 512]`).
+//! `[128, 512]`, or `[128, 2048]` for 4 x 4 cells).
 //!
 //! `cargo run --release --example cost_head -- OUT [STEPS] [LR] [DATA[:SPLIT,...]...]`
 //!
@@ -70,13 +70,13 @@ fn head_grid() -> (usize, usize) {
     (n, n)
 }
 
-fn load(datasets: &[(&str, &[Split])]) -> anyhow::Result<Vec<SceneFrames>> {
+fn load(datasets: &[(&str, &[Split])], grid: (usize, usize)) -> anyhow::Result<Vec<SceneFrames>> {
     let mut scenes: HashMap<(usize, String), SceneFrames> = HashMap::new();
     for (di, (path, splits)) in datasets.iter().enumerate() {
         let ds = Dataset::open(std::path::Path::new(path))?;
         for &split in splits.iter() {
             let manifest = ds.manifest(split)?;
-            let pooled = load_pooled_split(&ds, "tiny-dino", split, head_grid())?;
+            let pooled = load_pooled_split(&ds, "tiny-dino", split, grid)?;
             let per = pooled.n * pooled.d;
             for (meta, t) in manifest.trajectories.iter().zip(&pooled.trajectories) {
                 let s = scenes
@@ -198,11 +198,12 @@ fn main() -> anyhow::Result<()> {
         .map(|(p, s)| (p.as_str(), s.as_slice()))
         .collect();
     println!("training data: {}", specs.join(", "));
-    let train = load(&sources)?;
-    let test = load(&[("data/default", &[Split::Test])])?;
-    let val = load(&[("data/default", &[Split::Val])])?;
+    let grid = head_grid();
+    let train = load(&sources, grid)?;
+    let test = load(&[("data/default", &[Split::Test])], grid)?;
+    let val = load(&[("data/default", &[Split::Val])], grid)?;
     let fresh = if std::path::Path::new("data/fresh/features/tiny-dino").is_dir() {
-        Some(load(&[("data/fresh", &[Split::Test])])?)
+        Some(load(&[("data/fresh", &[Split::Test])], grid)?)
     } else {
         None
     };
@@ -213,7 +214,7 @@ fn main() -> anyhow::Result<()> {
         test.len()
     );
     // Start at the pooled mean: W0 = [I ... I] / cells.
-    let (cells, d) = (head_grid().0 * head_grid().1, 128);
+    let (cells, d) = (grid.0 * grid.1, 128);
     let mut w0 = vec![0f32; d * cells * d];
     for r in 0..d {
         for c in 0..cells {
@@ -227,6 +228,15 @@ fn main() -> anyhow::Result<()> {
             let t = candle_core::safetensors::load(&f, &dev)?
                 .remove("w")
                 .ok_or_else(|| anyhow::anyhow!("{}: no tensor `w`", f.to_string_lossy()))?;
+            anyhow::ensure!(
+                t.dims() == [d, cells * d],
+                "{}: `w` is {:?}, not [{d}, {}] ({} x {} cells; set COST_HEAD_GRID to the head's grid)",
+                f.to_string_lossy(),
+                t.dims(),
+                cells * d,
+                grid.0,
+                grid.1
+            );
             Var::from_tensor(&t)?
         }
         None => Var::from_vec(w0, (d, cells * d), &dev)?,

@@ -1,8 +1,8 @@
 //! Writes a feature cache in the space of a learned cost head: every frame
 //! of a dataset's tiny-dino cache pooled to the cells the head reads (2 x 2
 //! for `W` `[128, 512]`, 4 x 4 for `[128, 2048]`), concatenated and
-//! projected by the head `W` that `examples/cost_head.rs` trains, stored as one token of 128 under
-//! the encoder name `tiny-dino-head` (grid 1 x 1). A predictor trained on
+//! projected by the head `W` that `examples/cost_head.rs` trains, stored
+//! as one token of 128 under the head encoder's name (grid 1 x 1). A predictor trained on
 //! this cache predicts only what the head's goal cost reads
 //! (docs/table1.md "A predictor in the cost head's space").
 //!
@@ -13,7 +13,7 @@
 
 use wmnav_learn::features::{cache_dir, read_features, write_features, FeatureMeta};
 use wmnav_planner::cost_head::CostHead;
-use wmnav_planner::encoder::{head_cells, head_fingerprint, head_spec, HeadEncoder, HEAD_ENCODERS};
+use wmnav_planner::encoder::{head_fingerprint, head_spec, HeadEncoder, HEAD_ENCODERS};
 
 fn main() -> anyhow::Result<()> {
     let mut args: Vec<String> = std::env::args().collect();
@@ -22,21 +22,23 @@ fn main() -> anyhow::Result<()> {
         anyhow::ensure!(args.len() > 2, "--encoder needs a name");
         name = args.remove(2);
         args.remove(1);
-        anyhow::ensure!(
-            head_spec(&name).is_some(),
+    }
+    let spec = head_spec(&name).ok_or_else(|| {
+        anyhow::anyhow!(
             "--encoder {name}: not a head encoder; use one of {}",
             HEAD_ENCODERS.map(|h| h.name).join(", ")
-        );
-    }
+        )
+    })?;
     anyhow::ensure!(
         args.len() >= 3,
         "usage: head_cache [--encoder NAME] HEAD.safetensors DATA [DATA...]"
     );
     let file = std::path::Path::new(&args[1]);
     let bytes = std::fs::read(file)?;
+    let head = CostHead::load_any(file)?;
     for data in &args[2..] {
         let src = cache_dir(std::path::Path::new(data), "tiny-dino");
-        let dst = cache_dir(std::path::Path::new(data), &name);
+        let dst = cache_dir(std::path::Path::new(data), spec.name);
         std::fs::create_dir_all(&dst)?;
         let mut shards: Vec<_> = std::fs::read_dir(&src)?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -46,8 +48,9 @@ fn main() -> anyhow::Result<()> {
         for shard in &shards {
             let (meta, values) = read_features(shard)?;
             let per = meta.grid.0 * meta.grid.1 * meta.dim;
-            let head = CostHead::load_any(file)?;
-            let cells = head_cells(head.input_width(), meta.dim).map_err(anyhow::Error::msg)?;
+            let cells = spec
+                .cells_of(head.input_width(), meta.dim)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
             let mut out = Vec::with_capacity(meta.frames * head.output_width());
             for f in 0..meta.frames {
                 let frame = &values[f * per..(f + 1) * per];
@@ -56,7 +59,7 @@ fn main() -> anyhow::Result<()> {
                 ));
             }
             let m = FeatureMeta {
-                encoder: name.clone(),
+                encoder: spec.name.into(),
                 grid: (1, 1),
                 dim: head.output_width(),
                 fingerprint: head_fingerprint(&meta.fingerprint, &bytes),

@@ -49,6 +49,23 @@ pub const HEAD_ENCODERS: [HeadSpec; 2] = [
     },
 ];
 
+impl HeadSpec {
+    /// The cells a head of input width `inp` over features of width `dim`
+    /// reads under this encoder ([`head_cells`]), refused where the
+    /// encoder's cells are fixed and the head reads others.
+    pub fn cells_of(&self, inp: usize, dim: usize) -> Result<(usize, usize), String> {
+        let cells = head_cells(inp, dim)?;
+        match self.cells {
+            Some(want) if want != cells => Err(format!(
+                "{} reads {} x {} cells but this head reads {} x {}; pass a head trained \
+                 with COST_HEAD_GRID={} (examples/cost_head.rs) or use the encoder tiny-dino-head",
+                self.name, want.0, want.1, cells.0, cells.1, want.0
+            )),
+            _ => Ok(cells),
+        }
+    }
+}
+
 /// The head encoder named `name`, if it is one.
 pub fn head_spec(name: &str) -> Option<HeadSpec> {
     HEAD_ENCODERS.iter().copied().find(|h| h.name == name)
@@ -108,16 +125,11 @@ impl HeadEncoder {
             message,
         };
         let head = CostHead::load_any(file).map_err(|e| fail(e.to_string()))?;
-        let cells = head_cells(head.input_width(), base.dim()).map_err(fail)?;
-        if let Some(want) = head_spec(name).and_then(|h| h.cells) {
-            if cells != want {
-                return Err(fail(format!(
-                    "{name} reads {} x {} cells but this head reads {} x {}; pass a head trained \
-                     with COST_HEAD_GRID={} (examples/cost_head.rs) or use the encoder tiny-dino-head",
-                    want.0, want.1, cells.0, cells.1, want.0
-                )));
-            }
+        let cells = match head_spec(name) {
+            Some(spec) => spec.cells_of(head.input_width(), base.dim()),
+            None => head_cells(head.input_width(), base.dim()),
         }
+        .map_err(fail)?;
         let bytes = std::fs::read(file).map_err(|e| fail(e.to_string()))?;
         let fingerprint = head_fingerprint(&base.fingerprint(), &bytes);
         Ok(HeadEncoder {
