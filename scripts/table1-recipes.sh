@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Trains every recipe of the paper's Table 1 at models/default's data, seed
+# and encoder beside models/default's own run, and evaluates them offline on
+# the test splits of data/default (128 windows) and data/fresh (256) with
+# the controls and paired differences, at the paper's final cost, as
+# docs/table1.md "Every recipe on tiny-dino-head-4x4" reports them: TF,
+# TF + MCR, DINO-WM and Base + MCR at three times the cpu schedule
+# (models/default's); ACT (the paper's permutation negatives), which costs
+# seven extra rollouts a step, and ACT + MCR at the cpu schedule, beside a
+# Base at the same schedule. BASE is models/default's training run
+# (models/default/make.sh writes runs/tdh4-s3). About 85 minutes of
+# training (45 of them ACT) and 15 of offline evaluation on 2 CPU cores;
+# LOOP=1 adds the near and the unseen generated head suites (about 6
+# minutes a model). A finished run or report is kept, so a stopped script
+# resumes where it stopped. Run from the repository root.
+set -euo pipefail
+WMNAV=${WMNAV:-target/release/wmnav}
+[ -x "$WMNAV" ] || cargo build --release
+ENC=${ENC:-tiny-dino-head-4x4}
+BASE=${BASE:-runs/tdh4-s3}
+P=${P:-runs/t4}
+O=${O:-out/t4}
+[ -f "$BASE/checkpoint/weights.safetensors" ] || { echo "no $BASE: run models/default/make.sh first (it trains $BASE)" >&2; exit 2; }
+[ -f data/fresh/dataset.json ] || $WMNAV record --seed 7 --scenes 40 --out data/fresh
+[ -d data/fresh/features/$ENC ] || $WMNAV encode --encoder $ENC --data data/fresh
+T="$WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library --encoder $ENC --grid 1x1 --seed 0"
+# A run is finished when train wrote its marker after the last step.
+train() { local out=$1; shift; [ -f $out/done ] && return 0; rm -rf $out; $T "$@" --out $out && touch $out/done; }
+train $P-mcr --schedule-scale 3 --recipe mcr --from $BASE
+train $P-tf --schedule-scale 3 --recipe tf
+train $P-tf+mcr --schedule-scale 3 --recipe tf+mcr --from $P-tf
+train $P-dinowm --schedule-scale 3 --recipe dinowm
+train $P-base-1x --schedule-scale 1 --recipe base
+train $P-act-1x --schedule-scale 1 --recipe act --act-negatives permutation
+train $P-act-1x+mcr --schedule-scale 1 --recipe act+mcr --act-negatives permutation --from $P-act-1x
+RUNS="$BASE $P-mcr $P-tf $P-tf+mcr $P-dinowm $P-base-1x $P-act-1x $P-act-1x+mcr"
+M=$(for m in $RUNS; do printf -- '--model %s ' $m; done)
+[ -f $O-test-default/offline.json ] || $WMNAV offline-eval $M --data data/default --windows 128 --controls --goal-cost final --out $O-test-default
+[ -f $O-test-fresh/offline.json ] || $WMNAV offline-eval $M --data data/fresh --windows 256 --controls --goal-cost final --out $O-test-fresh
+if [ "${LOOP:-0}" = 1 ]; then
+  for m in $RUNS; do
+    n=$(basename $m)
+    [ -f $O-near-$n/report.json ] || $WMNAV eval --suite scenes/suites/near-head.toml --agent wm --model $m --jobs 2 --no-pictures --out $O-near-$n
+    [ -f $O-gen-$n/report.json ] || $WMNAV eval --suite scenes/suites/near-generated-head.toml --agent wm --model $m --jobs 2 --no-pictures --out $O-gen-$n
+  done
+fi
