@@ -8,8 +8,8 @@
 # (models/default's); ACT (the paper's permutation negatives), which costs
 # seven extra rollouts a step, and ACT + MCR at the cpu schedule, beside a
 # Base at the same schedule. BASE is models/default's training run
-# (models/default/make.sh writes runs/tdh4-s3). About 85 minutes of
-# training (45 of them ACT) and 15 of offline evaluation on 2 CPU cores;
+# (models/default/make.sh writes runs/tdh4-s3). About 100 minutes of
+# training (49 of them ACT) and 13 of offline evaluation on 2 CPU cores;
 # LOOP=1 adds the near and the unseen generated head suites (about 6
 # minutes a model). A finished run or report is kept, so a stopped script
 # resumes where it stopped. Run from the repository root.
