@@ -24,8 +24,14 @@ O=${O:-out/t4}
 [ -f data/fresh/dataset.json ] || $WMNAV record --seed 7 --scenes 40 --out data/fresh
 [ -d data/fresh/features/$ENC ] || $WMNAV encode --encoder $ENC --data data/fresh
 T="$WMNAV train --preset cpu --data data/default --extra-data data/extra --extra-data data/extra2 --extra-data data/library --encoder $ENC --grid 1x1 --seed 0"
-# A run is finished when train wrote its marker after the last step.
-train() { local out=$1; shift; [ -f $out/done ] && return 0; rm -rf $out; $T "$@" --out $out && touch $out/done; }
+# A run is finished when train wrote its marker after the last step; one
+# stopped before it resumes from its last checkpoint (--from is then unused).
+train() {
+  local out=$1; shift
+  [ -f $out/done ] && return 0
+  if [ -f $out/checkpoint/trainer.json ]; then $T "$@" --out $out --resume; else rm -rf $out; $T "$@" --out $out; fi
+  touch $out/done
+}
 train $P-mcr --schedule-scale 3 --recipe mcr --from $BASE
 train $P-tf --schedule-scale 3 --recipe tf
 train $P-tf+mcr --schedule-scale 3 --recipe tf+mcr --from $P-tf
