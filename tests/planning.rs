@@ -509,6 +509,17 @@ fn offline_eval_writes_metrics_and_plots() {
     }
     let md = std::fs::read_to_string(out.join("offline.md")).unwrap();
     assert!(md.contains("## Where the plans go"), "{md}");
+    assert!(md.contains("goals ahead: AOE (part)"), "{md}");
+    // A row's AOE on the goal-ahead, the side and the behind windows (three
+    // disjoint sets) are parts of its mean.
+    for m in all {
+        let (e, h) = (&m["errors"]["aoe"], &m["heading"]);
+        let parts: f64 = ["ahead_aoe", "side_aoe", "behind_aoe"]
+            .iter()
+            .filter_map(|k| h[*k][1].as_f64())
+            .sum();
+        assert!(parts <= e.as_f64().unwrap() + 1e-9, "{m}");
+    }
     // The controls alone (no model), at a larger CEM budget: the same
     // model-free rows, and the perfect-dynamics search beats a prior draw.
     let alone = temp("offline-controls");

@@ -24,6 +24,12 @@
 //!   oracle turns in place and backs up a few centimetres there, which
 //!   CEM's forward-only prior cannot drive, so even a perfect predictor
 //!   scores badly on them (docs/table1.md "The pose line");
+//! - **AOE by the goal's bearing**: the mean AOE of the windows whose goal
+//!   lies ahead and of those whose goal lies to one side (as above), and
+//!   their parts of the row's AOE: where a row loses to straight ahead
+//!   (which scores a few degrees on the first and most on the second) and
+//!   where it gains (the windows of paths behind the start left out, so
+//!   that the three parts and the rest add up to the row's AOE);
 //! - **one-sided stops**: the share of steps where the plan stands still
 //!   (its waypoint within `metrics::MIN_WAYPOINT_NORM` of the start) while
 //!   the robot drove, which the orientation error counts as 90 degrees.
@@ -75,8 +81,25 @@ pub struct HeadingFigures {
     /// windows.
     #[serde(default)]
     pub behind_aoe: Option<(f64, f64)>,
+    /// The mean AOE (degrees) of the windows whose goal lies ahead (paths
+    /// behind the start left out) and their part of the row's mean AOE, as
+    /// `behind_aoe` (None without such windows, or in an offline.json
+    /// written before it existed).
+    #[serde(default)]
+    pub ahead_aoe: Option<(f64, f64)>,
+    /// The same for the windows whose goal lies to one side.
+    #[serde(default)]
+    pub side_aoe: Option<(f64, f64)>,
     /// Share of all steps where the plan stood still and the robot drove.
     pub one_sided_stops: Option<(f64, (f64, f64))>,
+}
+
+/// The mean of these AOEs and their part of the mean over `with_aoe` windows.
+fn aoe_part(aoes: &[f64], with_aoe: usize) -> Option<(f64, f64)> {
+    (!aoes.is_empty()).then(|| {
+        let sum: f64 = aoes.iter().sum();
+        (sum / aoes.len() as f64, sum / with_aoe as f64)
+    })
 }
 
 /// The bearing (degrees, left positive) and distance (m) of a waypoint.
@@ -97,14 +120,25 @@ impl HeadingFigures {
         let (mut ahead, mut side, mut first, mut stops) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut behind, mut with_aoe) = (Vec::new(), 0usize);
+        let (mut ahead_aoe, mut side_aoe) = (Vec::new(), Vec::new());
         let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
         for w in kept {
             let (goal, goal_m) = bearing(w.recorded.last().expect("non-empty"));
             let (plan, _) = bearing(w.planned.last().expect("non-empty"));
+            let (sum, n) = w
+                .recorded
+                .iter()
+                .filter(|g| !still(g))
+                .fold((0.0, 0usize), |(s, n), g| (s + bearing(g).0.abs(), n + 1));
+            let is_behind = n > 0 && sum / n as f64 > BEHIND_DEG;
+            // The AOE of a window behind the start counts there alone.
+            let aoe_unless_behind = w.errors.aoe.filter(|_| !is_behind);
             if goal_m >= MIN_END_M && goal.abs() < AHEAD_DEG {
                 ahead.push(f64::from(u8::from(plan.abs() > TURN_DEG)));
+                ahead_aoe.extend(aoe_unless_behind);
             }
             if goal_m >= MIN_END_M && goal.abs() > TURN_DEG {
+                side_aoe.extend(aoe_unless_behind);
                 side.push(f64::from(u8::from(
                     plan.signum() == goal.signum() && plan.abs() > SIDE_DEG,
                 )));
@@ -115,12 +149,7 @@ impl HeadingFigures {
             }
             if let Some(aoe) = w.errors.aoe {
                 with_aoe += 1;
-                let (sum, n) = w
-                    .recorded
-                    .iter()
-                    .filter(|g| !still(g))
-                    .fold((0.0, 0usize), |(s, n), g| (s + bearing(g).0.abs(), n + 1));
-                if n > 0 && sum / n as f64 > BEHIND_DEG {
+                if is_behind {
                     behind.push(aoe);
                 }
             }
@@ -143,10 +172,9 @@ impl HeadingFigures {
             goal_side: share(&side),
             first_step_side: share(&first),
             behind_windows: behind.len(),
-            behind_aoe: (!behind.is_empty()).then(|| {
-                let sum: f64 = behind.iter().sum();
-                (sum / behind.len() as f64, sum / with_aoe as f64)
-            }),
+            behind_aoe: aoe_part(&behind, with_aoe),
+            ahead_aoe: aoe_part(&ahead_aoe, with_aoe),
+            side_aoe: aoe_part(&side_aoe, with_aoe),
             one_sided_stops: share(&stops),
         })
     }
@@ -216,6 +244,18 @@ mod tests {
         let b = HeadingFigures::of(&back, 200, 0).unwrap();
         assert_eq!(b.behind_windows, 1);
         assert_eq!(b.behind_aoe, Some((120.0, 60.0)));
+        // The window ahead with an AOE is the other half of that mean; the
+        // window behind ends 150 degrees off, a side window whose AOE counts
+        // behind alone.
+        assert_eq!(b.ahead_aoe, Some((10.0, 5.0)));
+        assert_eq!(b.side_aoe, None);
+        let mut sides = w.clone();
+        sides[2].errors.aoe = Some(15.0);
+        sides[3].errors.aoe = Some(75.0);
+        sides[0].errors.aoe = Some(0.0);
+        let d = HeadingFigures::of(&sides, 200, 0).unwrap();
+        assert_eq!(d.side_aoe, Some((45.0, 30.0)));
+        assert_eq!(d.ahead_aoe, Some((0.0, 0.0)));
         // 6 of 30 steps: the standing plan against a robot that drove 4 cm a step.
         assert!((h.one_sided_stops.unwrap().0 - 6.0 / 30.0).abs() < 1e-12);
         // Straight ahead never turns and never reaches a side.

@@ -1221,6 +1221,9 @@ fn heading_table(r: &OfflineReport) -> String {
             format!("{:.0} % [{:.0}, {:.0}]", 100.0 * v, 100.0 * lo, 100.0 * hi)
         })
     };
+    let part = |v: Option<(f64, f64)>| {
+        v.map_or("-".into(), |(mean, part)| format!("{mean:.1} ({part:.1})"))
+    };
     let mut s = format!(
         "\n## Where the plans go\n\nFalse turns: of the {} windows whose recorded end point lies \
          within {} deg of the current heading (and at least {} m away), the share whose plan ends more \
@@ -1230,8 +1233,9 @@ fn heading_table(r: &OfflineReport) -> String {
          side: of the same side windows, the share whose plan's first step (the action the closed \
          loop carries out) turns more than {} deg toward it. Paths behind: the {} windows whose recorded \
          waypoints lie on average more than {} deg off the heading (the robot turned in place and \
-         backed up), their mean AOE and (in brackets) the degrees they add to the row's mean AOE. Brackets: bootstrap \
-         95 %.\n\n| row | false turns | goal side | first step to the side | paths behind: AOE (part of the mean) | one-sided stops |\n|---|---|---|---|---|---|\n",
+         backed up), their mean AOE and (in brackets) the degrees they add to the row's mean AOE. Goals ahead / to \
+         the side: the same for the windows of false turns and of goal side, those of paths behind left out. Brackets: bootstrap \
+         95 %.\n\n| row | false turns | goal side | first step to the side | paths behind: AOE (part of the mean) | goals ahead: AOE (part) | goals to the side: AOE (part) | one-sided stops |\n|---|---|---|---|---|---|---|---|\n",
         h0.ahead_windows,
         heading::AHEAD_DEG,
         heading::MIN_END_M,
@@ -1245,13 +1249,14 @@ fn heading_table(r: &OfflineReport) -> String {
     );
     for (m, h) in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
             row_label(m),
             cell(h.false_turns),
             cell(h.goal_side),
             cell(h.first_step_side),
-            h.behind_aoe
-                .map_or("-".into(), |(mean, part)| format!("{mean:.1} ({part:.1})")),
+            part(h.behind_aoe),
+            part(h.ahead_aoe),
+            part(h.side_aoe),
             cell(h.one_sided_stops)
         );
     }
