@@ -51,6 +51,16 @@ pub struct CemConfig {
     /// candidates (one more cost evaluation); it is never an elite, so the
     /// search and its warm start are the same as without it.
     pub straight_margin: f64,
+    /// Multiplies the angular speeds of the plan a finished search returns
+    /// (the executed sequence and the offline plan), in [0, 1]. Ours, 1 =
+    /// off (the paper executes the search's plan as it is; section 3.4).
+    /// A learned cost's turns are a noisy estimate of the turn the goal
+    /// needs (docs/table1.md "Shrinking the planned turns"): where the plan's
+    /// heading agrees with the recorded one at a correlation r well below
+    /// 1, scaling its turns toward straight ahead lowers the expected
+    /// heading error, as shrinking a noisy estimate toward its prior mean
+    /// does. The search, its candidates and its warm start are unchanged.
+    pub turn_scale: f64,
 }
 
 /// Which sequence of a finished search is the plan.
@@ -78,6 +88,7 @@ impl Default for CemConfig {
             prior: UnicyclePrior::default(),
             execute: Execute::Best,
             straight_margin: 0.0,
+            turn_scale: 1.0,
         }
     }
 }
@@ -153,6 +164,12 @@ impl CemConfig {
                 self.straight_margin,
                 (0.0..=100.0).contains(&self.straight_margin),
                 "[0, 100]",
+            ),
+            (
+                "turn_scale",
+                self.turn_scale,
+                (0.0..=1.0).contains(&self.turn_scale),
+                "[0, 1]",
             ),
         ])
         .map_err(|r| range(r, ""))?;
@@ -294,11 +311,16 @@ impl Cem {
         let kept_straight = search.straight_cost.is_some_and(|straight| {
             straight - search.best.0 <= c.straight_margin * search.first_spread
         });
-        let velocities = match (kept_straight, c.execute) {
+        let mut velocities = match (kept_straight, c.execute) {
             (true, _) => c.straight(),
             (false, Execute::Best) => search.best.1,
             (false, Execute::Mean) => search.mean.clone(),
         };
+        if c.turn_scale != 1.0 {
+            for (_, omega) in &mut velocities {
+                *omega *= c.turn_scale;
+            }
+        }
         self.previous = Some(search.mean);
         CemPlan {
             actions: to_actions(&velocities, c.prior.dt),
@@ -583,6 +605,47 @@ mod tests {
             ..CemConfig::default()
         })
         .is_err());
+    }
+
+    #[test]
+    fn turn_scale_shrinks_the_returned_turns_and_nothing_else() {
+        let target = (1.0, 1.0);
+        let plain_cfg = CemConfig::default();
+        let shrunk_cfg = CemConfig {
+            turn_scale: 0.4,
+            ..plain_cfg
+        };
+        let (mut plain, mut shrunk) = (Cem::new(plain_cfg).unwrap(), Cem::new(shrunk_cfg).unwrap());
+        let a = plain
+            .plan(&mut UnicyclePrior::rng(3), quadratic(target))
+            .unwrap();
+        let b = shrunk
+            .plan(&mut UnicyclePrior::rng(3), quadratic(target))
+            .unwrap();
+        assert!(a.velocities.iter().any(|&(_, w)| w > 0.1), "it turns left");
+        // The same search: the speeds kept, every turn rate times 0.4.
+        assert_eq!((a.cost, &a.elite_costs), (b.cost, &b.elite_costs));
+        for (&(va, wa), &(vb, wb)) in a.velocities.iter().zip(&b.velocities) {
+            assert_eq!(va, vb);
+            assert!((wb - 0.4 * wa).abs() < 1e-12, "{wa} -> {wb}");
+        }
+        assert_eq!(b.actions, to_actions(&b.velocities, plain_cfg.prior.dt));
+        // So the plan ends less far to the side, and the warm start keeps
+        // the unscaled search.
+        let (ea, eb) = (
+            *dead_reckon(&a.actions).last().unwrap(),
+            *dead_reckon(&b.actions).last().unwrap(),
+        );
+        assert!(eb.y.atan2(eb.x) < ea.y.atan2(ea.x), "{ea:?} {eb:?}");
+        assert_eq!(plain.previous, shrunk.previous);
+        // Out of range is refused.
+        for bad in [-0.1, 1.5, f64::NAN] {
+            assert!(Cem::new(CemConfig {
+                turn_scale: bad,
+                ..plain_cfg
+            })
+            .is_err());
+        }
     }
 
     #[test]

@@ -162,6 +162,9 @@ impl Planning {
         if c.prior != paper.prior {
             s += ", own prior";
         }
+        if c.turn_scale != paper.turn_scale {
+            s += &format!(", turns x {}", c.turn_scale);
+        }
         if self.change_scale != 1.0 {
             s += &format!(", change x {}", self.change_scale);
         }
