@@ -33,15 +33,19 @@ cat > models/default/planner.toml <<'TOML'
 # the paper's metric stacked with the one whitened by the model's own
 # residuals on its training split (examples/error_whitening.rs, MIX 1;
 # docs/table1.md "Half the paper's metric, half the whitened one").
-# `cost_head = false` restores the paper's cost. The rest is the paper's CEM
-# (128 samples x 6 iterations, 4 elites, horizon 6; docs/planning.md).
+# `cost_head = false` restores the paper's cost. Since the twenty-sixth
+# session the plan's angular speeds are shrunk toward straight ahead
+# (`cem.turn_scale = 0.35`, chosen on the val splits; docs/table1.md
+# "Shrinking the planned turns"; 1 restores the paper's plan). The rest is
+# the paper's CEM (128 samples x 6 iterations, 4 elites, horizon 6;
+# docs/planning.md).
 # `--set` or a suite's [agent.settings] override these.
 format = "wmnav-planner/1"
 
 [settings]
 stop = false
 goal_cost = "mean"
-cem = { warm_start = false }
+cem = { warm_start = false, turn_scale = 0.35 }
 cost_head = "whitening.safetensors"
 TOML
 $WMNAV calibrate-stop --model models/default --data data/default
