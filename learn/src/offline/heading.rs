@@ -30,6 +30,13 @@
 //!   (which scores a few degrees on the first and most on the second) and
 //!   where it gains (the windows of paths behind the start left out, so
 //!   that the three parts and the rest add up to the row's AOE);
+//! - **end bearing fit**: over the windows whose goal lies at least
+//!   [`MIN_END_M`] away and whose plan moves at least [`MIN_PLAN_M`] (paths
+//!   behind left out), the correlation r of the plan's end bearing with
+//!   the recorded one and the least-squares slope of the recorded bearing
+//!   on the planned one: the turn scale (`cem.turn_scale`) that makes the
+//!   plan's bearing the best linear guess of the goal's (docs/table1.md
+//!   "Shrinking the planned turns");
 //! - **one-sided stops**: the share of steps where the plan stands still
 //!   (its waypoint within `metrics::MIN_WAYPOINT_NORM` of the start) while
 //!   the robot drove, which the orientation error counts as 90 degrees.
@@ -55,6 +62,9 @@ pub const FIRST_TURN_DEG: f64 = 2.0;
 pub const BEHIND_DEG: f64 = 90.0;
 /// Goals nearer than this (m) have no clear bearing and are left out.
 pub const MIN_END_M: f64 = 0.3;
+/// Plans ending nearer than this (m) have no clear bearing and are left
+/// out of the end bearing fit.
+pub const MIN_PLAN_M: f64 = 0.05;
 
 /// One row's heading figures (each a share in [0, 1] with its bootstrap 95 %
 /// interval over the windows or steps it counts).
@@ -90,6 +100,12 @@ pub struct HeadingFigures {
     /// The same for the windows whose goal lies to one side.
     #[serde(default)]
     pub side_aoe: Option<(f64, f64)>,
+    /// The correlation of the plans' end bearing with the recorded one and
+    /// the least-squares slope of the recorded bearing on the planned one
+    /// (None with fewer than 3 windows or a constant bearing, as driving
+    /// straight ahead has, or in an offline.json written before it existed).
+    #[serde(default)]
+    pub bearing_fit: Option<(f64, f64)>,
     /// Share of all steps where the plan stood still and the robot drove.
     pub one_sided_stops: Option<(f64, (f64, f64))>,
 }
@@ -100,6 +116,25 @@ fn aoe_part(aoes: &[f64], with_aoe: usize) -> Option<(f64, f64)> {
         let sum: f64 = aoes.iter().sum();
         (sum / aoes.len() as f64, sum / with_aoe as f64)
     })
+}
+
+/// The correlation of `(x, y)` pairs and the least-squares slope of `y` on
+/// `x` (None with fewer than 3 pairs or a constant `x` or `y`).
+fn fit(pairs: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if pairs.len() < 3 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (mx, my) = pairs
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x / n, b + y / n));
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for &(x, y) in pairs {
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+        sxy += (x - mx) * (y - my);
+    }
+    (sxx > 1e-12 && syy > 1e-12).then(|| (sxy / (sxx * syy).sqrt(), sxy / sxx))
 }
 
 /// The bearing (degrees, left positive) and distance (m) of a waypoint.
@@ -121,10 +156,11 @@ impl HeadingFigures {
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut behind, mut with_aoe) = (Vec::new(), 0usize);
         let (mut ahead_aoe, mut side_aoe) = (Vec::new(), Vec::new());
+        let mut bearings = Vec::new();
         let still = |x: &Waypoint| x.x.hypot(x.y) < MIN_WAYPOINT_NORM;
         for w in kept {
             let (goal, goal_m) = bearing(w.recorded.last().expect("non-empty"));
-            let (plan, _) = bearing(w.planned.last().expect("non-empty"));
+            let (plan, plan_m) = bearing(w.planned.last().expect("non-empty"));
             let (sum, n) = w
                 .recorded
                 .iter()
@@ -133,6 +169,9 @@ impl HeadingFigures {
             let is_behind = n > 0 && sum / n as f64 > BEHIND_DEG;
             // The AOE of a window behind the start counts there alone.
             let aoe_unless_behind = w.errors.aoe.filter(|_| !is_behind);
+            if goal_m >= MIN_END_M && plan_m >= MIN_PLAN_M && !is_behind {
+                bearings.push((plan, goal));
+            }
             if goal_m >= MIN_END_M && goal.abs() < AHEAD_DEG {
                 ahead.push(f64::from(u8::from(plan.abs() > TURN_DEG)));
                 ahead_aoe.extend(aoe_unless_behind);
@@ -175,6 +214,7 @@ impl HeadingFigures {
             behind_aoe: aoe_part(&behind, with_aoe),
             ahead_aoe: aoe_part(&ahead_aoe, with_aoe),
             side_aoe: aoe_part(&side_aoe, with_aoe),
+            bearing_fit: fit(&bearings),
             one_sided_stops: share(&stops),
         })
     }
@@ -258,6 +298,22 @@ mod tests {
         assert_eq!(d.ahead_aoe, Some((0.0, 0.0)));
         // 6 of 30 steps: the standing plan against a robot that drove 4 cm a step.
         assert!((h.one_sided_stops.unwrap().0 - 6.0 / 30.0).abs() < 1e-12);
+        // Plans that turn twice as far as the recorded paths: r = 1 and a
+        // fitted turn scale of 0.5 (the windows ahead, to the side and the
+        // one too near to count, whose plan stands still).
+        let doubled: Vec<WindowFigures> = [-30.0, -10.0, 0.0, 15.0, 40.0]
+            .iter()
+            .map(|&a| window(line(2.0 * a, 0.25), line(a, 0.25)))
+            .chain([window(line(0.0, 0.0), line(5.0, 0.25))])
+            .collect();
+        let (r, slope) = HeadingFigures::of(&doubled, 200, 0)
+            .unwrap()
+            .bearing_fit
+            .unwrap();
+        assert!(
+            (r - 1.0).abs() < 1e-9 && (slope - 0.5).abs() < 1e-9,
+            "{r} {slope}"
+        );
         // Straight ahead never turns and never reaches a side.
         let straight: Vec<WindowFigures> = w
             .iter()
@@ -267,6 +323,7 @@ mod tests {
         assert_eq!(s.false_turns.unwrap().0, 0.0);
         assert_eq!(s.goal_side.unwrap().0, 0.0);
         assert_eq!(s.one_sided_stops.unwrap().0, 0.0);
+        assert_eq!(s.bearing_fit, None, "a constant bearing has no fit");
         // Windows without waypoints (an old offline.json) give nothing.
         assert!(HeadingFigures::of(&[window(vec![], vec![])], 200, 0).is_none());
     }

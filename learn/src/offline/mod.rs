@@ -1237,8 +1237,11 @@ fn heading_table(r: &OfflineReport) -> String {
          loop carries out) turns more than {} deg toward it. Paths behind: the {} windows whose recorded \
          waypoints lie on average more than {} deg off the heading (the robot turned in place and \
          backed up), their mean AOE and (in brackets) the degrees they add to the row's mean AOE. Goals ahead / to \
-         the side: the same for the windows of false turns and of goal side, those of paths behind left out. Brackets: bootstrap \
-         95 %.\n\n| row | false turns | goal side | first step to the side | paths behind: AOE (part of the mean) | goals ahead: AOE (part) | goals to the side: AOE (part) | one-sided stops |\n|---|---|---|---|---|---|---|---|\n",
+         the side: the same for the windows of false turns and of goal side, those of paths behind left out. End \
+         bearing: the correlation of the plan's end bearing with the recorded one and (in brackets) the \
+         least-squares slope of the recorded bearing on the planned one, the turn scale (`cem.turn_scale`) \
+         that makes the plan's bearing the best linear guess of the goal's. Brackets otherwise: bootstrap \
+         95 %.\n\n| row | false turns | goal side | first step to the side | paths behind: AOE (part of the mean) | goals ahead: AOE (part) | goals to the side: AOE (part) | end bearing: r (fitted turn scale) | one-sided stops |\n|---|---|---|---|---|---|---|---|---|\n",
         h0.ahead_windows,
         heading::AHEAD_DEG,
         heading::MIN_END_M,
@@ -1252,7 +1255,7 @@ fn heading_table(r: &OfflineReport) -> String {
     );
     for (m, h) in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             row_label(m),
             cell(h.false_turns),
             cell(h.goal_side),
@@ -1260,6 +1263,8 @@ fn heading_table(r: &OfflineReport) -> String {
             part(h.behind_aoe),
             part(h.ahead_aoe),
             part(h.side_aoe),
+            h.bearing_fit
+                .map_or("-".into(), |(r, slope)| format!("{r:.2} ({slope:.2})")),
             cell(h.one_sided_stops)
         );
     }
