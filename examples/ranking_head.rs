@@ -33,7 +33,9 @@
 //! `cargo run --release --example ranking_head -- MODEL OUT STEPS LR[,LR...] WINDOWS TRAIN[,TRAIN...] [EVAL[,EVAL...]]`
 //! with each dataset `DIR:SPLIT` (e.g. `data/extra3:train`); with several
 //! learning rates each fit starts from the same head and writes `OUT.i`.
-//! Seeded; the same command writes the same head.
+//! Seeded; the same command writes the same head. It refuses to fit when
+//! its cost differs from the planner's (`plan_costs_with`) on a dataset's
+//! first window.
 
 use std::path::Path;
 
@@ -45,11 +47,11 @@ use wmnav::record::Split;
 use wmnav_learn::error_calibration::model_split_windows;
 use wmnav_learn::offline::RANKING_METRES_PER_RADIAN;
 use wmnav_planner::cost_head::CostHead;
-use wmnav_planner::latent_planner::actions_tensor;
+use wmnav_planner::latent_planner::{actions_tensor, plan_costs_with};
 use wmnav_planner::metrics::{bootstrap_mean_ci, spearman};
 use wmnav_planner::nn::{AdamW, AdamWConfig};
 use wmnav_planner::se2::dead_reckon;
-use wmnav_planner::{Action, CemConfig};
+use wmnav_planner::{Action, CemConfig, GoalCost};
 
 /// Candidates per window, drawn from CEM's prior.
 const CANDIDATES: usize = 64;
@@ -117,6 +119,7 @@ fn parse_dataset(s: &str) -> anyhow::Result<(String, Split)> {
 /// Every window's candidates rolled out by the model.
 fn collect(
     wm: &wmnav_planner::WorldModel,
+    w0: &Tensor,
     model: &Path,
     (dir, split): &(String, Split),
     windows: usize,
@@ -160,6 +163,40 @@ fn collect(
         let p = wm
             .predictor
             .rollout_shared(&ctx, &past, &actions_tensor(&cands, &Device::Cpu)?)?;
+        if i == 0 {
+            // The cost fitted here is the planner's, through its own path.
+            let goal_t = batch
+                .targets
+                .narrow(0, 0, 1)?
+                .narrow(1, kk - 1, 1)?
+                .squeeze(1)?
+                .squeeze(0)?;
+            let (o, inp) = w0.dims2()?;
+            let head = CostHead::new(w0.flatten_all()?.to_vec1()?, o, inp);
+            let planner = plan_costs_with(
+                wm.predictor.as_ref(),
+                (&ctx, &past, &goal_t),
+                &cands,
+                GoalCost::Mean,
+                (Some(&head), 1.0, None),
+            )?;
+            let here = costs(
+                w0,
+                &p.reshape((1, CANDIDATES, k, f))?,
+                &goal_t.reshape((1, f))?,
+            )?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+            let gap = planner
+                .iter()
+                .zip(&here)
+                .map(|(a, b)| (a - f64::from(*b)).abs())
+                .fold(0.0, f64::max);
+            anyhow::ensure!(
+                gap < 1e-4,
+                "{dir}: the fitted cost differs from the planner's by {gap:.2e} on the first window"
+            );
+        }
         preds.extend(p.flatten_all()?.to_vec1::<f32>()?);
         if (i + 1) % 256 == 0 {
             eprintln!(
@@ -326,12 +363,12 @@ fn main() -> anyhow::Result<()> {
     let sets: Vec<Windows> = train
         .iter()
         .enumerate()
-        .map(|(i, d)| collect(&wm, model_dir, d, windows, 0x7a11 + i as u64))
+        .map(|(i, d)| collect(&wm, &w0, model_dir, d, windows, 0x7a11 + i as u64))
         .collect::<anyhow::Result<_>>()?;
     let evals: Vec<Windows> = eval
         .iter()
         .enumerate()
-        .map(|(i, d)| collect(&wm, model_dir, d, windows, 0xe7a1 + i as u64))
+        .map(|(i, d)| collect(&wm, &w0, model_dir, d, windows, 0xe7a1 + i as u64))
         .collect::<anyhow::Result<_>>()?;
     // A tenth of each training set's windows held out.
     let mut rng = ChaCha8Rng::seed_from_u64(0);
