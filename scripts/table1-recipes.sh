@@ -11,7 +11,9 @@
 # (models/default/make.sh writes runs/tdh4-s3). About 100 minutes of
 # training (49 of them ACT) and 13 of offline evaluation on 2 CPU cores;
 # LOOP=1 adds the near and the unseen generated head suites (about 6
-# minutes a model). A finished run or report is kept, so a stopped script
+# minutes a model). ACT3=1 then trains ACT and ACT + MCR at three times the
+# cpu schedule too (about 2.3 hours alone; the twenty-seventh session's
+# rows) and scores them beside BASE and the 1x ACT in $O-act3-test-*. A finished run or report is kept, so a stopped script
 # resumes where it stopped. Run from the repository root.
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
@@ -49,4 +51,11 @@ if [ "${LOOP:-0}" = 1 ]; then
     [ -f $O-near-$n/report.json ] || $WMNAV eval --suite scenes/suites/near-head.toml --agent wm --model $m --jobs 2 --no-pictures --out $O-near-$n
     [ -f $O-gen-$n/report.json ] || $WMNAV eval --suite scenes/suites/near-generated-head.toml --agent wm --model $m --jobs 2 --no-pictures --out $O-gen-$n
   done
+fi
+if [ "${ACT3:-0}" = 1 ]; then
+  train $P-act --schedule-scale 3 --recipe act --act-negatives permutation
+  train $P-act+mcr --schedule-scale 3 --recipe act+mcr --act-negatives permutation --from $P-act
+  M3="--model $BASE --model $P-act-1x --model $P-act --model $P-act+mcr"
+  [ -f $O-act3-test-default/offline.json ] || $WMNAV offline-eval $M3 --data data/default --windows 128 --controls --goal-cost final --out $O-act3-test-default
+  [ -f $O-act3-test-fresh/offline.json ] || $WMNAV offline-eval $M3 --data data/fresh --windows 256 --controls --goal-cost final --out $O-act3-test-fresh
 fi
