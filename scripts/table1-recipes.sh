@@ -13,8 +13,9 @@
 # LOOP=1 adds the near and the unseen generated head suites (about 6
 # minutes a model). ACT3=1 then trains ACT and ACT + MCR at three times the
 # cpu schedule too (about 2.3 hours alone; the twenty-seventh session's
-# rows) and scores them beside BASE and the 1x ACT in $O-act3-test-*. A finished run or report is kept, so a stopped script
-# resumes where it stopped. Run from the repository root.
+# rows) and scores them beside BASE and the 1x ACT in $O-act3-test-*. A
+# finished run or report is kept, so a stopped script resumes where it
+# stopped. Run from the repository root.
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
@@ -42,7 +43,8 @@ train $P-base-1x --schedule-scale 1 --recipe base
 train $P-act-1x --schedule-scale 1 --recipe act --act-negatives permutation
 train $P-act-1x+mcr --schedule-scale 1 --recipe act+mcr --act-negatives permutation --from $P-act-1x
 RUNS="$BASE $P-mcr $P-tf $P-tf+mcr $P-dinowm $P-base-1x $P-act-1x $P-act-1x+mcr"
-M=$(for m in $RUNS; do printf -- '--model %s ' $m; done)
+models() { for m in "$@"; do printf -- '--model %s ' $m; done; }
+M=$(models $RUNS)
 [ -f $O-test-default/offline.json ] || $WMNAV offline-eval $M --data data/default --windows 128 --controls --goal-cost final --out $O-test-default
 [ -f $O-test-fresh/offline.json ] || $WMNAV offline-eval $M --data data/fresh --windows 256 --controls --goal-cost final --out $O-test-fresh
 if [ "${LOOP:-0}" = 1 ]; then
@@ -55,7 +57,7 @@ fi
 if [ "${ACT3:-0}" = 1 ]; then
   train $P-act --schedule-scale 3 --recipe act --act-negatives permutation
   train $P-act+mcr --schedule-scale 3 --recipe act+mcr --act-negatives permutation --from $P-act
-  M3="--model $BASE --model $P-act-1x --model $P-act --model $P-act+mcr"
+  M3=$(models $BASE $P-act-1x $P-act $P-act+mcr)
   [ -f $O-act3-test-default/offline.json ] || $WMNAV offline-eval $M3 --data data/default --windows 128 --controls --goal-cost final --out $O-act3-test-default
   [ -f $O-act3-test-fresh/offline.json ] || $WMNAV offline-eval $M3 --data data/fresh --windows 256 --controls --goal-cost final --out $O-act3-test-fresh
 fi
