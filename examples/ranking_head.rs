@@ -331,15 +331,9 @@ fn main() -> anyhow::Result<()> {
     let wm = wmnav_planner::WorldModel::load(model_dir, &dev)?;
     let f = wm.config().grid.0 * wm.config().grid.1 * wm.config().feat_dim;
     // The starting head: the model's own planner.toml cost head, or the identity.
-    let start = std::fs::read_to_string(model_dir.join("planner.toml"))
-        .ok()
-        .and_then(|t| t.parse::<toml::Table>().ok())
-        .and_then(|t| {
-            t.get("settings")?
-                .get("cost_head")?
-                .as_str()
-                .map(|s| model_dir.join(s))
-        });
+    // (`cost_head` resolved against the model's folder, as the `wm` agent reads it.)
+    let start = wmnav::agent::model_planner_settings(model_dir)?
+        .and_then(|t| t.get("cost_head")?.as_str().map(std::path::PathBuf::from));
     let w0 = match &start {
         Some(file) => {
             let h = CostHead::load(
@@ -381,38 +375,46 @@ fn main() -> anyhow::Result<()> {
         held.push(idx[..cut].to_vec());
         fit.extend(idx[cut..].iter().map(|&i| (s, i)));
     }
+    // Every scored set with the windows it is scored on: the held-out tenth
+    // of each training set, then every window of each eval set.
+    let all: Vec<Vec<usize>> = evals.iter().map(|set| (0..set.n).collect()).collect();
+    let scored: Vec<(&str, &Windows, &Vec<usize>)> = sets
+        .iter()
+        .zip(&held)
+        .map(|(set, idx)| ("held out", set, idx))
+        .chain(evals.iter().zip(&all).map(|(set, idx)| ("eval", set, idx)))
+        .collect();
+    println!("before (the starting head):");
+    let before: Vec<(Vec<f64>, Vec<f64>)> = scored
+        .iter()
+        .map(|&(kind, set, idx)| {
+            let b = score(&w0, set, idx, &dev)?;
+            show(kind, set, &b);
+            Ok(b)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    // A fitted head's scores, each paired against the starting head's on the same windows and draws.
     let report = |label: &str, w: &Tensor| -> anyhow::Result<()> {
         println!("{label}:");
-        let all: Vec<Vec<usize>> = evals.iter().map(|set| (0..set.n).collect()).collect();
-        let scored = sets
-            .iter()
-            .zip(&held)
-            .map(|(set, idx)| ("held out", set, idx))
-            .chain(evals.iter().zip(&all).map(|(set, idx)| ("eval", set, idx)));
-        for (kind, set, idx) in scored {
+        let diff = |a: &[f64], b: &[f64]| -> String {
+            let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+            let (lo, hi) = bootstrap_mean_ci(&d, 2000, 0);
+            format!(
+                "{:+.3} [{lo:+.3}, {hi:+.3}]",
+                d.iter().sum::<f64>() / d.len() as f64
+            )
+        };
+        for (&(kind, set, idx), b) in scored.iter().zip(&before) {
             let now = score(w, set, idx, &dev)?;
             show(kind, set, &now);
-            if !std::ptr::eq(w, &w0) {
-                // Paired against the starting head on the same windows and draws.
-                let before = score(&w0, set, idx, &dev)?;
-                let diff = |a: &[f64], b: &[f64]| -> String {
-                    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
-                    let (lo, hi) = bootstrap_mean_ci(&d, 2000, 0);
-                    format!(
-                        "{:+.3} [{lo:+.3}, {hi:+.3}]",
-                        d.iter().sum::<f64>() / d.len() as f64
-                    )
-                };
-                println!(
-                    "            - the starting head: ranking {}, cheapest draw {} m",
-                    diff(&now.0, &before.0),
-                    diff(&now.1, &before.1)
-                );
-            }
+            println!(
+                "            - the starting head: ranking {}, cheapest draw {} m",
+                diff(&now.0, &b.0),
+                diff(&now.1, &b.1)
+            );
         }
         Ok(())
     };
-    report("before (the starting head)", &w0)?;
     let held_loss = |w: &Tensor, log_t: &Tensor| -> anyhow::Result<f32> {
         let (mut sum, mut n) = (0f32, 0usize);
         for (s, set) in sets.iter().enumerate() {
