@@ -11,11 +11,12 @@
 # (models/default/make.sh writes runs/tdh4-s3). About 100 minutes of
 # training (49 of them ACT) and 13 of offline evaluation on 2 CPU cores;
 # LOOP=1 adds the near and the unseen generated head suites (5-15
-# minutes a model, the longer for models that reach fewer goals). ACT3=1 then trains ACT and ACT + MCR at three times the
-# cpu schedule too (about 2.3 hours alone; the twenty-seventh session's
-# rows) and scores them beside BASE and the 1x ACT in $O-act3-test-*. A
-# finished run or report is kept, so a stopped script resumes where it
-# stopped. Run from the repository root.
+# minutes a model, the longer for models that reach fewer goals). ACT3=1
+# then trains ACT and ACT + MCR at three times the cpu schedule too (about
+# 2.3 hours alone; the twenty-seventh session's rows) and scores them
+# beside BASE and the 1x ACT in $O-act3-test-*. A finished run or report
+# is kept, so a stopped script resumes where it stopped. Run from the
+# repository root.
 set -euo pipefail
 WMNAV=${WMNAV:-target/release/wmnav}
 [ -x "$WMNAV" ] || cargo build --release
