@@ -18,7 +18,7 @@
 //! the pose distance, for a random head (a control), the paper's pooled
 //! cost and the trained head, with
 //! bootstrap 95 % intervals, and writes the head to OUT (safetensors, `w`
-//! `[128, 512]`, or `[128, 2048]` for 4 x 4 cells).
+//! `[128, 512]`, or `[128, 2048]` for 4 x 4 cells, `[128, 8192]` for 8 x 8).
 //!
 //! `cargo run --release --example cost_head -- OUT [STEPS] [LR] [DATA[:SPLIT,...]...]`
 //!

@@ -1,6 +1,6 @@
 //! Writes a feature cache in the space of a learned cost head: every frame
 //! of a dataset's tiny-dino cache pooled to the cells the head reads (2 x 2
-//! for `W` `[128, 512]`, 4 x 4 for `[128, 2048]`), concatenated and
+//! for `W` `[128, 512]`, 4 x 4 for `[128, 2048]`, 8 x 8 for `[128, 8192]`), concatenated and
 //! projected by the head `W` that `examples/cost_head.rs` trains, stored
 //! as one token of 128 under the head encoder's name (grid 1 x 1). A predictor trained on
 //! this cache predicts only what the head's goal cost reads

@@ -162,12 +162,12 @@ impl HeadEncoder {
 }
 
 /// The square grid of cells a head of input width `inp` reads over
-/// features of width `dim`: 2 x 2 for 512 over 128, 4 x 4 for 2048.
+/// features of width `dim`: 2 x 2 for 512 over 128, 4 x 4 for 2048, 8 x 8 for 8192.
 pub fn head_cells(inp: usize, dim: usize) -> Result<(usize, usize), String> {
     let n = (1..=64).find(|n| n * n * dim == inp).ok_or_else(|| {
         format!(
             "the head reads {inp} values per frame, not a square grid of cells {dim} wide \
-             (512 for 2 x 2, 2048 for 4 x 4); train it with examples/cost_head.rs"
+             (512 for 2 x 2, 2048 for 4 x 4, 8192 for 8 x 8); train it with examples/cost_head.rs"
         )
     })?;
     Ok((n, n))
