@@ -209,12 +209,12 @@ fn a_wider_head_reads_a_finer_grid_of_cells() {
     // W [128, 8192] reads every one of the 8 x 8 tokens: a head that keeps
     // only the tenth cell gives token 9 itself (row 1, column 1).
     let token_head = dir.join("token-9.safetensors");
-    let cells = 64;
-    let mut w = vec![0f32; d * cells * d];
+    let tokens = 64;
+    let mut w = vec![0f32; d * tokens * d];
     for r in 0..d {
-        w[r * cells * d + 9 * d + r] = 1.0;
+        w[r * tokens * d + 9 * d + r] = 1.0;
     }
-    CostHead::new(w, d, cells * d).save(&token_head).unwrap();
+    CostHead::new(w, d, tokens * d).save(&token_head).unwrap();
     let enc8 = load_encoder("tiny-dino-head", Some(&token_head), &dev).unwrap();
     let got8 = features(&*enc8, &batch);
     let token9 = mean_of(&[9]);
