@@ -51,8 +51,8 @@ pub mod table;
 // The learning side (crate `wmnav-learn`), under the paths the CLI and the
 // tests have always used.
 pub use wmnav_learn::{
-    error_calibration, features, input_error, interrupt, machine, model_inputs, offline, pretrain,
-    probe, progress, reach_train, stop_calibration, train, train_curve,
+    error_calibration, features, input_error, interrupt, machine, model_inputs, motion, offline,
+    pretrain, probe, progress, reach_train, stop_calibration, train, train_curve,
 };
 
 pub use wmnav_learn as learn;

@@ -69,6 +69,7 @@ fn tiny_model_of(name: &str, encoder: &str, feat_dim: usize) -> PathBuf {
         mcr_end_pose: false,
         mcr_idle: false,
         pool_weight: 0.0,
+        balance_motion: 0.0,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),
@@ -519,6 +520,36 @@ fn offline_eval_writes_metrics_and_plots() {
             .filter_map(|k| h[*k][1].as_f64())
             .sum();
         assert!(parts <= e.as_f64().unwrap() + 1e-9, "{m}");
+    }
+    // Every window has the class of its recorded motion, the same in every
+    // row; the model rows keep the rollout loss of the recorded plan beside
+    // copying the last frame, the controls none; the classes' parts of a
+    // row's AOE add up to its mean (every window has a class).
+    assert!(md.contains("## By the recorded motion"), "{md}");
+    let report: wmnav::offline::OfflineReport =
+        serde_json::from_str(&std::fs::read_to_string(out.join("offline.json")).unwrap()).unwrap();
+    for m in &report.models {
+        for (w, w0) in m.per_window.iter().zip(&report.models[0].per_window) {
+            assert!(w.motion.is_some() && w.motion == w0.motion, "{w:?}");
+            match m.kind {
+                wmnav::offline::RowKind::Model => {
+                    let (loss, copy) = w.rollout.expect("a model row's rollout");
+                    assert!(loss.is_finite() && loss >= 0.0 && copy > 0.0, "{w:?}");
+                }
+                _ => assert!(w.rollout.is_none(), "{w:?}"),
+            }
+        }
+        let parts: f64 = wmnav::motion::Motion::ALL
+            .iter()
+            .filter_map(|&c| wmnav::offline::by_motion::class_aoe(m, c))
+            .map(|(_, part)| part)
+            .sum();
+        assert!(
+            (parts - m.errors.aoe).abs() < 1e-9,
+            "{} vs {}",
+            parts,
+            m.errors.aoe
+        );
     }
     // The controls alone (no model), at a larger CEM budget: the same
     // model-free rows, and the perfect-dynamics search beats a prior draw.

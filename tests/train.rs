@@ -562,6 +562,7 @@ fn a_trained_model_uses_its_actions() {
         mcr_end_pose: false,
         mcr_idle: false,
         pool_weight: 0.0,
+        balance_motion: 0.0,
         schedule_scale: 1.0,
         lr_scale: 1.0,
         training_data: Vec::new(),

@@ -11,6 +11,8 @@
 //! - [`train`], [`pretrain`], [`reach_train`]: training runs (world models,
 //!   tiny-dino, reach-vit) with logs, checkpoints and resume; [`interrupt`]
 //!   the stop request (Ctrl-C) `train` checks between steps;
+//! - [`motion`]: the classes of what the robot did over a window (backing,
+//!   still, in place, fast, turning, cruising);
 //! - [`offline`], [`probe`], [`stop_calibration`]: offline evaluation of
 //!   planners, the encoder probe and the STOP threshold.
 //!
@@ -37,6 +39,7 @@ pub mod input_error;
 pub mod interrupt;
 pub mod machine;
 pub mod model_inputs;
+pub mod motion;
 pub mod offline;
 pub mod pretrain;
 pub mod probe;

@@ -26,6 +26,12 @@ use crate::model_inputs::{load_pooled_split, PooledSplit};
 pub struct FeatureWindows {
     split: PooledSplit,
     context: usize,
+    /// Share of each batch drawn evenly over the motion classes
+    /// ([`FeatureWindows::set_balance_motion`]).
+    balance_motion: f64,
+    /// Per horizon K, the windows (trajectory, current frame) of each
+    /// motion class that has any, built on first use.
+    by_motion: std::collections::HashMap<usize, Vec<Vec<(usize, usize)>>>,
 }
 
 /// Seed of the fixed validation windows: the same windows in every run, so
@@ -43,15 +49,53 @@ impl FeatureWindows {
         grid: (usize, usize),
         context: usize,
     ) -> anyhow::Result<Self> {
-        Ok(FeatureWindows {
-            split: load_pooled_split(ds, encoder, split, grid)?,
+        Ok(FeatureWindows::from_split(
+            load_pooled_split(ds, encoder, split, grid)?,
             context,
-        })
+        ))
     }
 
     /// Windows of an already loaded split.
     pub fn from_split(split: PooledSplit, context: usize) -> Self {
-        FeatureWindows { split, context }
+        FeatureWindows {
+            split,
+            context,
+            balance_motion: 0.0,
+            by_motion: Default::default(),
+        }
+    }
+
+    /// Draw this share (in [0, 1]) of every batch evenly over the classes of
+    /// the windows' recorded motion ([`crate::motion::Motion`]): a class
+    /// first, uniformly among those that have windows, then a window of it;
+    /// the rest uniformly over every window, as at 0 (the default, whose
+    /// draws are unchanged by this option).
+    pub fn set_balance_motion(&mut self, share: f64) {
+        self.balance_motion = share;
+    }
+
+    /// Windows of each motion class at horizon `k` (those with any), over
+    /// the trajectories long enough for it.
+    fn motion_classes(&mut self, k: usize) -> &[Vec<(usize, usize)>] {
+        let (split, c) = (&self.split, self.context);
+        self.by_motion.entry(k).or_insert_with(|| {
+            let mut of = vec![Vec::new(); crate::motion::Motion::ALL.len()];
+            for (ti, t) in split.trajectories.iter().enumerate() {
+                if t.frames <= c + k {
+                    continue;
+                }
+                for cur in 0..t.frames - k {
+                    let m = crate::motion::Motion::of(&t.actions[cur..cur + k]);
+                    let i = crate::motion::Motion::ALL
+                        .iter()
+                        .position(|&x| x == m)
+                        .expect("every class is in ALL");
+                    of[i].push((ti, cur));
+                }
+            }
+            of.retain(|v| !v.is_empty());
+            of
+        })
     }
 
     /// The fingerprint of the encoder weights that made the features (empty for old caches).
@@ -91,6 +135,7 @@ impl FeatureWindows {
             .into());
         }
         self.split.trajectories.extend(other.split.trajectories);
+        self.by_motion.clear();
         Ok(())
     }
 
@@ -144,13 +189,26 @@ impl WindowSource for FeatureWindows {
         if long.is_empty() {
             candle_core::bail!("no trajectory has {} frames for context {c} and horizon {k}: record longer trajectories", c + k + 1);
         }
+        let share = self.balance_motion;
+        if share > 0.0 {
+            self.motion_classes(k);
+        }
+        let classes = self.by_motion.get(&k);
         let windows: Vec<_> = (0..batch)
             .map(|_| {
-                let ti = long[rng.random_range(0..long.len())];
-                let frames = self.split.trajectories[ti].frames;
-                // Any current frame with K frames after it; the first C - 1
-                // are padded as the closed loop pads its first steps.
-                let cur = rng.random_range(0..frames - k);
+                let (ti, cur) = match classes {
+                    Some(of) if share > 0.0 && rng.random::<f64>() < share => {
+                        let class = &of[rng.random_range(0..of.len())];
+                        class[rng.random_range(0..class.len())]
+                    }
+                    _ => {
+                        let ti = long[rng.random_range(0..long.len())];
+                        let frames = self.split.trajectories[ti].frames;
+                        // Any current frame with K frames after it; the first C - 1
+                        // are padded as the closed loop pads its first steps.
+                        (ti, rng.random_range(0..frames - k))
+                    }
+                };
                 self.split.window_at(ti, cur, c, k).expect("fits")
             })
             .collect();
@@ -206,6 +264,9 @@ pub struct TrainOptions {
     pub pool_weight: f64,
     /// Weight of ACT's InfoNCE term (`TrainerState::act_weight`; the paper's 0.25).
     pub act_weight: f64,
+    /// Share of each batch drawn evenly over the motion classes
+    /// (`TrainerState::balance_motion`; 0: uniform windows, the paper's).
+    pub balance_motion: f64,
     /// Every phase's steps times this (1: the preset's schedule).
     pub schedule_scale: f64,
     /// Every phase's learning rate times this (1: the preset's).
@@ -351,6 +412,14 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             ))
             .into());
         }
+        if opts.balance_motion != 0.0 && opts.balance_motion != t.state.balance_motion {
+            return Err(InputError(format!(
+                "{} was trained with --balance-motion {}; resume it without the flag or with the same share",
+                opts.out.display(),
+                t.state.balance_motion
+            ))
+            .into());
+        }
         t
     } else {
         if ckpt.exists() {
@@ -409,6 +478,7 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
             mcr_end_pose: opts.mcr_end_pose,
             mcr_idle: opts.mcr_idle,
             pool_weight: opts.pool_weight,
+            balance_motion: opts.balance_motion,
             schedule_scale: opts.schedule_scale,
             lr_scale: opts.lr_scale,
             training_data: std::iter::once(&opts.data)
@@ -464,6 +534,14 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         )?;
         t
     };
+    if !(0.0..=1.0).contains(&trainer.state.balance_motion) {
+        return Err(InputError(format!(
+            "--balance-motion {}: a share of the batch, from 0 (uniform windows) to 1 (every window drawn by motion class)",
+            trainer.state.balance_motion
+        ))
+        .into());
+    }
+    train_src.set_balance_motion(trainer.state.balance_motion);
     let val_batch = match FeatureWindows::load(&ds, &opts.encoder, Split::Val, opts.grid, context) {
         Ok(v) if !v.is_empty() => v.fixed_windows(opts.val_windows, VAL_K)?,
         _ => None,
@@ -534,4 +612,77 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         )?;
     }
     Ok(done)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model_inputs::PooledTrajectory;
+    use crate::motion::Motion;
+    use wmnav_planner::se2::Action;
+
+    /// A split of `cruising` trajectories that cruise and one that turns in
+    /// place, 30 frames each, one feature (the frame index).
+    fn split(cruising: usize) -> PooledSplit {
+        let traj = |v: f64, omega: f64| {
+            let a = Action::from_unicycle(v, omega, 0.5)
+                .to_array()
+                .map(|x| x as f32);
+            PooledTrajectory {
+                features: (0..30).map(|i| i as f32).collect(),
+                actions: vec![a; 29],
+                poses: vec![[0.0; 3]; 30],
+                frames: 30,
+            }
+        };
+        let mut trajectories: Vec<_> = (0..cruising).map(|_| traj(0.5, 0.0)).collect();
+        trajectories.push(traj(0.0, 1.0));
+        PooledSplit {
+            trajectories,
+            n: 1,
+            d: 1,
+            fingerprint: String::new(),
+        }
+    }
+
+    /// The share of in-place windows in a batch of 2,000.
+    fn in_place_share(w: &mut FeatureWindows) -> f64 {
+        let b = w.sample(2000, 4, 3).unwrap();
+        let plans: Vec<f32> = b.plan.flatten_all().unwrap().to_vec1().unwrap();
+        let n = plans
+            .chunks(16)
+            .filter(|p| {
+                let steps: Vec<[f32; 4]> = p.chunks(4).map(|a| [a[0], a[1], a[2], a[3]]).collect();
+                Motion::of(&steps) == Motion::InPlace
+            })
+            .count();
+        n as f64 / 2000.0
+    }
+
+    #[test]
+    fn balancing_by_motion_draws_the_rare_class_as_often_as_the_common_one() {
+        let mut uniform = FeatureWindows::from_split(split(19), 4);
+        let mut unset = FeatureWindows::from_split(split(19), 4);
+        unset.set_balance_motion(0.0);
+        // At 0 the draws are those of a source the option was never set on.
+        let (a, b) = (
+            uniform.sample(64, 4, 9).unwrap(),
+            unset.sample(64, 4, 9).unwrap(),
+        );
+        let v = |t: &candle_core::Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_eq!(v(&a.context), v(&b.context));
+        assert_eq!(v(&a.plan), v(&b.plan));
+        // One trajectory in twenty turns in place: about 5 % of uniform draws,
+        // about half of fully balanced ones (two classes), a quarter at 0.5.
+        let u = in_place_share(&mut uniform);
+        assert!((0.03..0.08).contains(&u), "{u}");
+        let mut full = FeatureWindows::from_split(split(19), 4);
+        full.set_balance_motion(1.0);
+        let f = in_place_share(&mut full);
+        assert!((0.45..0.55).contains(&f), "{f}");
+        let mut half = FeatureWindows::from_split(split(19), 4);
+        half.set_balance_motion(0.5);
+        let h = in_place_share(&mut half);
+        assert!((0.22..0.33).contains(&h), "{h}");
+    }
 }

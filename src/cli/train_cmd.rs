@@ -87,6 +87,13 @@ pub struct TrainArgs {
     /// loss; docs/training.md "Pooled-direction loss")
     #[arg(long, default_value_t = 0.0)]
     pool_weight: f64,
+    /// Share of each batch drawn evenly over the classes of the recorded motion
+    /// (backing, still, in place, fast, turning, cruising; learn/src/motion.rs), the
+    /// rest uniformly: trains the edges the noisy oracle rarely drives as often as
+    /// its cruising (0: uniform windows, the paper's; docs/table1.md "Training the
+    /// edges of the motion")
+    #[arg(long, default_value_t = 0.0)]
+    balance_motion: f64,
     /// Multiply every phase's steps (e.g. 5 for a longer run than the preset's).
     #[arg(long, default_value_t = 1.0)]
     schedule_scale: f64,
@@ -196,6 +203,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<ExitCode> {
         max_steps: a.max_steps,
         act_negative_kind,
         act_weight: a.act_weight,
+        balance_motion: a.balance_motion,
         pool_weight: if a.pool_weight.is_finite() && a.pool_weight >= 0.0 {
             a.pool_weight
         } else {

@@ -113,6 +113,7 @@ pub fn run(steps: usize, paper: bool) -> anyhow::Result<TrainBenchReport> {
                     mcr_end_pose: false,
                     mcr_idle: false,
                     pool_weight: 0.0,
+                    balance_motion: 0.0,
                     schedule_scale: 1.0,
                     lr_scale: 1.0,
                     training_data: Vec::new(),

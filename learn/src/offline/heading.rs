@@ -245,6 +245,8 @@ mod tests {
             candidate_ranking: None,
             cheapest_draw: None,
             idle_beats_recorded: None,
+            motion: None,
+            rollout: None,
             planned: plan,
             recorded,
         }

@@ -17,6 +17,7 @@
 //! the model than the recorded actions (if it is, the cost landscape is
 //! wrong about the data; if not, the search falls short).
 
+pub mod by_motion;
 pub mod heading;
 pub mod paired;
 pub mod plots;
@@ -43,6 +44,7 @@ use wmnav_planner::metrics::{
 use wmnav_planner::se2::{dead_reckon, relative_action};
 use wmnav_planner::unicycle_prior::gaussian;
 use wmnav_planner::wm::diagnostics::{diagnose, Diagnostics};
+use wmnav_planner::wm::losses::steps_loss;
 use wmnav_planner::wm::perturb::{ar1_noise, perturb, trajectory_distance, MCR_RHO};
 use wmnav_planner::wm::Predictor;
 use wmnav_planner::{Action, Cem, CemConfig, GoalCost, LatentPlanner, Waypoint, WorldModel};
@@ -51,6 +53,7 @@ use crate::dataset::{Dataset, Split, Trajectory};
 use crate::input_error::InputError;
 use crate::machine::MachineInfo;
 use crate::model_inputs::{context_tensors, load_pooled_split, PooledSplit};
+use crate::motion::Motion;
 use crate::train::{FeatureWindows, VAL_K};
 use heading::HeadingFigures;
 use paired::{paired_differences, paired_table, PairedDifference};
@@ -255,6 +258,14 @@ pub struct WindowFigures {
     /// The recorded trajectory's waypoints, the same way.
     #[serde(default)]
     pub recorded: Vec<Waypoint>,
+    /// What the robot did over the window's recorded plan.
+    #[serde(default)]
+    pub motion: Option<Motion>,
+    /// The model's rollout loss (eq. 4) of the recorded plan over the
+    /// horizon, and the same loss of copying the last context frame
+    /// (models only).
+    #[serde(default)]
+    pub rollout: Option<(f64, f64)>,
 }
 
 /// One model's figures.
@@ -328,6 +339,8 @@ impl WindowFigures {
             candidate_ranking: None,
             cheapest_draw: None,
             idle_beats_recorded: None,
+            motion: Some(Motion::of(&t.actions[w.current..w.current + k])),
+            rollout: None,
         }
     }
 }
@@ -769,6 +782,13 @@ fn evaluate_model(
             cheapest_draw: Some(cheapest_draw),
             planned: pred.clone(),
             recorded: truth,
+            motion: Some(Motion::of(&win.plan)),
+            rollout: Some(rollout_losses(
+                m.predictor.as_ref(),
+                (&ctx, &past),
+                &win,
+                per,
+            )?),
         });
         if wi < plotted {
             plot_windows[wi].plans.push(pred);
@@ -798,6 +818,27 @@ fn evaluate_model(
     row.seconds_per_plan = crate::stats::median(times);
     row.planning = Some(planning);
     Ok((row, landscape))
+}
+
+/// The rollout loss of `model` on a window's recorded plan (from the
+/// context `on` built the agent's way) and of copying its last context
+/// frame, both as the training loss (eq. 4) over the window's horizon.
+fn rollout_losses(
+    model: &dyn Predictor,
+    (ctx, past): (&Tensor, &Tensor),
+    win: &crate::model_inputs::Window,
+    per: &PooledSplit,
+) -> candle_core::Result<(f64, f64)> {
+    let batch = per.batch(std::slice::from_ref(win))?;
+    let pred = model.rollout(ctx, past, &batch.plan)?;
+    let loss = |p: &Tensor| -> candle_core::Result<f64> {
+        Ok(f64::from(
+            steps_loss(p, &batch.targets)?.to_scalar::<f32>()?,
+        ))
+    };
+    let c = ctx.dim(1)?;
+    let copy = ctx.narrow(1, c - 1, 1)?.repeat((1, win.plan.len(), 1, 1))?;
+    Ok((loss(&pred)?, loss(&copy)?))
 }
 
 /// offline.json, offline.md and the plots (trajectories of the plotted
@@ -1200,6 +1241,7 @@ pub fn markdown(r: &OfflineReport) -> String {
         }
     }
     s += &heading_table(r);
+    s += &by_motion::motion_table(r);
     if !r.notes.is_empty() {
         s += "\n## Notes\n\n";
         for n in &r.notes {

@@ -298,6 +298,8 @@ mod tests {
             candidate_ranking: None,
             cheapest_draw: None,
             idle_beats_recorded: None,
+            motion: None,
+            rollout: None,
             planned: Vec::new(),
             recorded: Vec::new(),
         }

@@ -94,6 +94,15 @@ pub struct TrainerState {
     /// MCR-anchor losses (0: the paper's loss alone).
     #[serde(default, skip_serializing_if = "crate::is_zero")]
     pub pool_weight: f64,
+    /// Share of each batch drawn evenly over the classes of the windows'
+    /// recorded motion (backing, still, in place, fast, turning, cruising;
+    /// `wmnav_learn::motion`), the rest uniformly over every window (0: every
+    /// window uniformly, the paper's). A choice the paper leaves open: the
+    /// noisy oracle rarely drives the edges of the motion, where the
+    /// privileged pose predictor's plans lose most of their degrees
+    /// (docs/table1.md "Training the edges of the motion").
+    #[serde(default, skip_serializing_if = "crate::is_zero")]
+    pub balance_motion: f64,
     /// Every phase's steps times this (1: the preset's schedule).
     #[serde(default = "one")]
     pub schedule_scale: f64,
