@@ -216,6 +216,13 @@ fn every_command_exits_2_on_bad_input_with_one_clear_line() {
             "eval --nope".split(' ').map(String::from).collect(),
             "--nope",
         ),
+        (
+            "train --recipe base --data /nonexistent/wmnav-x --encoder pixels --balance-motion 2 --out /tmp/wmnav-x-bm"
+                .split(' ')
+                .map(String::from)
+                .collect(),
+            "--balance-motion 2",
+        ),
     ];
     for (args, fragment) in cases {
         let o = Command::new(env!("CARGO_BIN_EXE_wmnav"))

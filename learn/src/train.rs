@@ -373,6 +373,15 @@ fn training_windows(
 /// [`crate::interrupt::requested`] (Ctrl-C in `wmnav train`) it stops after
 /// the current step and saves the checkpoint at that step.
 pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
+    // Checked before anything is read or written, so a wrong share leaves
+    // no half-made run behind.
+    if !(0.0..=1.0).contains(&opts.balance_motion) {
+        return Err(InputError(format!(
+            "--balance-motion {}: a share of the batch, from 0 (uniform windows) to 1 (every window drawn by motion class)",
+            opts.balance_motion
+        ))
+        .into());
+    }
     let ds = Dataset::open(&opts.data)?;
     let dev = Device::Cpu;
     let ckpt = checkpoint_dir(&opts.out);
@@ -534,13 +543,6 @@ pub fn train(opts: &TrainOptions) -> anyhow::Result<usize> {
         )?;
         t
     };
-    if !(0.0..=1.0).contains(&trainer.state.balance_motion) {
-        return Err(InputError(format!(
-            "--balance-motion {}: a share of the batch, from 0 (uniform windows) to 1 (every window drawn by motion class)",
-            trainer.state.balance_motion
-        ))
-        .into());
-    }
     train_src.set_balance_motion(trainer.state.balance_motion);
     let val_batch = match FeatureWindows::load(&ds, &opts.encoder, Split::Val, opts.grid, context) {
         Ok(v) if !v.is_empty() => v.fixed_windows(opts.val_windows, VAL_K)?,
