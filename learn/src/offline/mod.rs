@@ -22,6 +22,7 @@ pub mod heading;
 pub mod paired;
 pub mod plots;
 pub mod reference;
+pub mod unscored;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -1183,6 +1184,7 @@ pub fn markdown(r: &OfflineReport) -> String {
             m.seconds_per_plan
         );
     }
+    s += &unscored::unscored_line(&r.models);
     s += &planning_lines(r);
     s += &paired_table(&r.models, &r.paired);
     if !r.paired.is_empty() {
