@@ -238,17 +238,9 @@ mod tests {
 
     fn window(plan: Vec<Waypoint>, recorded: Vec<Waypoint>) -> WindowFigures {
         WindowFigures {
-            window: "w".into(),
-            errors: TrajectoryErrors::default(),
-            monotonicity: None,
-            cem_beats_recorded: None,
-            candidate_ranking: None,
-            cheapest_draw: None,
-            idle_beats_recorded: None,
-            motion: None,
-            rollout: None,
             planned: plan,
             recorded,
+            ..WindowFigures::bare("w", TrajectoryErrors::default())
         }
     }
 

@@ -269,6 +269,26 @@ pub struct WindowFigures {
     pub rollout: Option<(f64, f64)>,
 }
 
+#[cfg(test)]
+impl WindowFigures {
+    /// A window with its label and errors and no other figure (tests).
+    pub(crate) fn bare(label: &str, errors: wmnav_planner::metrics::TrajectoryErrors) -> Self {
+        WindowFigures {
+            window: label.into(),
+            errors,
+            monotonicity: None,
+            cem_beats_recorded: None,
+            candidate_ranking: None,
+            cheapest_draw: None,
+            idle_beats_recorded: None,
+            motion: None,
+            rollout: None,
+            planned: Vec::new(),
+            recorded: Vec::new(),
+        }
+    }
+}
+
 /// One model's figures.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ModelOffline {

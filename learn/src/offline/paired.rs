@@ -285,24 +285,13 @@ mod tests {
     use wmnav_planner::metrics::TrajectoryErrors;
 
     fn window(label: &str, aoe: Option<f64>, ade: f64) -> WindowFigures {
-        WindowFigures {
-            window: label.into(),
-            errors: TrajectoryErrors {
-                aoe,
-                maoe: aoe,
-                ade,
-                made: ade,
-            },
-            monotonicity: None,
-            cem_beats_recorded: None,
-            candidate_ranking: None,
-            cheapest_draw: None,
-            idle_beats_recorded: None,
-            motion: None,
-            rollout: None,
-            planned: Vec::new(),
-            recorded: Vec::new(),
-        }
+        let errors = TrajectoryErrors {
+            aoe,
+            maoe: aoe,
+            ade,
+            made: ade,
+        };
+        WindowFigures::bare(label, errors)
     }
 
     fn row(name: &str, kind: RowKind, windows: Vec<WindowFigures>) -> ModelOffline {

@@ -48,23 +48,14 @@ mod tests {
         let windows = aoes
             .iter()
             .enumerate()
-            .map(|(i, &aoe)| WindowFigures {
-                window: format!("w{i}"),
-                errors: TrajectoryErrors {
+            .map(|(i, &aoe)| {
+                let errors = TrajectoryErrors {
                     aoe,
                     maoe: aoe,
                     ade: 0.1,
                     made: 0.1,
-                },
-                monotonicity: None,
-                cem_beats_recorded: None,
-                candidate_ranking: None,
-                cheapest_draw: None,
-                idle_beats_recorded: None,
-                motion: None,
-                rollout: None,
-                planned: Vec::new(),
-                recorded: Vec::new(),
+                };
+                WindowFigures::bare(&format!("w{i}"), errors)
             })
             .collect();
         let id = (name.into(), name.into(), "-".into(), "-".into());
